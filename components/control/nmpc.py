@@ -179,7 +179,8 @@ class NMPC(Component):
     """NMPC with disturbance preview (module docstring; the problem: ``nmpc_ocp``).
 
     Weights are per-DoF diagonals (surge/x, heave/depth, pitch/theta). ``hessian``,
-    ``max_iter``, ``tol``: None takes :data:`SOLVER_DEFAULTS` of the solver. ``max_horizon``:
+    ``max_iter``, ``tol``: None takes :data:`SOLVER_DEFAULTS` of the solver. ``codegen``:
+    evaluate the NLP as compiled C (``nmpc_ocp`` docstring, "Evaluation"). ``max_horizon``:
     the number of horizon rows the inputs will carry beyond row 0 (N must not exceed it).
     """
 
@@ -191,7 +192,7 @@ class NMPC(Component):
                  solver: str = "ipopt", qp_solver: str = "qrqp", hessian: Optional[str] = None,
                  max_iter: Optional[int] = None, tol: Optional[float] = None,
                  tol_du: Optional[float] = None,
-                 n_substeps: int = 1, use_preview: bool = True,
+                 n_substeps: int = 1, codegen: bool = True, use_preview: bool = True,
                  time_limit: float = 0.0, time_limit_action: str = "count",
                  timing: bool = True, max_horizon: Optional[int] = None, params: BlueROV2 = TABLE_II):
         if solver not in SOLVER_DEFAULTS:
@@ -208,7 +209,7 @@ class NMPC(Component):
             max_iter=d["max_iter"] if max_iter is None else max_iter,
             tol=d["tol"] if tol is None else tol,
             tol_du=d["tol_du"] if tol_du is None else tol_du,
-            n_substeps=n_substeps, params=params)
+            n_substeps=n_substeps, codegen=codegen, params=params)
         if max_horizon is not None:
             max_horizon = checks.integer("max_horizon", max_horizon, minimum=1)
             if self.config.N > max_horizon:

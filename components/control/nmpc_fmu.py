@@ -34,6 +34,8 @@ class NMPC(ComponentSlave):
         Param("tol", 0.0, "1", "solver tolerance (sqpmethod: primal); 0: the solver's default"),
         Param("tol_du", 0.0, "1", "sqpmethod stationarity tolerance; 0: the solver's default"),
         Param("n_substeps", 1, description="RK4 sub-steps per shooting interval", kind=int),
+        Param("codegen", True, description="evaluate the NLP as compiled C (a disk cache; without a C compiler: "
+              "CasADi's virtual machine, with a warning)", kind=bool),
         Param("use_preview", True, description="use tau_pred when preview_valid (false: zero load)", kind=bool),
         Param("time_limit", 0.0, "s", "solve wall-time limit; 0: none"),
         Param("time_limit_action", "count", description="count: only count overruns; fallback: treat as failed",
@@ -68,6 +70,6 @@ class NMPC(ComponentSlave):
             terminal=p["terminal"], terminal_radius=p["terminal_radius"], terminal_weight=p["terminal_weight"],
             solver=p["solver"], qp_solver=p["qp_solver"], hessian=_default(p["hessian"], "auto"),
             max_iter=_default(p["max_iter"], -1), tol=_default(p["tol"], 0.0), tol_du=_default(p["tol_du"], 0.0),
-            n_substeps=p["n_substeps"], use_preview=p["use_preview"], time_limit=p["time_limit"],
+            n_substeps=p["n_substeps"], codegen=p["codegen"], use_preview=p["use_preview"], time_limit=p["time_limit"],
             time_limit_action=p["time_limit_action"], timing=p["timing"], max_horizon=HORIZON_MAX,
             params=rov_from(p))

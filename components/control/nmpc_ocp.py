@@ -3,7 +3,7 @@ discretised by RK4, the quadratic tracking cost eq. `nmpc_cost_function` with a
 delta-mu penalty, |mu| <= 1, a terminal set, solved by direct multiple shooting with
 IPOPT (the paper's solver) or CasADi's SQP method.
 
-Problem (built once per configuration, in CasADi SX)
+Problem (built once per configuration)
 ----------------------------------------------------
 Decision variables, interleaved stage by stage (a banded KKT matrix)::
 
@@ -65,16 +65,29 @@ waves, tens when the waves overpower the thrusters (saturated plans, large multi
 The SQP method with the exact Hessian needs fewer iterations there but its QPs can be
 nonconvex: with qrqp it failed on 8 of 3201 steps of the W1 mission (and one solve took
 4 s), where Gauss-Newton with up to 100 iterations failed on 2.
+
+Evaluation. The NLP is written in CasADi MX with the shooting step F (an SX function) mapped
+over the horizon. ``codegen=True`` (default) generates C for the functions the solver
+evaluates (the NLP, its gradient, constraint Jacobian and Lagrangian Hessian: one copy of F
+and its derivatives, about 0.6 MB of C for N = 20), compiles it once into a disk cache
+(``components.control.codegen``: 2-4 s per problem, keyed by the source) and loads it into
+the solver. ``codegen=False``, or any failure to compile (no compiler, a compiler error, an
+unwritable cache; a ``RuntimeWarning`` says which), expands the same graph into SX and
+evaluates it in CasADi's virtual machine: the same iterates to rounding (tested), about 5x
+slower derivative evaluations (W2 mission, in-process: IPOPT 4.3 -> 2.4 ms median per solve,
+the SQP method 1.8 -> 1.0 ms; ``benchmarks/bench_nmpc.py``).
 """
 from __future__ import annotations
 
 import time
+import warnings
 from dataclasses import dataclass
 from typing import Dict, Tuple
 
 import numpy as np
 
 from .. import checks
+from . import codegen
 from ..parameters import TABLE_II, BlueROV2
 from ..vehicle import dynamics, thrusters
 from ..vehicle.integrate import rk4_step
@@ -131,6 +144,7 @@ class OcpConfig:
     tol: float = 1.0e-6
     tol_du: float = 1.0e-6
     n_substeps: int = 1
+    codegen: bool = True
     params: BlueROV2 = TABLE_II
 
     def __post_init__(self):
@@ -155,6 +169,8 @@ class OcpConfig:
         checks.positive("tol", self.tol)
         checks.positive("tol_du", self.tol_du)
         checks.integer("n_substeps", self.n_substeps, minimum=1)
+        if not isinstance(self.codegen, (bool, np.bool_)):
+            raise ValueError(f"codegen must be True or False, got {self.codegen!r}")
         if not isinstance(self.params, BlueROV2):
             raise ValueError(f"params must be a BlueROV2, got {self.params!r}")
 
@@ -234,64 +250,20 @@ def shooting_step(config: OcpConfig):
 
 
 class TrackingOcp:
-    """The NLP of the module docstring and its solver, for one :class:`OcpConfig`."""
+    """The NLP of the module docstring and its solver, for one :class:`OcpConfig`.
+
+    ``compiled`` tells which evaluation backend the solver uses (module docstring,
+    "Evaluation"); ``codegen_error`` says why compilation was not used, when it was asked for.
+    """
 
     def __init__(self, config: OcpConfig):
         import casadi
         self.config = c = config
-        self.layout = lay = Layout(c.N)
-        N = c.N
-        w = casadi.SX.sym("w", c.n_w)
-        x_hat = casadi.SX.sym("x_hat", NX)
-        ref = casadi.SX.sym("ref", NP, N)          # r_1 .. r_N, column k-1
-        tau_E = casadi.SX.sym("tau_E", NP, N)      # tau_E,0 .. tau_E,N-1
-        mu_prev = casadi.SX.sym("mu_prev", NU)
-        p = casadi.vertcat(x_hat, casadi.vec(ref), casadi.vec(tau_E), mu_prev)
-        F = shooting_step(c)
-
-        X = [w[lay.x[k]] for k in range(N + 1)]
-        U = [w[lay.u[k]] for k in range(N)]
-        s = w[lay.s]
-        Q, P = casadi.DM(c.Q), casadi.DM(c.P)
-        R, Rd = casadi.DM(c.R), casadi.DM(c.R_delta)
-
-        J = 0
-        g = [X[0] - x_hat]
-        for k in range(N):
-            g.append(X[k + 1] - F(X[k], U[k], tau_E[:, k]))
-            du = U[k] - (mu_prev if k == 0 else U[k - 1])
-            J += casadi.dot(R * U[k], U[k]) + casadi.dot(Rd * du, du)
-            e = X[k + 1][:NP] - ref[:, k]
-            J += casadi.dot((P if k == N - 1 else Q) * e, e)
-        e_N = X[N][:2] - ref[:2, N - 1]
-        g_term = casadi.dot(e_N, e_N) - s
-        g.append(g_term)
-        J += c.terminal_weight * s
-        g = casadi.vertcat(*g)
-
-        lbx = np.full(c.n_w, -np.inf)
-        ubx = np.full(c.n_w, np.inf)
-        lbx[lay.u] = -1.0
-        ubx[lay.u] = 1.0
-        lbx[lay.s] = 0.0
-        ubx[lay.s] = np.inf if c.terminal == "soft" else 0.0
-        lbg = np.zeros(c.n_g)
-        ubg = np.zeros(c.n_g)
-        lbg[-1] = -np.inf
-        ubg[-1] = c.terminal_radius ** 2
-        self.bounds = (lbx, ubx, lbg, ubg)
-
-        nlp = {"x": w, "p": p, "f": J, "g": g}
+        self.layout = Layout(c.N)
+        nlp, hess_lag = _nlp(c)
         # Silent: no banner, no iteration log, no warnings of evaluations at trial points
         # (a failed solve is reported through the status instead).
         opts: Dict = {"print_time": False, "error_on_fail": False, "show_eval_warnings": False}
-        if c.hessian == "gauss-newton":
-            lam_f = casadi.SX.sym("lam_f")
-            lam_g = casadi.SX.sym("lam_g", c.n_g)
-            H = lam_f * casadi.hessian(J, w)[0] + lam_g[-1] * casadi.hessian(g_term, w)[0]
-            H = casadi.triu(H) if c.solver == "ipopt" else H
-            opts["hess_lag"] = casadi.Function("hess_lag", [w, p, lam_f, lam_g], [H],
-                                               ["x", "p", "lam_f", "lam_g"], ["hess"])
         if c.solver == "ipopt":
             opts["ipopt"] = {
                 "print_level": 0, "sb": "yes", "max_iter": c.max_iter, "tol": c.tol,
@@ -306,10 +278,36 @@ class TrackingOcp:
                 "print_header": False, "print_iteration": False, "print_status": False,
                 "qpsol_options": _qp_options(c.qp_solver),
             })
-        self.solver = casadi.nlpsol("nmpc", c.solver, nlp, opts)
+        self.compiled = False
+        self.codegen_error = None
+        self.solver = None
+        if c.codegen:
+            try:
+                self.solver = _compiled_solver(c, nlp, hess_lag, opts)
+                self.compiled = True
+            except codegen.CodegenError as e:
+                self.codegen_error = str(e)
+                warnings.warn(f"NMPC: the NLP runs in CasADi's virtual machine (slower): {e}",
+                              RuntimeWarning, stacklevel=2)
+        if self.solver is None:
+            if hess_lag is not None:
+                opts["hess_lag"] = hess_lag.expand()
+            self.solver = casadi.nlpsol("nmpc", c.solver, nlp, {**opts, "expand": True})
         self._call = _SolverCall(self.solver)
         self._status_map = _IPOPT_STATUS if c.solver == "ipopt" else _SQP_STATUS
-        self._p = np.zeros(p.numel())
+        self._p = np.zeros(nlp["p"].numel())
+        lbx = np.full(c.n_w, -np.inf)
+        ubx = np.full(c.n_w, np.inf)
+        lay = self.layout
+        lbx[lay.u] = -1.0
+        ubx[lay.u] = 1.0
+        lbx[lay.s] = 0.0
+        ubx[lay.s] = np.inf if c.terminal == "soft" else 0.0
+        lbg = np.zeros(c.n_g)
+        ubg = np.zeros(c.n_g)
+        lbg[-1] = -np.inf
+        ubg[-1] = c.terminal_radius ** 2
+        self.bounds = (lbx, ubx, lbg, ubg)
 
     def parameters(self, x_hat, ref, tau_E, mu_prev) -> np.ndarray:
         """p from x_hat (6,), ref (N, 3) = r_1..r_N, tau_E (N, 3), mu_prev (3,)."""
@@ -366,6 +364,71 @@ class _SolverCall:
         self._eval()
         w, lam_x, lam_g = (self._res[i].copy() for i in self._out)
         return w, lam_x, lam_g, self._buffer.stats()
+
+
+def _nlp(c: OcpConfig):
+    """The NLP {x: w, p, f: J, g} of the module docstring in CasADi MX, the shooting step
+    mapped over the horizon (one copy of F and its derivatives in generated code), and the
+    Gauss-Newton Hessian of the Lagrangian as a Function when ``c.hessian`` asks for it."""
+    import casadi
+    N, stride = c.N, NX + NU
+    w = casadi.MX.sym("w", c.n_w)
+    x_hat = casadi.MX.sym("x_hat", NX)
+    ref = casadi.MX.sym("ref", NP, N)          # r_1 .. r_N, column k-1
+    tau_E = casadi.MX.sym("tau_E", NP, N)      # tau_E,0 .. tau_E,N-1
+    mu_prev = casadi.MX.sym("mu_prev", NU)
+    p = casadi.vertcat(x_hat, casadi.vec(ref), casadi.vec(tau_E), mu_prev)
+
+    stages = casadi.reshape(w[:stride * N], stride, N)     # column k: [x_k, mu_k]
+    X, U = stages[:NX, :], stages[NX:, :]
+    x_N = w[stride * N:stride * N + NX]
+    s = w[stride * N + NX]
+    X_next = casadi.horzcat(X[:, 1:], x_N)                 # x_1 .. x_N
+    dU = U - casadi.horzcat(mu_prev, U[:, :-1])
+    E = X_next[:NP, :] - ref                               # e_1 .. e_N
+    W_e = np.tile(np.array(c.Q)[:, None], (1, N))
+    W_e[:, -1] = c.P
+    J = (casadi.dot(casadi.DM(W_e), E * E)
+         + casadi.dot(casadi.DM(np.tile(np.array(c.R)[:, None], (1, N))), U * U)
+         + casadi.dot(casadi.DM(np.tile(np.array(c.R_delta)[:, None], (1, N))), dU * dU)
+         + c.terminal_weight * s)
+    e_N = x_N[:2] - ref[:2, N - 1]
+    g_term = casadi.dot(e_N, e_N) - s
+    F = shooting_step(c).map(N)
+    g = casadi.vertcat(X[:, 0] - x_hat, casadi.vec(X_next - F(X, U, tau_E)), g_term)
+    nlp = {"x": w, "p": p, "f": J, "g": g}
+    if c.hessian != "gauss-newton":
+        return nlp, None
+    lam_f = casadi.MX.sym("lam_f")
+    lam_g = casadi.MX.sym("lam_g", c.n_g)
+    H = lam_f * casadi.hessian(J, w)[0] + lam_g[-1] * casadi.hessian(g_term, w)[0]
+    # Named as the solver's own Hessian (IPOPT takes the upper triangle) so that a compiled
+    # library provides it.
+    out = "hess_gamma_x_x"
+    if c.solver == "ipopt":
+        H, out = casadi.triu(H), "triu_" + out
+    hess_lag = casadi.Function("nlp_hess_l", [w, p, lam_f, lam_g], [H],
+                               ["x", "p", "lam_f", "lam_g"], [out])
+    return nlp, hess_lag
+
+
+def _compiled_solver(c: OcpConfig, nlp, hess_lag, opts):
+    """The solver of ``nlp`` over its functions compiled to C (``codegen``): the functions
+    the solver evaluates are generated, compiled once into the disk cache and loaded."""
+    import casadi
+    proto = casadi.nlpsol("nmpc", c.solver, nlp,
+                          opts if hess_lag is None else {**opts, "hess_lag": hess_lag})
+    # The oracle ("nlp": w, p -> f, g) and every derivative the solver evaluates.
+    functions = [proto.oracle()] + [proto.get_function(n) for n in proto.get_function()]
+    source = codegen.generate_source(functions, "nmpc_nlp")
+    for attempt in range(2):
+        path = codegen.library(source, "nmpc_nlp")
+        try:
+            return casadi.nlpsol("nmpc", c.solver, str(path), opts)
+        except RuntimeError as e:
+            codegen.discard(path)          # unloadable (truncated, foreign): rebuild once
+            if attempt:
+                raise codegen.CodegenError(f"cannot load {path}: {e}") from e
 
 
 def _qp_options(name: str) -> Dict:

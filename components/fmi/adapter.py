@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 import traceback
+import warnings
 from dataclasses import dataclass, field
 from typing import Any, Callable, ClassVar, Dict, List, Optional, Sequence
 from xml.etree.ElementTree import Element, SubElement
@@ -255,9 +256,14 @@ class ComponentSlave(Fmi2Slave):
         current = {name: v[i] for p in self.PARAMETERS for v in [self._params[p.name]]
                    for i, name in enumerate(p.fmi_names())}
         try:
-            self.model = self.make_model(current)
+            # A model may warn while it builds (a documented fallback): the master sees it.
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")
+                self.model = self.make_model(current)
         except Exception as exc:
             self._fail(f"invalid parameters: {exc}")
+        for w in caught:
+            self.log(f"{self.instance_name}: {w.message}", Fmi2Status.warning)
         self._dirty = True
 
     def do_step(self, current_time, step_size):

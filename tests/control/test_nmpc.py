@@ -120,7 +120,7 @@ def test_small_signal_plan_is_the_linear_quadratic_optimum(solver):
     Q, P, R, Rd = (np.array(v) for v in ([200.0, 300.0, 400.0], [900.0, 700.0, 500.0],
                                          [1.0, 2.0, 3.0], [4.0, 0.5, 2.0]))
     c = NMPC(N=N, Q=Q, P=P, R=R, R_delta=Rd, solver=solver, n_substeps=10, tol=1e-10,
-             tol_du=1e-9, max_iter=200, params=params, timing=False)
+             tol_du=1e-9, max_iter=200, params=params, timing=False, codegen=False)
     x0 = X0 + np.array([1e-3, -2e-3, 1e-3, 1e-3, 0.0, -1e-3])
     ref = (X0[:3] + np.arange(N + 1)[:, None] * np.array([2e-4, -1e-4, 1e-4]))
     tau_E = np.column_stack([0.1 * np.sin(np.arange(N)), 0.05 * np.cos(np.arange(N)), 0.01 * np.ones(N)])
@@ -141,7 +141,7 @@ def test_plan_obeys_the_vehicle_and_the_input_bounds():
     """A reference 2 m ahead and 1 m up: the controls saturate, stay in [-1, 1], and the
     predicted states are the vehicle's own steps under them (the vehicle's 10 RK4 sub-steps
     in the model, so that the two integrations agree to rounding)."""
-    c = NMPC(timing=False, n_substeps=10)
+    c = NMPC(timing=False, n_substeps=10, codegen=False)
     given = inputs(ref=horizon(51, start=X0[:3] + [2.0, -1.0, 0.0]))
     out = c.output(0.0, given)
     X, U, status = c.prediction(0.0, given)

@@ -82,3 +82,19 @@ def test_horizon_longer_than_the_ports_fails_initialisation_naming_it(fmu):
     with pytest.raises(Exception):
         Logged(fmu, "too_long", {"N": HORIZON_MAX + 1})
     assert any(f"N must be <= {HORIZON_MAX}" in m for m in log), log
+
+
+def test_without_a_compiler_the_fmu_warns_and_still_controls(fmu, monkeypatch, tmp_path):
+    """The compiled backend's fallback reaches the master as an FMI warning, and the FMU
+    solves in CasADi's virtual machine (a problem of its own, so no library built earlier
+    in this process is reused)."""
+    from components.control import codegen
+    monkeypatch.setenv("CC", str(tmp_path / "no-such-compiler"))
+    monkeypatch.setenv(codegen.CACHE_ENV, str(tmp_path / "cache"))
+    case = FmuCase("NMPC", params={"timing": False, "N": 7, "terminal_radius": 0.4321},
+                   inputs=estimate_reference_preview, n_steps=3)
+    inst = Instance(fmu, "no_compiler", case.params, case.t0)
+    assert any("virtual machine" in m and "no C compiler found" in m for m in inst.log), inst.log
+    rows = run_fmu(fmu, case, inst=inst)
+    assert np.all(rows[:, output_index("stats.status")] == 0)
+    assert not (tmp_path / "cache").exists()
