@@ -286,3 +286,48 @@ class WaveComponents:
             du += (ch2 * sin2) @ c["a2_2omega"]
             dw -= (sh2 * cos2) @ c["a2_2omega"]
         return u, w, du, dw
+
+    def _kinematics_held(self, x, z, t):
+        """The kernel at m fixed points (x, z) and n times t (1-D arrays), each result
+        (n, m): the same sums as :meth:`_kinematics` over every (time, point) pair.
+
+        The phase splits as theta = a - b with a = k x + eps (per point) and b = omega t
+        (per time), so by angle addition cos theta = cos a cos b + sin a sin b and
+        sin theta = sin a cos b - cos a sin b (and the same for 2 theta): the
+        trigonometry and the depth profiles are evaluated (m + n) times per component
+        instead of m n, and each sum over components becomes a small matrix product
+        (the predictor's horizon: 9 hull points, 51 times).
+        """
+        c = self._c
+        a = x[:, None] * self.k + self.phase                     # (m, K)
+        b = t[:, None] * self.omega                              # (n, K)
+        ca, sa = np.cos(a), np.sin(a)
+        cb, sb = np.cos(b), np.sin(b)
+        kz = z[:, None] * self.k
+        e = np.exp(kz)
+        if c["deep"]:
+            ch = sh = e
+        else:
+            f = np.exp(c["m2kd"] - kz)
+            ch, sh = e + f, e - f
+
+        def cos_sum(wt, cos_a, sin_a, cos_b, sin_b):   # sum_K wt cos(a - b), (n, m)
+            return cos_b @ (wt * cos_a).T + sin_b @ (wt * sin_a).T
+
+        def sin_sum(wt, cos_a, sin_a, cos_b, sin_b):   # sum_K wt sin(a - b), (n, m)
+            return cos_b @ (wt * sin_a).T - sin_b @ (wt * cos_a).T
+
+        first = (ca, sa, cb, sb)
+        u = cos_sum(ch * c["a1"], *first)
+        w = sin_sum(sh * c["a1"], *first)
+        du = sin_sum(ch * c["a1_omega"], *first)
+        dw = -cos_sum(sh * c["a1_omega"], *first)
+        if c["second"] and not c["deep"]:
+            e2, f2 = e * e, f * f
+            ch2, sh2 = e2 + f2, e2 - f2
+            second = (2.0 * ca * ca - 1.0, 2.0 * sa * ca, 2.0 * cb * cb - 1.0, 2.0 * sb * cb)
+            u += cos_sum(ch2 * c["a2"], *second)
+            w += sin_sum(sh2 * c["a2"], *second)
+            du += sin_sum(ch2 * c["a2_2omega"], *second)
+            dw -= cos_sum(sh2 * c["a2_2omega"], *second)
+        return u, w, du, dw

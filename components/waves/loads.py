@@ -89,11 +89,14 @@ def _drag(v, linear: float, quadratic: float):
 
 
 def _evaluate(waves: WaveComponents, x, depth, theta, t, params: BlueROV2, n_strips: int,
-              relative_velocity: bool, nu):
+              relative_velocity: bool, nu, held: bool = False):
     """tau_E (n, 3) and the wave-frame (u_p, w_p) at the centre (each (n,)).
 
     Inputs already validated: x, depth, theta, t finite 1-D arrays of one length n; nu None
-    or finite of shape (n, 3). Checks only that the vehicle is inside the water column.
+    or finite of shape (n, 3). ``held``: the pose is the same in every row (a pose held over
+    a horizon of times), so the hull points are too and the separable kernel
+    ``WaveComponents._kinematics_held`` applies. Checks only that the vehicle is inside the
+    water column.
     """
     if (depth < 0.0).any():
         raise ValueError(f"depth must be >= 0 m (vehicle below the still-water surface), "
@@ -109,8 +112,11 @@ def _evaluate(waves: WaveComponents, x, depth, theta, t, params: BlueROV2, n_str
     if (zp < -waves.depth).any():
         raise ValueError(f"the hull reaches below the seabed (z = {zp.min()!r} m < "
                          f"-{waves.depth!r} m) at depth {depth!r}, theta {theta!r}")
-    u, w, du, dw = waves._kinematics(xp.ravel(), zp.ravel(), np.repeat(t, m))
-    u, w, du, dw = u.reshape(n, m), w.reshape(n, m), du.reshape(n, m), dw.reshape(n, m)
+    if held:
+        u, w, du, dw = waves._kinematics_held(xp[0], zp[0], t)
+    else:
+        u, w, du, dw = waves._kinematics(xp.ravel(), zp.ravel(), np.repeat(t, m))
+        u, w, du, dw = u.reshape(n, m), w.reshape(n, m), du.reshape(n, m), dw.reshape(n, m)
     nu_px, nu_pz = frames.wave_velocity_to_body(u, w, th)
     nudot_px, nudot_pz = frames.wave_velocity_to_body(du, dw, th)
 
@@ -162,6 +168,8 @@ def wave_loads(waves: WaveComponents, x, depth, theta, t, params: BlueROV2 = TAB
             nu = np.broadcast_to(nu, (n, 3))
         elif nu.shape != (n, 3):
             raise ValueError(f"nu must have shape (3,) or ({n}, 3), got shape {nu.shape}: {nu!r}")
+    # A scalar pose over several times (the predictor's horizon): the separable kernel.
+    held = arrays[0].ndim == arrays[1].ndim == arrays[2].ndim == 0 and n > 1
     tau, _, _ = _evaluate(waves, x, depth, theta, t, params, n_strips,
-                          bool(relative_velocity), nu)
+                          bool(relative_velocity), nu, held)
     return tau[0] if scalar else tau

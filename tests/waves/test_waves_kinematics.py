@@ -175,6 +175,22 @@ def test_broadcasting_matches_pointwise():
             assert (u[i, j], w[i, j]) == pytest.approx((float(ui), float(wi)), abs=1e-14)
 
 
+@pytest.mark.parametrize("depth, second_order", [(D, True), (D, False), (math.inf, True), (8.0, True)])
+def test_held_points_kernel_is_the_direct_kernel_on_every_pair(depth, second_order):
+    """The angle-addition kernel for fixed points over many times (the predictor's
+    horizon) against the direct kernel on the flattened (time, point) pairs."""
+    f, S = buoy_spectrum("W3")
+    waves = WaveComponents.from_spectrum(f, S, depth, seed=4, second_order=second_order)
+    x = 50.0 + np.linspace(-0.23, 0.23, 9)
+    z = -np.linspace(0.5, 7.5, 9)
+    t = 300.0 + 0.1 * np.arange(51)
+    held = waves._kinematics_held(x, z, t)
+    direct = waves._kinematics(np.tile(x, t.size), np.tile(z, t.size), np.repeat(t, x.size))
+    for h, d in zip(held, direct):
+        assert h.shape == (t.size, x.size)
+        np.testing.assert_allclose(h, d.reshape(t.size, x.size), rtol=1e-10, atol=1e-12 * np.abs(d).max())
+
+
 def test_chunked_evaluation_equals_unchunked(monkeypatch):
     f, S = buoy_spectrum("W1")
     waves = WaveComponents.from_spectrum(f, S, D, seed=3)

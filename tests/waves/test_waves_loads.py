@@ -174,10 +174,16 @@ def test_horizon_arrays_match_scalar_calls():
         np.testing.assert_allclose(
             tau_rel[i], wave_loads(waves, x[i], depth[i], theta[i], t[i],
                                    relative_velocity=True, nu=nu[i]), rtol=1e-12, atol=1e-12)
-    # a fixed (estimated) pose over a horizon of times
-    fixed = wave_loads(waves, 50.0, 8.0, 0.0, t)
-    assert fixed.shape == (21, 3)
-    np.testing.assert_allclose(fixed[5], wave_loads(waves, 50.0, 8.0, 0.0, t[5]), rtol=1e-12)
+    # a fixed (estimated) pose over a horizon of times: the separable kernel, row by row
+    # against the direct one, absolute and relative drag, pitched, in 1 m of water
+    for pose in ((50.0, 8.0, 0.0), (47.3, 1.0, 0.35)):
+        fixed = wave_loads(waves, *pose, t)
+        fixed_rel = wave_loads(waves, *pose, t, relative_velocity=True, nu=[0.2, -0.1, 0.05])
+        assert fixed.shape == fixed_rel.shape == (21, 3)
+        for i in range(21):
+            np.testing.assert_allclose(fixed[i], wave_loads(waves, *pose, t[i]), rtol=1e-11, atol=1e-11)
+            np.testing.assert_allclose(fixed_rel[i], wave_loads(waves, *pose, t[i], relative_velocity=True,
+                                                                nu=[0.2, -0.1, 0.05]), rtol=1e-11, atol=1e-11)
 
 
 def test_strip_offsets_are_symmetric_midpoints():
