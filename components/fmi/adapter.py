@@ -169,6 +169,7 @@ class ComponentSlave(Fmi2Slave):
         # get_real/set_real below; kind is "param", "input" or "output".
         self._reals: Dict[int, tuple] = {}
         self._get_plans: Dict[tuple, tuple] = {}
+        self._set_plans: Dict[tuple, tuple] = {}
         for p in self.PARAMETERS:
             self._register_param(p)
         for port in self.INPUTS:
@@ -328,6 +329,31 @@ class ComponentSlave(Fmi2Slave):
         return [tuple(r) for r in runs], reads_outputs
 
     def set_real(self, vrs, values):
+        key = tuple(vrs)
+        plan = self._set_plans.get(key)
+        if plan is None:
+            plan = self._set_plans[key] = self._input_plan(key)
+        if not plan:                       # parameters, or not settable: value by value
+            return self._set_real_each(vrs, values)
+        x = np.asarray(values, dtype=float)
+        o = 0
+        for c, a, b in plan:
+            v = x[o:o + b - a]
+            o += b - a
+            if np.array_equal(c[a:b], v):  # re-sent inputs keep the outputs (_set_real_each)
+                continue
+            if not np.isfinite(v).all():
+                return self._set_real_each(vrs, values)   # names the first bad value
+            c[a:b] = v
+            self._dirty = True
+
+    def _input_plan(self, vrs):
+        """Contiguous runs (array, start, stop) when every vr is an input, else ()."""
+        if any(self._reals.get(vr, (None, 0, "none"))[2] != "input" for vr in vrs):
+            return ()
+        return self._plan(vrs)[0]
+
+    def _set_real_each(self, vrs, values):
         reals = self._reals
         for vr, x in zip(vrs, values):
             entry = reals.get(vr)

@@ -98,3 +98,30 @@ def test_without_a_compiler_the_fmu_warns_and_still_controls(fmu, monkeypatch, t
     rows = run_fmu(fmu, case, inst=inst)
     assert np.all(rows[:, output_index("stats.status")] == 0)
     assert not (tmp_path / "cache").exists()
+
+
+def test_a_block_of_inputs_with_a_nan_names_the_bad_one(fmu):
+    from fmpy.fmi1 import FMICallException
+    inst = Instance(fmu, "block_nan", {"timing": False})
+    vrs = [inst.vars[n].valueReference for n in ("x_hat.x", "x_hat.depth", "x_hat.theta", "x_hat.u")]
+    with pytest.raises(FMICallException):
+        inst.fmu.setReal(vrs, [50.0, 8.0, float("nan"), 0.0])
+    assert any("x_hat.theta" in m and "nan" in m for m in inst.log), inst.log
+
+
+def test_re_sent_inputs_keep_the_solve_and_a_changed_one_solves_again(fmu):
+    """A master re-sends every input before each step: the same block keeps the outputs
+    (the same wall time of the same solve), one changed element re-solves."""
+    inst = Instance(fmu, "resend", {})
+    values = estimate_reference_preview(12, 1.2)
+    names = list(values)
+    vrs = [inst.vars[n].valueReference for n in names]
+    inst.fmu.setReal(vrs, [values[n] for n in names])
+    first = inst.get_outputs()
+    inst.fmu.setReal(vrs, [values[n] for n in names])
+    np.testing.assert_array_equal(inst.get_outputs(), first)
+    values["x_hat.x"] += 1e-3
+    inst.fmu.setReal(vrs, [values[n] for n in names])
+    again = inst.get_outputs()
+    i = output_index("stats.solve_time")
+    assert again[i] != first[i] and again[output_index("mu.surge")] != first[output_index("mu.surge")]
