@@ -2,7 +2,7 @@
 
 CasADi evaluates its expression graphs in a virtual machine; the same graph generated as C
 and compiled runs several times faster (the NMPC's Hessian and Jacobian evaluations, most
-of an IPOPT solve, by about 5x). Compiling takes a few seconds, so each library is built
+of an IPOPT solve, by about 4x). Compiling takes a few seconds, so each library is built
 once and kept:
 
 * the key is the SHA-256 of the generated C source, the compiler command and flags, and the

@@ -73,9 +73,10 @@ and its derivatives, about 0.6 MB of C for N = 20), compiles it once into a disk
 (``components.control.codegen``: 2-4 s per problem, keyed by the source) and loads it into
 the solver. ``codegen=False``, or any failure to compile (no compiler, a compiler error, an
 unwritable cache; a ``RuntimeWarning`` says which), expands the same graph into SX and
-evaluates it in CasADi's virtual machine: the same iterates to rounding (tested), about 5x
-slower derivative evaluations (W2 mission, in-process: IPOPT 4.3 -> 2.4 ms median per solve,
-the SQP method 1.8 -> 1.0 ms; ``benchmarks/bench_nmpc.py``).
+evaluates it in CasADi's virtual machine: the same iterates to rounding (tested), about 4x
+slower derivative evaluations (the co-simulated W2 mission, ``benchmarks/bench_nmpc.py``:
+median solve IPOPT 5.9 ms in the virtual machine, 3.0 ms compiled; the SQP method 1.6 and
+1.1 ms).
 """
 from __future__ import annotations
 
