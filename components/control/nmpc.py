@@ -108,6 +108,7 @@ continues bit-identically (except the wall-clock ``stats.solve_time``).
 """
 from __future__ import annotations
 
+import warnings
 from typing import Any, Dict, Optional
 
 import numpy as np
@@ -226,6 +227,10 @@ class NMPC(Component):
                              f"{time_limit_action!r}")
         self.time_limit_action = time_limit_action
         self.ocp = nmpc_ocp.tracking_ocp(self.config)
+        if self.ocp.codegen_error:
+            # Every instance says so (the problem is shared per process, built once).
+            warnings.warn(f"NMPC: the NLP runs in CasADi's virtual machine (slower): "
+                          f"{self.ocp.codegen_error}", RuntimeWarning, stacklevel=2)
         self.layout = self.ocp.layout
         self.N = self.config.N
         self.dt = self.config.dt

@@ -74,14 +74,13 @@ and its derivatives, about 0.6 MB of C for N = 20), compiles it once into a disk
 the solver. ``codegen=False``, or any failure to compile (no compiler, a compiler error, an
 unwritable cache; a ``RuntimeWarning`` says which), expands the same graph into SX and
 evaluates it in CasADi's virtual machine: the same iterates to rounding (tested), about 4x
-slower derivative evaluations (the co-simulated W2 mission, ``benchmarks/bench_nmpc.py``:
-median solve IPOPT 5.9 ms in the virtual machine, 3.0 ms compiled; the SQP method 1.6 and
-1.1 ms).
+slower derivative evaluations (``benchmarks/bench_nmpc.py``, one run, the co-simulated W2
+mission: median solve IPOPT 5.9 ms in the virtual machine and 3.0 ms compiled, with the
+paper's weights; the SQP method 2.2 and 1.3 ms with the retuned weights).
 """
 from __future__ import annotations
 
 import time
-import warnings
 from dataclasses import dataclass
 from typing import Dict, Tuple
 
@@ -254,7 +253,8 @@ class TrackingOcp:
     """The NLP of the module docstring and its solver, for one :class:`OcpConfig`.
 
     ``compiled`` tells which evaluation backend the solver uses (module docstring,
-    "Evaluation"); ``codegen_error`` says why compilation was not used, when it was asked for.
+    "Evaluation"); ``codegen_error`` says why compilation was not used, when it was asked for
+    (the NMPC warns about it, every time it is built).
     """
 
     def __init__(self, config: OcpConfig):
@@ -288,8 +288,6 @@ class TrackingOcp:
                 self.compiled = True
             except codegen.CodegenError as e:
                 self.codegen_error = str(e)
-                warnings.warn(f"NMPC: the NLP runs in CasADi's virtual machine (slower): {e}",
-                              RuntimeWarning, stacklevel=2)
         if self.solver is None:
             if hess_lag is not None:
                 opts["hess_lag"] = hess_lag.expand()
@@ -417,10 +415,13 @@ def _compiled_solver(c: OcpConfig, nlp, hess_lag, opts):
     """The solver of ``nlp`` over its functions compiled to C (``codegen``): the functions
     the solver evaluates are generated, compiled once into the disk cache and loaded."""
     import casadi
-    proto = casadi.nlpsol("nmpc", c.solver, nlp,
-                          opts if hess_lag is None else {**opts, "hess_lag": hess_lag})
-    # The oracle ("nlp": w, p -> f, g) and every derivative the solver evaluates.
-    functions = [proto.oracle()] + [proto.get_function(n) for n in proto.get_function()]
+    try:
+        proto = casadi.nlpsol("nmpc", c.solver, nlp,
+                              opts if hess_lag is None else {**opts, "hess_lag": hess_lag})
+        # The oracle ("nlp": w, p -> f, g) and every derivative the solver evaluates.
+        functions = [proto.oracle()] + [proto.get_function(n) for n in proto.get_function()]
+    except RuntimeError as e:
+        raise codegen.CodegenError(f"building the solver to generate from failed: {e}") from e
     source = codegen.generate_source(functions, "nmpc_nlp")
     for attempt in range(2):
         path = codegen.library(source, "nmpc_nlp")

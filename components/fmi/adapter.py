@@ -256,16 +256,25 @@ class ComponentSlave(Fmi2Slave):
     def exit_initialization_mode(self):
         current = {name: v[i] for p in self.PARAMETERS for v in [self._params[p.name]]
                    for i, name in enumerate(p.fmi_names())}
+        caught: List[warnings.WarningMessage] = []
         try:
-            # A model may warn while it builds (a documented fallback): the master sees it.
+            # A model warns while it builds of a documented fallback (RuntimeWarning): the
+            # master sees it as an FMI warning. Other warnings go on to Python's handling.
             with warnings.catch_warnings(record=True) as caught:
-                warnings.simplefilter("always")
+                warnings.simplefilter("always", RuntimeWarning)
                 self.model = self.make_model(current)
         except Exception as exc:
+            self._forward_warnings(caught)
             self._fail(f"invalid parameters: {exc}")
-        for w in caught:
-            self.log(f"{self.instance_name}: {w.message}", Fmi2Status.warning)
+        self._forward_warnings(caught)
         self._dirty = True
+
+    def _forward_warnings(self, caught) -> None:
+        for w in caught:
+            if issubclass(w.category, RuntimeWarning):
+                self.log(f"{self.instance_name}: {w.message}", Fmi2Status.warning)
+            else:
+                warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
 
     def do_step(self, current_time, step_size):
         if self.model is None:

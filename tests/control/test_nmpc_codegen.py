@@ -2,12 +2,14 @@
 compiled C solves the same problems as CasADi's virtual machine (a second implementation
 of the same functions), the disk cache is reused and never stale, and every way compiling
 can fail falls back to the virtual machine with a warning that says why."""
+import os
 import subprocess
 
 import numpy as np
 import pytest
 
 from components.control import codegen
+from components.control.nmpc import NMPC
 from components.control.nmpc_ocp import NX, OcpConfig, TrackingOcp
 
 X0 = np.array([50.0, 8.0, 0.0, 0.05, -0.02, 0.01])
@@ -79,24 +81,42 @@ def test_a_broken_cached_library_is_rebuilt(cache):
 
 
 @pytest.mark.parametrize("cc, why", [("/nonexistent/cc", "no C compiler found"),
-                                     ("false", "failed (exit 1)")])
-def test_without_a_working_compiler_it_warns_and_runs_in_the_virtual_machine(cache, monkeypatch, cc, why):
+                                     ("false", "failed (exit 1)"),
+                                     ("gcc '-O2", "is not a command line")])
+def test_without_a_working_compiler_it_runs_in_the_virtual_machine(cache, monkeypatch, cc, why):
     monkeypatch.setenv("CC", cc)
-    with pytest.warns(RuntimeWarning, match="virtual machine") as record:
-        ocp = TrackingOcp(OcpConfig(**SMALL))
-    assert not ocp.compiled and why in ocp.codegen_error and why in str(record[0].message)
+    ocp = TrackingOcp(OcpConfig(**SMALL))
+    assert not ocp.compiled and why in ocp.codegen_error
     reference = TrackingOcp(OcpConfig(codegen=False, **SMALL))
     a, b = ocp.solve(*problem(ocp, 0)), reference.solve(*problem(reference, 0))
     assert a.success and np.array_equal(a.w, b.w)
 
 
-def test_an_unwritable_cache_folder_falls_back(tmp_path, monkeypatch):
-    blocker = tmp_path / "a-file"
-    blocker.write_text("")
-    monkeypatch.setenv(codegen.CACHE_ENV, str(blocker / "cache"))
-    with pytest.warns(RuntimeWarning, match="cannot write the compiled library"):
-        ocp = TrackingOcp(OcpConfig(**SMALL))
-    assert not ocp.compiled
+def test_every_nmpc_on_the_fallback_warns_saying_why(cache, monkeypatch):
+    """The problem is built once per process and shared; each NMPC built on it warns."""
+    monkeypatch.setenv("CC", "/nonexistent/cc")
+    config = dict(N=5, terminal_radius=0.4567, timing=False)
+    for _ in range(2):
+        with pytest.warns(RuntimeWarning, match="virtual machine.*no C compiler found"):
+            controller = NMPC(**config)
+        assert not controller.ocp.compiled
+
+
+@pytest.mark.parametrize("make_unusable", ["file-in-the-way", "unreadable"])
+def test_an_unusable_cache_folder_falls_back(tmp_path, monkeypatch, make_unusable):
+    if make_unusable == "file-in-the-way":
+        blocker = tmp_path / "a-file"
+        blocker.write_text("")
+        folder = blocker / "cache"
+    else:
+        if os.geteuid() == 0:
+            pytest.skip("root reads any folder")
+        folder = tmp_path / "locked"
+        folder.mkdir()
+        folder.chmod(0)
+    monkeypatch.setenv(codegen.CACHE_ENV, str(folder))
+    ocp = TrackingOcp(OcpConfig(**SMALL))
+    assert not ocp.compiled and "cannot write the compiled library" in ocp.codegen_error
 
 
 def test_the_cache_folder_follows_the_environment(monkeypatch, tmp_path):

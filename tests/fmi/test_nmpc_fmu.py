@@ -109,19 +109,26 @@ def test_a_block_of_inputs_with_a_nan_names_the_bad_one(fmu):
     assert any("x_hat.theta" in m and "nan" in m for m in inst.log), inst.log
 
 
-def test_re_sent_inputs_keep_the_solve_and_a_changed_one_solves_again(fmu):
-    """A master re-sends every input before each step: the same block keeps the outputs
-    (the same wall time of the same solve), one changed element re-solves."""
-    inst = Instance(fmu, "resend", {})
+def test_re_sent_inputs_keep_the_outputs_and_a_changed_one_recomputes():
+    """A master re-sends every input before each step: the adapter keeps the outputs for the
+    same block (the model is not asked again), one changed element recomputes them. On the
+    slave in-process, so that the model's calls can be counted."""
+    slave = slave_class(TestNmpcFmu.case)(instance_name="resend")
+    slave.setup_experiment(0.0)
+    slave.enter_initialization_mode()
+    slave.exit_initialization_mode()
+    calls = []
+    output = slave.model.output
+    slave.model.output = lambda t, inputs: calls.append(t) or output(t, inputs)
+    vr = {v.name: v.value_reference for v in slave.vars.values()}
+    outputs = [vr[n] for p in slave.OUTPUTS for n in p.fmi_names()]
     values = estimate_reference_preview(12, 1.2)
-    names = list(values)
-    vrs = [inst.vars[n].valueReference for n in names]
-    inst.fmu.setReal(vrs, [values[n] for n in names])
-    first = inst.get_outputs()
-    inst.fmu.setReal(vrs, [values[n] for n in names])
-    np.testing.assert_array_equal(inst.get_outputs(), first)
+    vrs = [vr[n] for n in values]
+    slave.set_real(vrs, list(values.values()))
+    first = slave.get_real(outputs)
+    slave.set_real(vrs, list(values.values()))
+    assert slave.get_real(outputs) == first and len(calls) == 1
     values["x_hat.x"] += 1e-3
-    inst.fmu.setReal(vrs, [values[n] for n in names])
-    again = inst.get_outputs()
-    i = output_index("stats.solve_time")
-    assert again[i] != first[i] and again[output_index("mu.surge")] != first[output_index("mu.surge")]
+    slave.set_real(vrs, list(values.values()))
+    again = slave.get_real(outputs)
+    assert len(calls) == 2 and again[output_index("mu.surge")] != first[output_index("mu.surge")]
