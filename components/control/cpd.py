@@ -99,6 +99,7 @@ import numpy as np
 from .. import checks, frames
 from ..component import Component
 from ..parameters import TABLE_II, BlueROV2
+from .lag import LagPredictor, lag_steps as _lag_steps
 from .stability import DERIVATIVES
 
 # Chosen gains (module docstring): surge retuned, heave as the authors', pitch retuned.
@@ -118,11 +119,20 @@ class CascadedPD(Component):
         outputs "mu"    = [surge, heave, pitch] generalised control in [-1, 1]
     mu at t_k depends on both inputs at t_k (direct feedthrough). Hidden state: the
     body-frame error of the previous step and whether there is one.
+
+    ``lag_steps`` (default 0: off) compensates a known exchange lag
+    (``components.control.lag``): the estimate reaching the controller ``lag_steps - 1``
+    steps late and the command applied one step late, as under a Jacobi master
+    (``lag_steps = 2`` there). The controller then computes, at ``advance(t_k)``, the command
+    for [t_{k+1}, t_{k+2}] from the estimate predicted over ``lag_steps`` steps with the
+    vehicle's model and its own past commands, and the reference extrapolated one step;
+    ``output`` returns that held command (the plain law before the first step). Hidden state
+    then also holds the command history, the held command and the previous reference.
     """
 
     def __init__(self, Kp=KP_DEFAULT, Kd=KD_DEFAULT, Kv=KV_DEFAULT,
                  derivative: str = DERIVATIVE_DEFAULT, dt: float = 0.1,
-                 params: BlueROV2 = TABLE_II):
+                 params: BlueROV2 = TABLE_II, lag_steps: int = 0):
         self.Kp = checks.finite("Kp", Kp, shape=(3,)).copy()
         self.Kd = checks.finite("Kd", Kd, shape=(3,)).copy()
         self.Kv = checks.finite("Kv", Kv, shape=(3,)).copy()
@@ -139,6 +149,9 @@ class CascadedPD(Component):
         self._Kd_eff = self.Kd if derivative == "difference" else self.Kd / self.dt
         self._e_prev = np.zeros(3)
         self._has_prev = False
+        self.lag_steps = _lag_steps(lag_steps)
+        self._lag = LagPredictor(self.lag_steps, self.dt, params) if self.lag_steps else None
+        self._pending = None    # lag mode: (mu, e_b, mu_ff) of the command held for the next step
 
     # -- the law ---------------------------------------------------------------------------
     @staticmethod
@@ -166,18 +179,62 @@ class CascadedPD(Component):
     # -- Component -------------------------------------------------------------------------
     def output(self, t: float, inputs) -> Dict[str, np.ndarray]:
         x_hat, x_ref = self._inputs(inputs)
+        if self._pending is not None:
+            return {"mu": self._pending[0].copy()}
         return {"mu": self.control(x_hat, x_ref)}
 
-    def advance(self, t: float, h: float, inputs) -> None:
+    def _check_step(self, h: float) -> None:
         h = checks.positive("h", h)
         if abs(h - self.dt) > 1e-9 * self.dt:
             raise ValueError(f"h must equal the controller's dt = {self.dt!r}, got {h!r}")
+
+    def advance(self, t: float, h: float, inputs) -> None:
+        self._check_step(h)
         x_hat, x_ref = self._inputs(inputs)
+        if self._lag is not None:
+            self.lag_advance(x_hat, x_ref)
+            return
         self._e_prev = self.body_error(x_hat, x_ref)
         self._has_prev = True
 
+    # -- lag compensation (components.control.lag) -----------------------------------------
+    @property
+    def held(self):
+        """Lag mode: (mu, mu_ff) of the command held for the next step, or None."""
+        return None if self._pending is None else (self._pending[0].copy(), self._pending[2].copy())
+
+    def lag_advance(self, x_hat, x_ref, tau_E=None, ff_now=None, ff_next=None) -> None:
+        """Lag mode, at advance(t_k): record the command applied over [t_k, t_{k+1}] (the held
+        one; before the first step the plain law on these inputs, plus ``ff_now``) with the
+        load ``tau_E`` predicted for that step, then compute and hold the command for
+        [t_{k+1}, t_{k+2}]: the law on the estimate predicted over the lag and the reference
+        one step ahead, plus ``ff_next`` (the FF's feed-forward; zero for the C-PD)."""
+        lag = self._lag
+        zero = np.zeros(3)
+        if self._pending is None:
+            e_now = self.body_error(x_hat, x_ref)
+            mu_now = self.control(x_hat, x_ref)
+            if ff_now is not None:
+                mu_now = np.clip(mu_now + ff_now, -1.0, 1.0)
+        else:
+            mu_now, e_now, _ = self._pending
+        lag.push(mu_now, zero if tau_E is None else tau_E)
+        self._e_prev, self._has_prev = e_now, True
+        x_pred = lag.predict(x_hat)
+        r_next = lag.ahead(x_ref, lag.ref_prev)
+        lag.ref_prev = np.array(x_ref, dtype=float)
+        e_next = self.body_error(x_pred, r_next)
+        mu_next = self.control(x_pred, r_next)
+        if ff_next is not None:
+            mu_next = np.clip(mu_next + ff_next, -1.0, 1.0)
+        self._pending = (mu_next, e_next, zero if ff_next is None else np.array(ff_next, dtype=float))
+
     def get_state(self):
-        return {"e_prev": self._e_prev.tolist(), "has_prev": bool(self._has_prev)}
+        state = {"e_prev": self._e_prev.tolist(), "has_prev": bool(self._has_prev)}
+        if self._lag is not None:
+            pending = None if self._pending is None else [v.tolist() for v in self._pending]
+            state["lag"] = {"predictor": self._lag.get_state(), "pending": pending}
+        return state
 
     def set_state(self, state):
         try:
@@ -187,8 +244,21 @@ class CascadedPD(Component):
                 f"CascadedPD state must have keys 'e_prev' and 'has_prev', got {state!r}") from None
         if not isinstance(has_prev, (bool, int)) or has_prev not in (0, 1):
             raise ValueError(f"state.has_prev must be a bool, got {has_prev!r}")
+        if (self._lag is not None) != ("lag" in state):
+            raise ValueError(f"CascadedPD state must {'' if self._lag is not None else 'not '}have the key "
+                             f"'lag' (lag_steps = {self.lag_steps}), got {state!r}")
+        pending = None
+        if self._lag is not None:
+            lag_state = state["lag"]
+            if not isinstance(lag_state, dict) or set(lag_state) != {"predictor", "pending"}:
+                raise ValueError(f"state.lag must have the keys 'predictor' and 'pending', got {lag_state!r}")
+            if lag_state["pending"] is not None:
+                rows = checks.finite("state.lag.pending", lag_state["pending"], shape=(3, 3))
+                pending = tuple(row.copy() for row in rows)
+            self._lag.set_state(lag_state["predictor"])
         self._e_prev = checks.finite("state.e_prev", e_prev, shape=(3,)).copy()
         self._has_prev = bool(has_prev)
+        self._pending = pending
 
     # -- analysis --------------------------------------------------------------------------
     def poles(self, delay: int = 0) -> Dict[str, np.ndarray]:

@@ -13,6 +13,10 @@ GAINS = (
     Param("derivative", cpd.DERIVATIVE_DEFAULT, description="difference: e_k - e_{k-1}; rate: (e_k - e_{k-1}) / dt", kind=str),
     Param("dt", 0.1, "s", "controller sample time"),
 )
+# Compensation of a known exchange lag (components.control.lag), shared by the three controllers.
+LAG = Param("lag_steps", 0, description="0: off; L >= 1: compensate an estimate L - 1 steps late and the command applied "
+            "one step late (a Jacobi master: 2) by predicting the estimate L steps with the vehicle model and the "
+            "commands sent, and taking the reference one step ahead; mu is then held from the last step", kind=int)
 ESTIMATE = Port("x_hat", STATE_LABELS, STATE_UNITS, "state estimate", (50.0, 8.0, 0.0, 0.0, 0.0, 0.0))
 REFERENCE = Port("x_ref", POSE_LABELS, POSE_UNITS, "reference pose at t_k", (50.0, 8.0, 0.0))
 
@@ -21,7 +25,7 @@ class CPD(ComponentSlave):
     """Cascaded position-velocity PD controller, C-PD (paper eq. PIDcontrol)."""
 
     description = "Cascaded PD controller (C-PD): mu from the estimate and the reference"
-    PARAMETERS = GAINS + rov_params()
+    PARAMETERS = GAINS + rov_params() + (LAG,)
     INPUTS = (ESTIMATE, REFERENCE)
     OUTPUTS = (
         Port("mu", DOF_LABELS, "1", "generalised control in [-1, 1]", depends_on=("x_hat", "x_ref")),
@@ -30,4 +34,4 @@ class CPD(ComponentSlave):
     @staticmethod
     def build(p):
         return cpd.CascadedPD(Kp=p["Kp"], Kd=p["Kd"], Kv=p["Kv"], derivative=p["derivative"], dt=p["dt"],
-                              params=rov_from(p))
+                              params=rov_from(p), lag_steps=p["lag_steps"])

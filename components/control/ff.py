@@ -60,6 +60,16 @@ Ports (contract)
             "mu_ff" = [surge, heave, pitch] feed-forward part, -tau_pred / tau_max (0
                       without a valid preview), before saturation
 mu depends on all four inputs at t_k (direct feedthrough). Hidden state: the C-PD's.
+
+Lag compensation (``lag_steps``, default 0: off; ``components.control.lag``)
+    For a master that delivers the estimate ``lag_steps - 1`` steps late and applies the
+    command one step late (a Jacobi master: ``lag_steps = 2``). At ``advance(t_k)`` the FF
+    computes the command for [t_{k+1}, t_{k+2}] and holds it (``output`` returns it): the
+    C-PD on the estimate predicted over ``lag_steps`` steps with the vehicle's model, its own
+    past commands and the load it was given for each of those steps (tau_pred, zero without
+    a valid preview), with the reference extrapolated one step; plus the feed-forward of the
+    load one step ahead, extrapolated linearly from this step's and the previous step's
+    tau_pred (2 tau_k - tau_{k-1}; tau_k alone when the previous one was not valid).
 """
 from __future__ import annotations
 
@@ -79,8 +89,10 @@ class FeedForward(Component):
 
     def __init__(self, Kp=KP_DEFAULT, Kd=KD_DEFAULT, Kv=KV_DEFAULT,
                  derivative: str = DERIVATIVE_DEFAULT, dt: float = 0.1,
-                 params: BlueROV2 = TABLE_II):
-        self.pd = CascadedPD(Kp=Kp, Kd=Kd, Kv=Kv, derivative=derivative, dt=dt, params=params)
+                 params: BlueROV2 = TABLE_II, lag_steps: int = 0):
+        self.pd = CascadedPD(Kp=Kp, Kd=Kd, Kv=Kv, derivative=derivative, dt=dt, params=params,
+                             lag_steps=lag_steps)
+        self.lag_steps = self.pd.lag_steps
         self.params = params
         self.tau_max = thrusters.tau_max(params)
 
@@ -98,13 +110,26 @@ class FeedForward(Component):
 
     def output(self, t: float, inputs) -> Dict[str, np.ndarray]:
         x_hat, x_ref, tau_pred, valid = self._inputs(inputs)
+        held = self.pd.held
+        if held is not None:
+            return {"mu": held[0], "mu_ff": held[1]}
         mu_ff = self.feed_forward(tau_pred, valid)
         mu = np.clip(self.pd.control(x_hat, x_ref) + mu_ff, -1.0, 1.0)
         return {"mu": mu, "mu_ff": mu_ff}
 
     def advance(self, t: float, h: float, inputs) -> None:
-        self._inputs(inputs)            # validate every input, not only the C-PD's
-        self.pd.advance(t, h, inputs)
+        x_hat, x_ref, tau_pred, valid = self._inputs(inputs)   # validate every input
+        if self.pd.lag_steps == 0:
+            self.pd.advance(t, h, inputs)
+            return
+        self.pd._check_step(h)
+        lag = self.pd._lag
+        ok = valid >= 0.5
+        ahead = lag.ahead(tau_pred, lag.tau_prev) if ok else tau_pred
+        self.pd.lag_advance(x_hat, x_ref, tau_E=tau_pred if ok else np.zeros(3),
+                            ff_now=self.feed_forward(tau_pred, valid),
+                            ff_next=self.feed_forward(ahead, valid))
+        lag.tau_prev = np.array(tau_pred, dtype=float) if ok else None
 
     def get_state(self):
         return self.pd.get_state()

@@ -1,6 +1,6 @@
 """FMU adapter of the feed-forward controller (:class:`components.control.ff.FeedForward`)."""
 from components.control import ff
-from components.control.cpd_fmu import ESTIMATE, GAINS, REFERENCE
+from components.control.cpd_fmu import ESTIMATE, GAINS, LAG, REFERENCE
 from components.fmi.adapter import DOF_LABELS, LOAD_LABELS, LOAD_UNITS, ComponentSlave, Port
 from components.fmi.table_ii import rov_from, rov_params
 
@@ -11,7 +11,7 @@ class FF(ComponentSlave):
     """C-PD with wave feed-forward, FF (paper, the law after eq. PIDcontrol): mu = mu_PD - tau_pred / tau_max."""
 
     description = "C-PD with feed-forward of the predicted wave load: mu from the estimate, the reference and the preview"
-    PARAMETERS = GAINS + rov_params()
+    PARAMETERS = GAINS + rov_params() + (LAG,)
     INPUTS = (
         ESTIMATE,
         REFERENCE,
@@ -27,4 +27,4 @@ class FF(ComponentSlave):
     @staticmethod
     def build(p):
         return ff.FeedForward(Kp=p["Kp"], Kd=p["Kd"], Kv=p["Kv"], derivative=p["derivative"], dt=p["dt"],
-                              params=rov_from(p))
+                              params=rov_from(p), lag_steps=p["lag_steps"])

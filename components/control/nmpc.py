@@ -99,6 +99,20 @@ Ports (a contract with the FMU adapter; element order as listed)
                              far, this step included), overruns (count so far)]
     Every output depends on every input at t_k (direct feedthrough: the solve).
 
+Lag compensation (``lag_steps``, default 0: off; ``components.control.lag``)
+    For a master that delivers the estimate ``lag_steps - 1`` steps late and applies the
+    command one step late (a Jacobi master: ``lag_steps = 2``). At ``advance(t_k)`` the NMPC
+    solves for the command over [t_{k+1}, t_{k+2}] and holds its outputs (``output`` returns
+    them; before the first step it solves on the current inputs as without the option): the
+    problem starts from the estimate predicted over ``lag_steps`` steps with the vehicle's
+    model, the NMPC's own past commands and, for each of those steps, row 0 of the
+    tau_pred it was given then (zero without the preview); the reference and the preview
+    are taken one row later (rows 1..N + 1 of x_ref_horizon, 1..N of tau_pred: both inputs
+    must carry N + 2 and N + 1 rows, as the FMU's horizon ports do for N < HORIZON_MAX). The
+    previous mu of the delta-mu cost is the command applied over [t_k, t_{k+1}], and the
+    fallbacks run on the predicted estimate. One solve per step (under Jacobi the
+    uncompensated NMPC solves twice: its output is read with the inputs of its last step).
+
 ``output`` is side-effect free: it solves (or returns the cached solve of the same inputs and
 hidden state) and stores nothing the next step depends on; ``advance`` commits that solve.
 Hidden state (``get_state``): the warm start (primal, multipliers), the last good plan and
@@ -118,6 +132,7 @@ from ..component import Component
 from ..parameters import TABLE_II, BlueROV2
 from . import nmpc_ocp
 from .cpd import CascadedPD
+from .lag import LagPredictor, lag_steps as _lag_steps
 from .nmpc_ocp import NP, NU, NX, OcpConfig
 
 PAPER_WEIGHTS = {"Q": (250.0, 250.0, 250.0), "P": (250.0, 250.0, 250.0),
@@ -195,7 +210,8 @@ class NMPC(Component):
                  tol_du: Optional[float] = None,
                  n_substeps: int = 1, codegen: bool = True, use_preview: bool = True,
                  time_limit: float = 0.0, time_limit_action: str = "count",
-                 timing: bool = True, max_horizon: Optional[int] = None, params: BlueROV2 = TABLE_II):
+                 timing: bool = True, max_horizon: Optional[int] = None, params: BlueROV2 = TABLE_II,
+                 lag_steps: int = 0):
         if solver not in SOLVER_DEFAULTS:
             raise ValueError(f"solver must be one of {tuple(SOLVER_DEFAULTS)}, got {solver!r}")
         d = SOLVER_DEFAULTS[solver]
@@ -236,6 +252,11 @@ class NMPC(Component):
         self.dt = self.config.dt
         self.params = params
         self.cpd = CascadedPD(dt=self.dt, params=params)
+        self.lag_steps = _lag_steps(lag_steps)
+        if self.lag_steps and max_horizon is not None and self.config.N + 1 > max_horizon:
+            raise ValueError(f"with lag_steps > 0 the reference is read one row later: N must be "
+                             f"<= {max_horizon - 1}, got {self.config.N!r}")
+        self._lag = LagPredictor(self.lag_steps, self.dt, params) if self.lag_steps else None
         self._reset()
 
     # -- hidden state -----------------------------------------------------------------------
@@ -251,6 +272,9 @@ class NMPC(Component):
         self._overruns = 0
         self._generation = 0
         self._cache = None
+        self._held: Optional[Dict[str, np.ndarray]] = None   # lag mode: the outputs held
+        if self._lag is not None:
+            self._lag.reset()
 
     def get_state(self) -> Dict[str, Any]:
         return {
@@ -260,10 +284,15 @@ class NMPC(Component):
             "plan_age": self._plan_age, "mu_prev": self._mu_prev.tolist(),
             "fallbacks": self._fallbacks, "overruns": self._overruns,
             "cpd": self.cpd.get_state(),
+            **({} if self._lag is None else {"lag": {
+                "predictor": self._lag.get_state(),
+                "held": None if self._held is None else {k: v.tolist() for k, v in self._held.items()}}}),
         }
 
     def set_state(self, state: Dict[str, Any]) -> None:
         keys = ("w", "lam_x", "lam_g", "plan", "plan_age", "mu_prev", "fallbacks", "overruns", "cpd")
+        if self._lag is not None:
+            keys += ("lag",)
         if not isinstance(state, dict) or set(state) != set(keys):
             raise ValueError(f"NMPC state must have exactly the keys {keys}, got {state!r}")
         c = self.config
@@ -276,7 +305,21 @@ class NMPC(Component):
         plan_age = checks.integer("state.plan_age", state["plan_age"], minimum=0)
         fallbacks = checks.integer("state.fallbacks", state["fallbacks"], minimum=0)
         overruns = checks.integer("state.overruns", state["overruns"], minimum=0)
+        held = None
+        if self._lag is not None:
+            lag_state = state["lag"]
+            if not isinstance(lag_state, dict) or set(lag_state) != {"predictor", "held"}:
+                raise ValueError(f"state.lag must have the keys 'predictor' and 'held', got {lag_state!r}")
+            if lag_state["held"] is not None:
+                sizes = {"mu": NU, "eta_end": NP, "preview_used": 1, "stats": len(STATS_LABELS)}
+                if not isinstance(lag_state["held"], dict) or set(lag_state["held"]) != set(sizes):
+                    raise ValueError(f"state.lag.held must have the keys {tuple(sizes)}, got "
+                                     f"{lag_state['held']!r}")
+                held = {k: checks.finite(f"state.lag.held.{k}", v, shape=(sizes[k],)).copy()
+                        for k, v in lag_state["held"].items()}
+            self._lag.set_state(lag_state["predictor"])
         self.cpd.set_state(state["cpd"])
+        self._held = held
         self._w, self._plan, self._lam_x, self._lam_g = w, plan, lam_x, lam_g
         self._mu_prev, self._plan_age = mu_prev, plan_age
         self._fallbacks, self._overruns = fallbacks, overruns
@@ -338,12 +381,46 @@ class NMPC(Component):
 
     # -- Component --------------------------------------------------------------------------
     def output(self, t: float, inputs) -> Dict[str, np.ndarray]:
+        if self._held is not None:
+            self._read(inputs)                     # validate them all the same
+            return {k: v.copy() for k, v in self._held.items()}
         return self._decide(inputs).outputs(self._fallbacks, self._overruns)
 
     def advance(self, t: float, h: float, inputs) -> None:
         h = checks.positive("h", h)
         if abs(h - self.dt) > 1e-9 * self.dt:
             raise ValueError(f"h must equal the controller's dt = {self.dt!r}, got {h!r}")
+        if self._lag is not None:
+            self._lag_advance(t, h, inputs)
+            return
+        self._commit(t, h, inputs)
+
+    def _lag_advance(self, t: float, h: float, inputs) -> None:
+        """Lag mode (module docstring): record the command applied over [t_k, t_{k+1}], then
+        solve for and hold the one for [t_{k+1}, t_{k+2}]."""
+        x_hat, _, tau_E, use = self._read(inputs)
+        N = self.N
+        ref_all = _vector(inputs, "x_ref_horizon", minimum=NP * (N + 2))
+        if self._held is None:      # the first step: the command the plain law gave now
+            mu_now = self._decide(inputs).mu.copy()
+            self._commit(t, h, inputs)
+        else:
+            mu_now = self._held["mu"]
+        self._lag.push(mu_now, tau_E[0] if use else np.zeros(NP))
+        shifted = {"x_hat": self._lag.predict(x_hat), "x_ref_horizon": ref_all[NP:]}
+        if use:
+            tau_all = _vector(inputs, "tau_pred", minimum=NP * (N + 1))
+            shifted["tau_pred"] = tau_all[NP:]
+        for name in ("preview_valid",):
+            if name in inputs:
+                shifted[name] = inputs[name]
+        d = self._decide(shifted)
+        held = d.outputs(self._fallbacks, self._overruns)
+        self._commit(t, h, shifted)
+        self._held = held
+
+    def _commit(self, t: float, h: float, inputs) -> None:
+        """Apply the decision on ``inputs``: warm start, plan, counters, the C-PD's memory."""
         d = self._decide(inputs)
         x_hat, ref, _, _ = self._read(inputs)
         lay = self.layout

@@ -1,5 +1,6 @@
 """FMU adapter of the NMPC with disturbance preview (:class:`components.control.nmpc.NMPC`)."""
 from components.control import nmpc
+from components.control.cpd_fmu import LAG
 from components.fmi.adapter import (DOF_LABELS, HORIZON_MAX, LOAD_LABELS, LOAD_UNITS, POSE_LABELS, POSE_UNITS,
                                     STATE_LABELS, STATE_UNITS, ComponentSlave, Param, Port, horizon_port)
 from components.fmi.table_ii import rov_from, rov_params
@@ -41,7 +42,7 @@ class NMPC(ComponentSlave):
         Param("time_limit_action", "count", description="count: only count overruns; fallback: treat as failed",
               kind=str),
         Param("timing", True, description="report solve wall times (false: stats.solve_time = 0)", kind=bool),
-    ) + rov_params()
+    ) + rov_params() + (LAG,)
     INPUTS = (
         Port("x_hat", STATE_LABELS, STATE_UNITS, "state estimate", (50.0, 8.0, 0.0, 0.0, 0.0, 0.0)),
         horizon_port("x_ref_horizon", "x_ref_horizon", HORIZON_MAX, POSE_LABELS, POSE_UNITS,
@@ -72,4 +73,4 @@ class NMPC(ComponentSlave):
             max_iter=_default(p["max_iter"], -1), tol=_default(p["tol"], 0.0), tol_du=_default(p["tol_du"], 0.0),
             n_substeps=p["n_substeps"], codegen=p["codegen"], use_preview=p["use_preview"], time_limit=p["time_limit"],
             time_limit_action=p["time_limit_action"], timing=p["timing"], max_horizon=HORIZON_MAX,
-            params=rov_from(p))
+            params=rov_from(p), lag_steps=p["lag_steps"])

@@ -8,6 +8,12 @@ The state estimate is the vehicle's true state (no sensors, no EKF): the loop is
 controller. It serves the NMPC tests and ``benchmarks/bench_nmpc.py``; the co-simulation of
 the whole system is the master's (``orchestrator``).
 
+``exchange="jacobi"`` steps the loop as a Jacobi master does instead: the controller's
+output at t_k is read with the inputs it was given at t_{k-1} (at t_0 with those of t_0),
+and ``estimate_delay`` = d makes the estimate the true state of t_{k-d} (the state x0 for
+k < d: the vehicle taken to be at rest there before t_0). d = 1 with Jacobi is what the
+master's Jacobi delivers through the EKF (``components.control.lag``).
+
 Disturbance and preview are callables, so that a test can give a known load directly:
 
 * ``disturbance(t, x) -> tau_E`` (3,): the load the vehicle feels at t in state x;
@@ -101,32 +107,39 @@ def wave_preview(wave_field, rows: int, dt: float = 0.1) -> Preview:
 
 def run(controller: Component, mission: SquareMission, n_steps: int, *, t0: float = 0.0,
         h: float = 0.1, x0=X0_DEFAULT, disturbance: Disturbance = zero_disturbance,
-        preview: Optional[Preview] = None, vehicle: Optional[Vehicle] = None) -> LoopResult:
+        preview: Optional[Preview] = None, vehicle: Optional[Vehicle] = None,
+        exchange: str = "gauss-seidel", estimate_delay: int = 0) -> LoopResult:
     """Step the loop ``n_steps`` times from t0 (module docstring) and return n + 1 rows."""
     n_steps = checks.integer("n_steps", n_steps, minimum=0)
+    estimate_delay = checks.integer("estimate_delay", estimate_delay, minimum=0)
+    if exchange not in ("gauss-seidel", "jacobi"):
+        raise ValueError(f"exchange must be 'gauss-seidel' or 'jacobi', got {exchange!r}")
     if vehicle is None:
         vehicle = Vehicle(x0=x0, sigma=np.zeros(6))
     rows: Dict[str, List[np.ndarray]] = {}
     ts, xs, refs, mus = [], [], [], []
+    held = None
     for k in range(n_steps + 1):
         t = t0 + k * h
         x = vehicle.state
+        xs.append(x)
+        x_hat = xs[k - estimate_delay] if k >= estimate_delay else xs[0]
         horizon = mission.horizon(t)
-        inputs = {"x_hat": x, "x_ref": horizon[0], "x_ref_horizon": horizon.ravel()}
+        inputs = {"x_hat": x_hat, "x_ref": horizon[0], "x_ref_horizon": horizon.ravel()}
         if preview is not None:
-            inputs["tau_pred"] = np.ravel(preview(t, x))
+            inputs["tau_pred"] = np.ravel(preview(t, x_hat))
             inputs["preview_valid"] = np.array([1.0])
-        out = controller.output(t, inputs)
+        out = controller.output(t, held if exchange == "jacobi" and held is not None else inputs)
         for name, value in out.items():
             rows.setdefault(name, []).append(np.asarray(value, dtype=float).copy())
         ts.append(t)
-        xs.append(x)
         refs.append(horizon[0])
         mus.append(out["mu"])
         if k == n_steps:
             break
         tau_E = disturbance(t, x)
         controller.advance(t, h, inputs)
+        held = inputs
         vehicle.advance(t, h, {"mu": out["mu"], "tau_E": tau_E})
     return LoopResult(np.array(ts), np.array(xs), np.array(refs), np.array(mus),
                       {k: np.array(v) for k, v in rows.items()})
