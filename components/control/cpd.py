@@ -208,7 +208,9 @@ class CascadedPD(Component):
         one; before the first step the plain law on these inputs, plus ``ff_now``) with the
         load ``tau_E`` predicted for that step, then compute and hold the command for
         [t_{k+1}, t_{k+2}]: the law on the estimate predicted over the lag and the reference
-        one step ahead, plus ``ff_next`` (the FF's feed-forward; zero for the C-PD)."""
+        one step ahead, plus ``ff_next`` (the FF's feed-forward; zero for the C-PD). Without a
+        known load (``tau_E`` None) the prediction estimates the unknown one from the
+        estimates (``LagPredictor.unknown_load``)."""
         lag = self._lag
         zero = np.zeros(3)
         if self._pending is None:
@@ -220,7 +222,7 @@ class CascadedPD(Component):
             mu_now, e_now, _ = self._pending
         lag.push(mu_now, zero if tau_E is None else tau_E)
         self._e_prev, self._has_prev = e_now, True
-        x_pred = lag.predict(x_hat)
+        x_pred = lag.predict(x_hat, observe=tau_E is None)
         r_next = lag.ahead(x_ref, lag.ref_prev)
         lag.ref_prev = np.array(x_ref, dtype=float)
         e_next = self.body_error(x_pred, r_next)

@@ -126,7 +126,7 @@ class FeedForward(Component):
         lag = self.pd._lag
         ok = valid >= 0.5
         ahead = lag.ahead(tau_pred, lag.tau_prev) if ok else tau_pred
-        self.pd.lag_advance(x_hat, x_ref, tau_E=tau_pred if ok else np.zeros(3),
+        self.pd.lag_advance(x_hat, x_ref, tau_E=tau_pred if ok else None,
                             ff_now=self.feed_forward(tau_pred, valid),
                             ff_next=self.feed_forward(ahead, valid))
         lag.tau_prev = np.array(tau_pred, dtype=float) if ok else None

@@ -86,6 +86,7 @@ import numpy as np
 from .. import checks
 from ..parameters import BlueROV2
 from ..vehicle import thrusters
+from ..vehicle.dynamics import mass_matrix
 from ..vehicle.model import numeric_transition
 
 PREDICTOR_SUBSTEPS = 10
@@ -100,24 +101,31 @@ def lag_steps(value) -> int:
 
 
 class LagPredictor:
-    """The controller's memory over the lag: the last L (command, load) pairs, the previous
-    reference point and load row, and the vehicle's step to predict with."""
+    """The controller's memory over the lag: the last L + 1 (command, load) pairs, the
+    previous estimate, reference point and load row, and the vehicle's step to predict with.
+
+    ``observer``: add to the known load an estimate of the unknown one, the load that
+    explains the last step of the estimates (module docstring, "Unknown load")."""
 
     def __init__(self, steps: int, dt: float, params: BlueROV2,
-                 n_substeps: int = PREDICTOR_SUBSTEPS):
+                 n_substeps: int = PREDICTOR_SUBSTEPS, observer: bool = True):
         self.steps = lag_steps(steps)
         if self.steps < 1:
             raise ValueError(f"LagPredictor needs lag_steps >= 1, got {steps!r}")
         self.dt = checks.positive("dt", dt)
         self.n_substeps = checks.integer("n_substeps", n_substeps, minimum=1)
+        self.observer = bool(observer)
         self._tau_max = thrusters.tau_max(params)
+        self._mass = mass_matrix(params)
         self._step = numeric_transition(params, self.n_substeps)
         self.reset()
 
     def reset(self) -> None:
         # The loop is taken to be at rest with zero commands before t_0.
-        self.mu: List[np.ndarray] = [np.zeros(3) for _ in range(self.steps)]
-        self.tau: List[np.ndarray] = [np.zeros(3) for _ in range(self.steps)]
+        self.mu: List[np.ndarray] = [np.zeros(3) for _ in range(self.steps + 1)]
+        self.tau: List[np.ndarray] = [np.zeros(3) for _ in range(self.steps + 1)]
+        self.x_prev: Optional[np.ndarray] = None
+        self.extra_prev: Optional[np.ndarray] = None
         self.ref_prev: Optional[np.ndarray] = None
         self.tau_prev: Optional[np.ndarray] = None
 
@@ -126,12 +134,34 @@ class LagPredictor:
         self.mu = self.mu[1:] + [np.array(mu, dtype=float)]
         self.tau = self.tau[1:] + [np.array(tau_E, dtype=float)]
 
-    def predict(self, x_hat: np.ndarray) -> np.ndarray:
-        """x_hat moved forward over the lag with the stored commands and loads, with the
-        vehicle's own step (thrust tau_max * sat(mu), as the vehicle applies it)."""
+    def _move(self, x, mu, tau_E):
+        (x,) = self._step(x, self._tau_max * np.clip(mu, -1.0, 1.0), tau_E, self.dt)
+        return x
+
+    def unknown_load(self, x_hat: np.ndarray) -> np.ndarray:
+        """The load, beyond the known one, that explains the step from the previous estimate
+        to ``x_hat``: M (nu_hat - nu_model) / dt (zero without a previous estimate)."""
+        if self.x_prev is None:
+            return np.zeros(3)
+        model = self._move(self.x_prev, self.mu[0], self.tau[0])
+        return self._mass @ (np.asarray(x_hat, dtype=float)[3:] - model[3:]) / self.dt
+
+    def predict(self, x_hat: np.ndarray, observe: Optional[bool] = None) -> np.ndarray:
+        """x_hat moved forward over the lag with the stored commands and known loads, with
+        the vehicle's own step (thrust tau_max * sat(mu), as the vehicle applies it); x_hat
+        becomes the previous estimate. With ``observe`` (default: ``observer``) the unknown
+        load of :meth:`unknown_load` is added, extrapolated linearly from its previous value
+        to each step of the lag (it refers to the step before the first one predicted)."""
         x = np.array(x_hat, dtype=float)
-        for mu, tau_E in zip(self.mu, self.tau):
-            (x,) = self._step(x, self._tau_max * np.clip(mu, -1.0, 1.0), tau_E, self.dt)
+        observe = self.observer if observe is None else bool(observe)
+        extra = self.unknown_load(x) if observe else None
+        previous = self.extra_prev
+        self.x_prev, self.extra_prev = x.copy(), extra
+        for j, (mu, tau_E) in enumerate(zip(self.mu[1:], self.tau[1:])):
+            if extra is not None:
+                slope = 0.0 if previous is None else (j + 1) * (extra - previous)
+                tau_E = tau_E + (extra + slope)
+            x = self._move(x, mu, tau_E)
         return x
 
     def ahead(self, value: np.ndarray, previous: Optional[np.ndarray]) -> np.ndarray:
@@ -143,15 +173,21 @@ class LagPredictor:
     # -- state -----------------------------------------------------------------------------
     def get_state(self) -> Dict[str, Any]:
         return {"mu": [m.tolist() for m in self.mu], "tau": [t.tolist() for t in self.tau],
+                "x_prev": None if self.x_prev is None else self.x_prev.tolist(),
+                "extra_prev": None if self.extra_prev is None else self.extra_prev.tolist(),
                 "ref_prev": None if self.ref_prev is None else self.ref_prev.tolist(),
                 "tau_prev": None if self.tau_prev is None else self.tau_prev.tolist()}
 
     def set_state(self, state: Dict[str, Any]) -> None:
-        keys = ("mu", "tau", "ref_prev", "tau_prev")
+        keys = ("mu", "tau", "x_prev", "extra_prev", "ref_prev", "tau_prev")
         if not isinstance(state, dict) or set(state) != set(keys):
             raise ValueError(f"lag state must have exactly the keys {keys}, got {state!r}")
-        mu = checks.finite("lag.mu", state["mu"], shape=(self.steps, 3))
-        tau = checks.finite("lag.tau", state["tau"], shape=(self.steps, 3))
+        mu = checks.finite("lag.mu", state["mu"], shape=(self.steps + 1, 3))
+        tau = checks.finite("lag.tau", state["tau"], shape=(self.steps + 1, 3))
+        self.x_prev = (None if state["x_prev"] is None
+                       else checks.finite("lag.x_prev", state["x_prev"], shape=(6,)).copy())
+        self.extra_prev = (None if state["extra_prev"] is None
+                           else checks.finite("lag.extra_prev", state["extra_prev"], shape=(3,)).copy())
         self.mu = [row.copy() for row in mu]
         self.tau = [row.copy() for row in tau]
         self.ref_prev = (None if state["ref_prev"] is None

@@ -407,7 +407,7 @@ class NMPC(Component):
         else:
             mu_now = self._held["mu"]
         self._lag.push(mu_now, tau_E[0] if use else np.zeros(NP))
-        shifted = {"x_hat": self._lag.predict(x_hat), "x_ref_horizon": ref_all[NP:]}
+        shifted = {"x_hat": self._lag.predict(x_hat, observe=not use), "x_ref_horizon": ref_all[NP:]}
         if use:
             tau_all = _vector(inputs, "tau_pred", minimum=NP * (N + 1))
             shifted["tau_pred"] = tau_all[NP:]
