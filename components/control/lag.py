@@ -40,8 +40,8 @@ computation time:
   RK4 step, ``components.vehicle.model.numeric_transition``, ``n_substeps`` = 10 as the
   Vehicle FMU), using the L commands the controller itself sent over them (its own outputs,
   kept in a short history) and, for the FF and the NMPC, the predicted load it received at
-  each of those steps (row 0 of tau_pred, zero without a valid preview; the C-PD knows no
-  load: zero);
+  each of those steps (row 0 of tau_pred); without a known load (the C-PD; the FF and NMPC
+  without a valid preview) the load is estimated from the estimates ("Unknown load" below);
 * the reference is taken one step ahead: the NMPC shifts its horizon by one row (exact);
   the C-PD and the FF, which receive only the current point, extrapolate it linearly from
   the previous one (exact on the mission's straight legs, one step wrong at a corner);
@@ -53,6 +53,22 @@ So L = 2 compensates our Jacobi master (the estimate 1 step late at the controll
 the command 1 step late); L = 1 compensates only a computation delay of one step (under
 Gauss-Seidel it turns the controller into one with a one-step delay and compensates it).
 L = 0 (the default) is off: the controllers are bit-identical to the uncompensated ones.
+
+Unknown load
+------------
+A prediction with the thrust alone is worse than none when the waves drive the vehicle: the
+C-PD's thrust largely opposes the wave load, so the measured motion is the small net of the
+two, and predicting with one of them doubles the error (measured, cpd_W1 under Jacobi with
+zero load in the prediction: RMSE surge 0.36 m, heave 0.32 m, pitch 20 deg, control lost at
+t = 456 s, against 0.27 m, 0.26 m, 11 deg uncompensated). Without a known load the predictor
+therefore estimates it from the estimates themselves, as a disturbance observer: the load
+that explains the last step from the previous estimate x_hat' to this one: the tau_u
+for which the model's step from x_hat', with the command and known load of that step plus
+tau_u, ends at the estimated velocity nu_hat (one Newton step on the step's sensitivity to
+the load, by finite differences; about M (nu_hat - nu_model) / h, M the mass matrix with
+added mass, less the drag's share within the step). That load refers to the step before the first one predicted, so over the lag it
+is extrapolated linearly from its previous value (tau_u + j (tau_u - tau_u') for the j-th
+step predicted, j = 1..L). In still water and without noise tau_u is exactly zero.
 
 When it is exact
 ----------------
@@ -86,7 +102,6 @@ import numpy as np
 from .. import checks
 from ..parameters import BlueROV2
 from ..vehicle import thrusters
-from ..vehicle.dynamics import mass_matrix
 from ..vehicle.model import numeric_transition
 
 PREDICTOR_SUBSTEPS = 10
@@ -116,7 +131,6 @@ class LagPredictor:
         self.n_substeps = checks.integer("n_substeps", n_substeps, minimum=1)
         self.observer = bool(observer)
         self._tau_max = thrusters.tau_max(params)
-        self._mass = mass_matrix(params)
         self._step = numeric_transition(params, self.n_substeps)
         self.reset()
 
@@ -140,11 +154,23 @@ class LagPredictor:
 
     def unknown_load(self, x_hat: np.ndarray) -> np.ndarray:
         """The load, beyond the known one, that explains the step from the previous estimate
-        to ``x_hat``: M (nu_hat - nu_model) / dt (zero without a previous estimate)."""
+        to ``x_hat``: tau_u with nu(step(x_prev, mu, tau + tau_u)) = nu_hat, solved once
+        with the step's sensitivity d nu_next / d tau (finite differences of 1 N, 1 N m; the
+        step is nearly linear in the load). Zero without a previous estimate, and exactly
+        zero when the model explains the step."""
         if self.x_prev is None:
             return np.zeros(3)
-        model = self._move(self.x_prev, self.mu[0], self.tau[0])
-        return self._mass @ (np.asarray(x_hat, dtype=float)[3:] - model[3:]) / self.dt
+        mu, tau = self.mu[0], self.tau[0]
+        base = self._move(self.x_prev, mu, tau)
+        residual = np.asarray(x_hat, dtype=float)[3:] - base[3:]
+        if not residual.any():
+            return np.zeros(3)
+        sensitivity = np.empty((3, 3))
+        for j in range(3):
+            probe = tau.copy()
+            probe[j] += 1.0
+            sensitivity[:, j] = self._move(self.x_prev, mu, probe)[3:] - base[3:]
+        return np.linalg.solve(sensitivity, residual)
 
     def predict(self, x_hat: np.ndarray, observe: Optional[bool] = None) -> np.ndarray:
         """x_hat moved forward over the lag with the stored commands and known loads, with
