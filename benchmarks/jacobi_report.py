@@ -15,7 +15,7 @@ Gauss-Seidel; and, from the FMUs' own ModelStructure, which outputs of each FMU 
 feedthrough and the Gauss-Seidel order the master derives for each loop::
 
     python benchmarks/jacobi_report.py [--controllers cpd ff nmpc] [--cases W1 W2 W3]
-                                       [--workers 2] [--lag 2] [--out results/jacobi]
+                                       [--workers 2] [--lag 2] [--out results/jacobi_report]
 
 Results: ``<out>/report.md``, ``<out>/report.json``, every run's folder ``<out>/runs/*``.
 An NMPC run takes 25-50 s, a C-PD or FF run 3-15 s.
@@ -150,18 +150,24 @@ def main(argv=None) -> int:
     ap.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
     ap.add_argument("--lag", type=int, default=2, help="lag_steps of the compensated runs (default 2)")
     ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--out", type=Path, default=ROOT / "results" / "jacobi")
+    ap.add_argument("--out", type=Path, default=ROOT / "results" / "jacobi_report")
     args = ap.parse_args(argv)
 
     from components.fmi import build
+    from orchestrator.study import prepare_fmus
 
-    build.ensure_built(sorted(build.discover()), log=print)   # once, before the workers
+    # Built once and copied into <out>/fmus (as a study does), so that an edit of the
+    # sources during the runs cannot rebuild them under the workers.
+    fmu_paths = prepare_fmus(sorted(build.discover()), args.out, None, log=print)
     tasks = []
     for c in args.controllers:
         for case in args.cases:
             for variant in args.variants:
                 key = f"{c}_{case}_{variant.replace('+', '_')}"
-                tasks.append({"key": key, "data": scenario_data(c, case, variant, args.lag),
+                data = scenario_data(c, case, variant, args.lag)
+                for spec in data["fmus"].values():
+                    spec["fmu"] = str(fmu_paths[spec["fmu"]])
+                tasks.append({"key": key, "data": data,
                               "out_dir": str(args.out / "runs" / key),
                               "meta": {"controller": c, "case": case, "variant": variant, "key": key}})
     tasks.sort(key=lambda t: t["meta"]["controller"] != "nmpc")   # the long runs first

@@ -85,6 +85,11 @@ heave loop, and so the coupled loop, is unstable: radius 1.39.)
 * No integral action (C-PD is a PD): the net buoyancy B - W = 2 N leaves a steady depth offset
   (B - W) / (K_v K_p Z_max) = 2 / 201.6 = 1 cm above the reference.
 
+Under a real Jacobi master the loss is worse than the "GM Jacobi" delay: the controller's
+output is then computed with the inputs of its last step, so e_k - e_{k-1} = 0 and the
+derivative term vanishes (measured: the loop does not change with K_d); ``lag_steps``
+(``components.control.lag``) restores it with the delay.
+
 The analysis is about rest: saturation of mu (which large waves reach) and the quadratic
 drag (which only adds damping) are not in it.
 

@@ -49,6 +49,15 @@ computation time:
   NMPC uses rows 1..N of tau_pred (the DSWP must predict N rows, as it does); the FF, which
   receives row 0 only, extrapolates it linearly (2 tau_k - tau_{k-1}).
 
+Two more things a Jacobi master does to these controllers, which the option also undoes:
+the controller's output at t_{k+1} is computed with the same inputs as its last
+``advance(t_k)``, so the C-PD's derivative e_k - e_{k-1} is identically zero (the C-PD and FF
+under Jacobi run with no derivative action at all: their trajectories do not change with
+K_d), and the NMPC solves a second time on those inputs after committing the first solve,
+its delta-mu cost then measured from a command that was never applied. With the option the
+derivative is taken between consecutive compensated errors and the NMPC solves once per
+step, from the command actually applied.
+
 So L = 2 compensates our Jacobi master (the estimate 1 step late at the controller's input,
 the command 1 step late); L = 1 compensates only a computation delay of one step (under
 Gauss-Seidel it turns the controller into one with a one-step delay and compensates it).
