@@ -14,3 +14,10 @@ def estimate_and_reference(k, t):
 class TestCpdFmu(FmuContract):
     case = FmuCase("CPD", inputs=estimate_and_reference, n_steps=30)
     other_params = {"Kp.surge": 1.2, "derivative": "rate"}
+
+
+class TestCpdFmuLagCompensated(FmuContract):
+    """The same contract with the Jacobi lag compensation on (components.control.lag): the
+    held command, the command history and the previous estimate are FMU state too."""
+    case = FmuCase("CPD", params={"lag_steps": 2}, inputs=estimate_and_reference, n_steps=30)
+    other_params = {"lag_steps": 1}

@@ -16,3 +16,9 @@ def estimate_reference_and_preview(k, t):
 class TestFfFmu(FmuContract):
     case = FmuCase("FF", inputs=estimate_reference_and_preview, n_steps=30)
     other_params = {"Kp.surge": 1.2, "derivative": "rate"}
+
+
+class TestFfFmuLagCompensated(FmuContract):
+    """The contract with the Jacobi lag compensation on (the preview switches on mid-case)."""
+    case = FmuCase("FF", params={"lag_steps": 2}, inputs=estimate_reference_and_preview, n_steps=30)
+    other_params = {"lag_steps": 1}

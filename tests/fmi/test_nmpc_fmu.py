@@ -32,6 +32,14 @@ class TestNmpcFmu(FmuContract):
     other_params = {"solver": "sqpmethod", "Q.theta": 5.0e4, "P.theta": 5.0e4}
 
 
+class TestNmpcFmuLagCompensated(FmuContract):
+    """The contract with the Jacobi lag compensation on (components.control.lag): the held
+    outputs and the command history are FMU state too."""
+    case = FmuCase("NMPC", params={"timing": False, "lag_steps": 2}, inputs=estimate_reference_preview,
+                   n_steps=20)
+    other_params = {"lag_steps": 1}
+
+
 def output_index(name):
     cls = slave_class(TestNmpcFmu.case)
     names = [n for p in cls.OUTPUTS for n in p.fmi_names()]
