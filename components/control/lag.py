@@ -71,13 +71,17 @@ two, and predicting with one of them doubles the error (measured, cpd_W1 under J
 zero load in the prediction: RMSE surge 0.36 m, heave 0.32 m, pitch 20 deg, control lost at
 t = 456 s, against 0.27 m, 0.26 m, 11 deg uncompensated). Without a known load the predictor
 therefore estimates it from the estimates themselves, as a disturbance observer: the load
-that explains the last step from the previous estimate x_hat' to this one: the tau_u
+that explains the last step from the previous estimate x_hat' to this one, i.e. the tau_u
 for which the model's step from x_hat', with the command and known load of that step plus
 tau_u, ends at the estimated velocity nu_hat (one Newton step on the step's sensitivity to
 the load, by finite differences; about M (nu_hat - nu_model) / h, M the mass matrix with
-added mass, less the drag's share within the step). That load refers to the step before the first one predicted, so over the lag it
-is extrapolated linearly from its previous value (tau_u + j (tau_u - tau_u') for the j-th
-step predicted, j = 1..L). In still water and without noise tau_u is exactly zero.
+added mass, less the drag's share within the step). That load refers to the step before
+the first one predicted, so over the lag it is extrapolated linearly from its previous
+value (tau_u + j (tau_u - tau_u') for the j-th step predicted, j = 1..L). In still water
+and without noise tau_u is exactly zero. With it the compensated C-PD under Jacobi is
+within 0-5 % of its Gauss-Seidel RMSE in W1-W3 (README, "Jacobi masters"). The FF and the
+NMPC use the DSWP's load instead (adding the observer on top changed the FF's W1 RMSE by
+less than 2 %).
 
 When it is exact
 ----------------
@@ -97,7 +101,8 @@ tracks better than the uncompensated delayed one when the reference has corners.
 What it cannot do
 -----------------
 The EKF's output under Jacobi is its prior at t_k pulled towards y_{k-1} with the Kalman
-gain (0.21 in x, 0.87 in depth, > 0.96 in pitch and the velocities at the defaults), not an
+gain (about 0.21 in x, 0.87 in depth, > 0.96 in pitch and the velocities at the defaults,
+from the steady state of Q and R per state), not an
 estimate of x_{k-1}: treating it as one over-predicts x by about (1 - 0.21) u h. The plant's
 own lag (the WaveField's load computed from the pose of t_{k-1}) and the DSWP's preview at
 an older pose are not the controller's to compensate.
