@@ -86,7 +86,7 @@ from typing import Dict, Tuple
 
 import numpy as np
 
-from .. import checks
+from .. import caches, checks
 from . import codegen
 from ..parameters import TABLE_II, BlueROV2
 from ..vehicle import dynamics, thrusters
@@ -447,7 +447,7 @@ def _qp_options(name: str) -> Dict:
     return quiet[name]
 
 
-_CACHE: Dict[OcpConfig, TrackingOcp] = {}
+_CACHE: Dict[OcpConfig, TrackingOcp] = caches.shared({})
 
 
 def tracking_ocp(config: OcpConfig) -> TrackingOcp:

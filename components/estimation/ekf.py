@@ -57,7 +57,7 @@ import math
 
 import numpy as np
 
-from .. import checks
+from .. import caches, checks
 from ..component import Component
 from ..parameters import TABLE_II, BlueROV2
 from ..vehicle import dynamics, thrusters
@@ -85,7 +85,7 @@ def wave_process_noise(sigma_a=WAVE_ACCELERATION, h_ref: float = 0.1,
 
 Q_DEFAULT = wave_process_noise()
 
-_PREDICTORS: dict = {}
+_PREDICTORS: dict = caches.shared({})
 
 
 def _predictor(params: BlueROV2, n_substeps: int):

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import checks
+from .. import caches, checks
 from ..component import Component
 from ..parameters import TABLE_II, BlueROV2
 from . import dynamics, thrusters
@@ -29,7 +29,7 @@ from .sensors import SIGMA_DEFAULT, Sensors
 X0_DEFAULT = (50.0, 8.0, 0.0, 0.0, 0.0, 0.0)
 _ZERO3 = np.zeros(3)
 
-_TRANSITIONS: dict = {}
+_TRANSITIONS: dict = caches.shared({})
 
 
 def numeric_transition(params: BlueROV2, n_substeps: int) -> NumericFunction:
