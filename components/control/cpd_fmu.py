@@ -20,6 +20,8 @@ REFERENCE = Port("x_ref", POSE_LABELS, POSE_UNITS, "reference pose at t_k", (50.
 class CPD(ComponentSlave):
     """Cascaded position-velocity PD controller, C-PD (paper eq. PIDcontrol)."""
 
+    FIXED_STEP = "dt"   # a discrete-time model: it steps only with its sample time
+
     description = "Cascaded PD controller (C-PD): mu from the estimate and the reference"
     PARAMETERS = GAINS + rov_params()
     INPUTS = (ESTIMATE, REFERENCE)

@@ -10,6 +10,8 @@ INPUT_NAMES = ("x_hat", "x_ref", "tau_pred", "preview_valid")
 class FF(ComponentSlave):
     """C-PD with wave feed-forward, FF (paper, the law after eq. PIDcontrol): mu = mu_PD - tau_pred / tau_max."""
 
+    FIXED_STEP = "dt"   # a discrete-time model: it steps only with its sample time
+
     description = "C-PD with feed-forward of the predicted wave load: mu from the estimate, the reference and the preview"
     PARAMETERS = GAINS + rov_params()
     INPUTS = (

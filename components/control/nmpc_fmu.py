@@ -16,6 +16,8 @@ class NMPC(ComponentSlave):
     """NMPC with wave-disturbance preview (paper, Section "NMPC Formulation": eq. nmpc_ode, the cost,
     direct multiple shooting, IPOPT)."""
 
+    FIXED_STEP = "dt"   # a discrete-time model: it steps only with its sample time
+
     description = "NMPC with disturbance preview: mu from the estimate, the reference horizon and the predicted wave load"
     PARAMETERS = (
         Param("N", 20, description=f"horizon steps (<= {HORIZON_MAX})", kind=int),
@@ -45,7 +47,7 @@ class NMPC(ComponentSlave):
     INPUTS = (
         Port("x_hat", STATE_LABELS, STATE_UNITS, "state estimate", (50.0, 8.0, 0.0, 0.0, 0.0, 0.0)),
         horizon_port("x_ref_horizon", "x_ref_horizon", HORIZON_MAX, POSE_LABELS, POSE_UNITS,
-                     "reference pose at t_k + j dt (row j)"),
+                     "reference pose at t_k + j dt (row j)", start=(50.0, 8.0, 0.0)),
         horizon_port("tau_pred", "tau_pred", HORIZON_MAX, LOAD_LABELS, LOAD_UNITS,
                      "predicted wave load at t_k + j dt (row j)"),
         Port("preview_valid", ("value",), "1", "1 when tau_pred is valid over the horizon, else 0",

@@ -12,6 +12,8 @@ class DSWP(ComponentSlave):
     dswp_time_period): the wave load and elevation predicted at the estimated vehicle position
     over HORIZON_MAX steps (rows beyond N are zero) and the predictable window."""
 
+    FIXED_STEP = "dt"   # a discrete-time model: it steps only with its sample time
+
     description = "DSWP predictor: wave load tau_E and elevation at the vehicle over a horizon, from the buoy record"
     PARAMETERS = (
         Param("record_length", predictor.RECORD_LENGTH_DEFAULT, "s", "length T_M of the buoy record"),

@@ -7,29 +7,42 @@ lives here, so no adapter holds physics:
 
 * every array element of a port becomes one FMI scalar (``eta.x``, ``x_ref[3].depth``);
 * every variable carries a unit (declared in ``UnitDefinitions``) and a description;
-* outputs are ``initial="exact"`` and ``ModelStructure`` lists each output's dependencies
-  (a feedthrough output on the inputs it reads, a state output on none), so that any master
-  can order the system;
+* outputs are ``initial="calculated"``, right from Initialization Mode on (the model is built
+  from the parameters set so far when a master first reads them), and ``ModelStructure``
+  lists each output's dependencies (a feedthrough output on the inputs it reads, a state
+  output on none), so that any master can order the system;
 * outputs at the current communication point are computed on demand from the current inputs
   (direct feedthrough works as FMI 2.0 allows: set inputs, then get outputs);
+* the model description tells what the FMU does: a ``DefaultExperiment`` (step 0.1 s),
+  ``canHandleVariableCommunicationStepSize`` false for a discrete-time model, which refuses
+  any other step;
 * get/set FMU state captures the model's hidden state too (``Component.get_state``), as JSON;
-* bad input (a non-finite input, an invalid parameter) and model failures are logged with the
-  variable, the value and the time before the FMI call fails with an error status.
+* bad input (a non-finite input, an invalid parameter, a late parameter change, a wrong step)
+  and model failures are logged with the variable, the value and the time, and the next step
+  is refused with fmi2Discard; no call ever returns fmi2Fatal (:class:`ComponentSlave`);
+* no CasADi object outlives the host's exit (:mod:`components.fmi.teardown`).
 """
 from __future__ import annotations
 
 import math
 import traceback
 import warnings
+import weakref
 from dataclasses import dataclass, field
 from typing import Any, Callable, ClassVar, Dict, List, Optional, Sequence
 from xml.etree.ElementTree import Element, SubElement
 
 import numpy as np
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
+from pythonfmu.default_experiment import DefaultExperiment
 from pythonfmu.enums import Fmi2Initial, Fmi2Status
 
-from components.component import Component
+from ..component import Component
+from . import teardown
+
+# Every live instance in this process (weakly): the package's shared caches are released when
+# the last one goes (components.fmi.teardown).
+_LIVE: "weakref.WeakSet" = weakref.WeakSet()
 
 # SI base-unit exponents (kg, m, s, rad; "factor" for a scaled unit) of every unit an FMU may use.
 UNITS: Dict[str, Dict[str, float]] = {
@@ -123,12 +136,15 @@ class Port:
 
 
 def horizon_port(name: str, fmi_base: str, n_steps: int, labels: Sequence[str], units, description: str,
-                 depends_on: Sequence[str] = ()) -> Port:
+                 depends_on: Sequence[str] = (), start: Any = 0.0) -> Port:
     """A port holding a horizon of ``n_steps + 1`` rows of ``labels``, flattened row-major,
-    exchanged as ``fmi_base[k].label`` for k = 0..n_steps."""
+    exchanged as ``fmi_base[k].label`` for k = 0..n_steps; ``start`` is one value, or one
+    row repeated over the horizon."""
     names = [f"{fmi_base}[{k}].{lab}" for k in range(n_steps + 1) for lab in labels]
     unit = units if isinstance(units, str) else list(units) * (n_steps + 1)
-    return Port(name, labels, unit, description, 0.0, depends_on, names)
+    if np.ndim(start) != 0:
+        start = tuple(start) * (n_steps + 1)
+    return Port(name, labels, unit, description, start, depends_on, names)
 
 
 class ComponentSlave(Fmi2Slave):
@@ -137,12 +153,34 @@ class ComponentSlave(Fmi2Slave):
     Subclasses set ``PARAMETERS``, ``INPUTS``, ``OUTPUTS``, ``description`` and implement
     ``build(params) -> Component`` (a staticmethod mapping parameter values to the model).
     Parameter values reach ``build`` as a dict name -> scalar, or -> numpy array for vector
-    parameters.
+    parameters. ``FIXED_STEP`` names the parameter that fixes the communication step (a
+    discrete-time model), or is None for a model that takes any step; ``DEFAULT_STOP`` is the
+    DefaultExperiment's stop time.
+
+    Errors and status codes. pythonfmu 0.7.0 turns any Python exception into fmi2Fatal and
+    releases the instance's Python objects (a further call then crashes), and it offers
+    exactly one other failure status: ``do_step`` returning False is fmi2Discard, after which
+    the instance keeps working. So no FMI call of this class raises. A bad value is logged at
+    error level (naming the variable, the value and the time) and the next ``fmi2DoStep`` is
+    refused with Discard:
+
+    * a non-finite input is stored (it reads back as set); outputs that would be computed from
+      it read NaN; the step is refused until the input is finite again (or a saved state is
+      restored with ``fmi2SetFMUstate``);
+    * invalid parameters: the model is not built, outputs read NaN, every step is refused;
+    * a fixed parameter set after ``fmi2ExitInitializationMode``: the value is ignored (it
+      reads back unchanged) and an error is logged;
+    * a step size other than ``FIXED_STEP``'s value, or a communication point that is not
+      where the last step ended (a time jump): the step is refused;
+    * a model failure while stepping or computing outputs: the step is refused, or the
+      outputs read NaN.
     """
 
     PARAMETERS: ClassVar[Sequence[Param]] = ()
     INPUTS: ClassVar[Sequence[Port]] = ()
     OUTPUTS: ClassVar[Sequence[Port]] = ()
+    FIXED_STEP: ClassVar[Optional[str]] = None
+    DEFAULT_STOP: ClassVar[float] = 10.0
     author = "wave-preview-nmpc contributors"
     license = "MIT"
 
@@ -160,32 +198,48 @@ class ComponentSlave(Fmi2Slave):
         super().__init__(**kwargs)
         self.model: Optional[Component] = None
         self._time = 0.0
+        self._mode = "instantiated"      # -> "initialization" -> "step" -> "terminated"
         self._params: Dict[str, List[Any]] = {p.name: p.starts() for p in self.PARAMETERS}
         self._inputs: Dict[str, np.ndarray] = {p.name: np.array(p.start_list(), dtype=float) for p in self.INPUTS}
-        self._outputs: Dict[str, np.ndarray] = {p.name: np.zeros(p.size()) for p in self.OUTPUTS}
+        self._outputs: Dict[str, np.ndarray] = {p.name: np.array(p.start_list(), dtype=float) for p in self.OUTPUTS}
         self._dirty = True
+        self._model_key: Optional[tuple] = None      # the parameter values the model was built from
+        self._build_error: Optional[tuple] = None    # (parameter values, message) of a failed build
+        self._state_error: Optional[str] = None      # a failed fmi2SetFMUstate
         self._meta: Dict[str, tuple] = {}  # FMI name -> (unit, dependency port names)
-        # Value reference -> (container, index, kind) of every Real, for the vectorised
+        # Value reference -> (container, index, kind, name) of every Real, for the vectorised
         # get_real/set_real below; kind is "param", "input" or "output".
         self._reals: Dict[int, tuple] = {}
         self._get_plans: Dict[tuple, tuple] = {}
         self._set_plans: Dict[tuple, tuple] = {}
+        # The variables' getters and setters reach the instance through a weak reference: no
+        # reference cycle, so the instance (and the CasADi objects of its model) is released
+        # as soon as fmi2FreeInstance drops it, not at some later garbage collection.
+        me = weakref.ref(self)
         for p in self.PARAMETERS:
-            self._register_param(p)
+            self._register_param(p, me)
         for port in self.INPUTS:
-            self._register_port(port, Fmi2Causality.input)
+            self._register_port(port, Fmi2Causality.input, me)
         for port in self.OUTPUTS:
-            self._register_port(port, Fmi2Causality.output)
+            self._register_port(port, Fmi2Causality.output, me)
+        self.default_experiment = DefaultExperiment(0.0, self.DEFAULT_STOP, self._default_step())
+        _LIVE.add(self)
 
-    def _register_param(self, p: Param) -> None:
+    @classmethod
+    def _default_step(cls) -> float:
+        if cls.FIXED_STEP is None:
+            return 0.1
+        return float(next(p.start for p in cls.PARAMETERS if p.name == cls.FIXED_STEP))
+
+    def _register_param(self, p: Param, me) -> None:
         cls = {float: Real, int: Integer, bool: Boolean, str: String}[p.kind]
         values = self._params[p.name]
         for i, name in enumerate(p.fmi_names()):
             def getter(v=values, i=i):
                 return v[i]
 
-            def setter(x, v=values, i=i, name=name, kind=p.kind):
-                v[i] = kind(x)
+            def setter(x, i=i, name=name, kind=p.kind):
+                me()._set_param(name, values, i, kind, x)
             var = cls(name, causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
                       initial=Fmi2Initial.exact, description=p.description, getter=getter, setter=setter)
             self.register_variable(var, nested=False)
@@ -194,44 +248,37 @@ class ComponentSlave(Fmi2Slave):
             unit = p.unit if isinstance(p.unit, str) else p.unit[i]
             self._meta[name] = (unit if p.kind is float else None, None)
 
-    def _register_port(self, port: Port, causality: Fmi2Causality) -> None:
+    def _register_port(self, port: Port, causality: Fmi2Causality, me) -> None:
         units = port.unit_list()
         for i, name in enumerate(port.fmi_names()):
             if causality == Fmi2Causality.input:
                 arr = self._inputs[port.name]
+                entry = (arr, i, "input", name)
 
                 def getter(a=arr, i=i):
                     return a[i]
 
-                def setter(x, a=arr, i=i, name=name):
-                    x = float(x)
-                    if not math.isfinite(x):
-                        msg = f"input {name} received the non-finite value {x!r} at t = {self._time:g} s"
-                        self.log(msg, Fmi2Status.error)
-                        raise ValueError(msg)
-                    a[i] = x
-                    self._dirty = True
+                def setter(x, entry=entry):
+                    me()._set_input(entry, x)
                 var = Real(name, causality=causality, description=port.description,
                            getter=getter, setter=setter)
                 var.start = arr[i]
                 deps = None
             else:
                 def getter(port_name=port.name, i=i):
-                    return self._output_value(port_name, i)
+                    return me()._output_value(port_name, i)
                 var = Real(name, causality=causality, description=port.description,
-                           initial=Fmi2Initial.exact, getter=getter)
+                           initial=Fmi2Initial.calculated, getter=getter)
                 deps = tuple(port.depends_on)
             self.register_variable(var, nested=False)
+            var.setter = None if causality == Fmi2Causality.output else var.setter
             self._meta[name] = (units[i], deps)
             if causality == Fmi2Causality.input:
-                self._reals[var.value_reference] = (self._inputs[port.name], i, "input", name)
+                self._reals[var.value_reference] = entry
             else:
                 self._reals[var.value_reference] = (self._outputs[port.name], i, "output", name)
 
-    # ------------------------------------------------------------------ FMI calls
-    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
-        self._time = float(start_time)
-
+    # ------------------------------------------------------------------ the model
     @classmethod
     def parameter_values(cls, overrides: Optional[Dict[str, Any]] = None) -> Dict[str, Any]:
         """Parameter values for ``build``: the start values, with ``overrides`` given by FMI
@@ -253,21 +300,37 @@ class ComponentSlave(Fmi2Slave):
         """The model this FMU wraps, built in-process from the same parameters."""
         return cls.build(cls.parameter_values(overrides))
 
-    def exit_initialization_mode(self):
+    def _param_key(self) -> tuple:
+        return tuple(tuple(v) for v in self._params.values())
+
+    def _ensure_model(self) -> bool:
+        """The model for the current parameter values, built once per change of them (so that
+        outputs are right from Initialization Mode on); False when they are invalid."""
+        key = self._param_key()
+        if self.model is not None and key == self._model_key:
+            return True
+        if self._build_error is not None and self._build_error[0] == key:
+            return False
         current = {name: v[i] for p in self.PARAMETERS for v in [self._params[p.name]]
                    for i, name in enumerate(p.fmi_names())}
         caught: List[warnings.WarningMessage] = []
+        self.model, self._model_key, self._build_error = None, None, None
         try:
             # A model warns while it builds of a documented fallback (RuntimeWarning): the
             # master sees it as an FMI warning. Other warnings go on to Python's handling.
             with warnings.catch_warnings(record=True) as caught:
                 warnings.simplefilter("always", RuntimeWarning)
-                self.model = self.make_model(current)
+                model = self.make_model(current)
         except Exception as exc:
             self._forward_warnings(caught)
-            self._fail(f"invalid parameters: {exc}")
+            message = f"invalid parameters: {exc}"
+            self._build_error = (key, message)
+            self._error(message)
+            return False
         self._forward_warnings(caught)
+        self.model, self._model_key = model, key
         self._dirty = True
+        return True
 
     def _forward_warnings(self, caught) -> None:
         for w in caught:
@@ -276,28 +339,110 @@ class ComponentSlave(Fmi2Slave):
             else:
                 warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
 
-    def do_step(self, current_time, step_size):
-        if self.model is None:
-            self._fail("do_step called before initialisation")
+    # ------------------------------------------------------------------ FMI calls
+    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
+        self._time = float(start_time)
+
+    def enter_initialization_mode(self):
+        self._mode = "initialization"
+
+    def exit_initialization_mode(self):
         try:
+            self._ensure_model()
+        except Exception as exc:   # pragma: no cover - _ensure_model catches the model's errors
+            self._error(f"initialisation failed: {exc}")
+        self._mode = "step"
+        self._dirty = True
+        teardown.protect_exit()
+
+    def do_step(self, current_time, step_size):
+        try:
+            refusal = self._refusal(float(current_time), float(step_size))
+            if refusal:
+                self._error(f"step from t = {current_time:g} s refused: {refusal}")
+                return False
             self.model.advance(float(current_time), float(step_size), self._inputs)
         except Exception as exc:
-            self._fail(f"step from t = {current_time:g} s failed: {exc}")
+            self._error(f"step from t = {current_time:g} s failed: {exc}")
+            return False
         self._time = float(current_time) + float(step_size)
         self._dirty = True
         return True
 
+    def _refusal(self, t: float, h: float) -> str:
+        """Why a step from t over h cannot be taken ('' when it can)."""
+        if self._mode != "step":
+            return f"the FMU is in {self._mode} mode (a step needs fmi2ExitInitializationMode first)"
+        if self._state_error:
+            return self._state_error
+        if self.model is None:
+            return self._build_error[1] if self._build_error else "the model is not built"
+        for name, arr in self._inputs.items():
+            if not np.isfinite(arr).all():
+                port = next(p for p in self.INPUTS if p.name == name)
+                bad = port.fmi_names()[int(np.flatnonzero(~np.isfinite(arr))[0])]
+                return f"input {bad} is {arr[port.fmi_names().index(bad)]!r}"
+        if not abs(t - self._time) <= 1e-9 * max(1.0, abs(t)):
+            return (f"time jump: the last step ended at t = {self._time:.12g} s, this one starts at "
+                    f"{t:.12g} s (steps must be contiguous)")
+        if self.FIXED_STEP is not None:
+            dt = float(self._params[self.FIXED_STEP][0])
+            if not abs(h - dt) <= 1e-9 * dt:
+                return (f"step size {h:.12g} s: this discrete-time FMU steps only with its sample time "
+                        f"{self.FIXED_STEP} = {dt:g} s (canHandleVariableCommunicationStepSize=false)")
+        if not h > 0.0:
+            return f"step size {h!r} s must be > 0"
+        return ""
+
+    def terminate(self):
+        self._refresh_outputs()    # the final outputs stay readable after terminate
+        self._mode = "terminated"
+        self._release()
+        teardown.protect_exit()
+
+    def _release(self) -> None:
+        """Drop the model (its CasADi objects); the package's caches go with the last instance."""
+        self.model = None
+        _LIVE.discard(self)
+        if not _LIVE:
+            teardown.release()
+
+    def __del__(self):
+        try:
+            self._release()
+        except Exception:   # during interpreter shutdown modules may already be gone
+            pass
+
     def _refresh_outputs(self) -> None:
-        """Outputs at the current time from the current inputs (once per change of either)."""
-        if self.model is None or not self._dirty:  # before initialisation: the start values
+        """Outputs at the current time from the current inputs (once per change of either).
+
+        In Initialization Mode the model is built from the parameters set so far, so a master
+        reads the true initial outputs. NaN when they cannot be computed (see the class
+        docstring)."""
+        if not self._dirty or self._mode == "terminated":
             return
+        self._dirty = False
+        if self._mode != "step" and not self._ensure_model():
+            self._set_outputs_nan()
+            return
+        if self.model is None:
+            self._set_outputs_nan()
+            return
+        for name, arr in self._inputs.items():
+            if not np.isfinite(arr).all():
+                self._set_outputs_nan()
+                return
         try:
             out = self.model.output(self._time, self._inputs)
+            for name, arr in self._outputs.items():
+                arr[:] = out[name]
         except Exception as exc:
-            self._fail(f"output at t = {self._time:g} s failed: {exc}")
-        for name, arr in self._outputs.items():
-            arr[:] = out[name]
-        self._dirty = False
+            self._error(f"output at t = {self._time:g} s failed: {exc}")
+            self._set_outputs_nan()
+
+    def _set_outputs_nan(self) -> None:
+        for arr in self._outputs.values():
+            arr[:] = np.nan
 
     def _output_value(self, port_name: str, i: int) -> float:
         self._refresh_outputs()
@@ -306,30 +451,34 @@ class ComponentSlave(Fmi2Slave):
     # Vectorised fmi2GetReal/fmi2SetReal: one table look-up per value instead of pythonfmu's
     # per-variable getter and type checks (the master exchanges whole blocks each step).
     def get_real(self, vrs):
-        key = tuple(vrs)
-        plan = self._get_plans.get(key)
-        if plan is None:
-            try:
+        try:
+            key = tuple(vrs)
+            plan = self._get_plans.get(key)
+            if plan is None:
                 plan = self._get_plans[key] = self._plan(key)
-            except KeyError:
-                return super().get_real(vrs)
-        runs, reads_outputs = plan
-        if reads_outputs and self._dirty:
-            self._refresh_outputs()
-        if len(runs) == 1:
-            c, a, b = runs[0]
-            return c[a:b].tolist() if isinstance(c, np.ndarray) else c[a:b]
-        out = []
-        for c, a, b in runs:
-            out.extend(c[a:b].tolist() if isinstance(c, np.ndarray) else c[a:b])
-        return out
+            runs, reads_outputs = plan
+            if reads_outputs and self._dirty:
+                self._refresh_outputs()
+            if len(runs) == 1:
+                c, a, b = runs[0]
+                return c[a:b].tolist() if isinstance(c, np.ndarray) else c[a:b]
+            out = []
+            for c, a, b in runs:
+                out.extend(c[a:b].tolist() if isinstance(c, np.ndarray) else c[a:b])
+            return out
+        except Exception as exc:
+            self._error(f"fmi2GetReal failed: {exc}")
+            return [math.nan] * len(vrs)
 
     def _plan(self, vrs):
         """Contiguous runs (container, start, stop) covering ``vrs`` in order."""
         runs = []
         reads_outputs = False
         for vr in vrs:
-            c, i, kind, _ = self._reals[vr]
+            entry = self._reals.get(vr)
+            if entry is None:
+                raise KeyError(f"no Real variable has value reference {vr}")
+            c, i, kind, _ = entry
             reads_outputs |= kind == "output"
             if runs and runs[-1][0] is c and runs[-1][2] == i:
                 runs[-1][2] = i + 1
@@ -338,23 +487,31 @@ class ComponentSlave(Fmi2Slave):
         return [tuple(r) for r in runs], reads_outputs
 
     def set_real(self, vrs, values):
-        key = tuple(vrs)
-        plan = self._set_plans.get(key)
-        if plan is None:
-            plan = self._set_plans[key] = self._input_plan(key)
-        if not plan:                       # parameters, or not settable: value by value
-            return self._set_real_each(vrs, values)
-        x = np.asarray(values, dtype=float)
-        o = 0
-        for c, a, b in plan:
-            v = x[o:o + b - a]
-            o += b - a
-            if np.array_equal(c[a:b], v):  # re-sent inputs keep the outputs (_set_real_each)
-                continue
-            if not np.isfinite(v).all():
-                return self._set_real_each(vrs, values)   # names the first bad value
-            c[a:b] = v
-            self._dirty = True
+        try:
+            if len(vrs) == 1:      # scalar masters (libcosim, most C hosts) set one at a time
+                entry = self._reals.get(vrs[0])
+                if entry is not None and entry[2] == "input":
+                    return self._set_input(entry, values[0])
+            key = tuple(vrs)
+            plan = self._set_plans.get(key)
+            if plan is None:
+                plan = self._set_plans[key] = self._input_plan(key)
+            if not plan:                       # parameters, or not settable: value by value
+                return self._set_real_each(vrs, values)
+            x = np.asarray(values, dtype=float)
+            o = 0
+            for c, a, b in plan:
+                v = x[o:o + b - a]
+                o += b - a
+                if np.array_equal(c[a:b], v):  # re-sent inputs keep the outputs (_set_input)
+                    continue
+                if not np.isfinite(v).all():
+                    self._set_real_each(vrs, values)   # names each bad value
+                    return
+                c[a:b] = v
+                self._dirty = True
+        except Exception as exc:
+            self._error(f"fmi2SetReal failed: {exc}")
 
     def _input_plan(self, vrs):
         """Contiguous runs (array, start, stop) when every vr is an input, else ()."""
@@ -363,52 +520,77 @@ class ComponentSlave(Fmi2Slave):
         return self._plan(vrs)[0]
 
     def _set_real_each(self, vrs, values):
-        reals = self._reals
         for vr, x in zip(vrs, values):
-            entry = reals.get(vr)
+            entry = self._reals.get(vr)
             if entry is None or entry[2] == "output":
-                raise TypeError(f"variable with valueReference={vr} is not a settable Real")
-            c, i, kind, name = entry
-            if kind == "input":
-                # Outputs are a function of the inputs: setting the same value again (a master
-                # re-sends every input before the step) keeps the computed outputs. A NaN is
-                # never equal, so it always reaches the check.
-                if c[i] == x:
-                    continue
-                if not math.isfinite(x):
-                    msg = f"input {name} received the non-finite value {x!r} at t = {self._time:g} s"
-                    self.log(msg, Fmi2Status.error)
-                    raise ValueError(msg)
-                self._dirty = True
-            c[i] = float(x)
+                self._error(f"fmi2SetReal: value reference {vr} is not a settable Real (value ignored)")
+            elif entry[2] == "input":
+                self._set_input(entry, x)
+            else:
+                c, i, _, name = entry
+                self._set_param(name, c, i, float, x)
 
-    def _fail(self, msg: str):
-        """Log (so the master can show it) and raise (pythonfmu turns it into an error status)."""
+    def _set_input(self, entry, x) -> None:
+        c, i, _, name = entry
+        # Outputs are a function of the inputs: setting the same value again (a master re-sends
+        # every input before the step) keeps the computed outputs. A NaN is never equal.
+        if c[i] == x:
+            return
+        x = float(x)
+        if not math.isfinite(x):
+            self._error(f"input {name} received the non-finite value {x!r} at t = {self._time:g} s; "
+                        f"the next step is refused until it is finite")
+        c[i] = x
+        self._dirty = True
+
+    def _set_param(self, name: str, values: list, i: int, kind: type, x) -> None:
+        try:
+            x = kind(x)
+        except (TypeError, ValueError) as exc:
+            self._error(f"parameter {name}: cannot take {x!r} ({exc}); value ignored")
+            return
+        if values[i] == x:
+            return
+        if self._mode in ("step", "terminated"):
+            self._error(f"parameter {name} is fixed: it cannot change after initialisation "
+                        f"(kept {values[i]!r}, ignored {x!r})")
+            return
+        values[i] = x
+        self._dirty = True
+
+    def _error(self, msg: str) -> None:
+        """Log at error level, with the traceback (if any) at logAll, and carry on."""
         self.log(f"{self.instance_name}: {msg}", Fmi2Status.error)
         detail = traceback.format_exc()
         if detail and not detail.startswith("NoneType"):
             self.log(detail, Fmi2Status.error, category="logAll")
-        raise RuntimeError(msg)
 
     # ------------------------------------------------------------------ FMU state
     def _get_fmu_state(self) -> Dict[str, Any]:
         return {
             "time": self._time,
+            "mode": self._mode,
             "params": {k: list(v) for k, v in self._params.items()},
             "inputs": {k: v.tolist() for k, v in self._inputs.items()},
             "model": self.model.get_state() if self.model is not None else None,
         }
 
     def _set_fmu_state(self, state: Dict[str, Any]):
-        self._time = float(state["time"])
-        for k, v in state["params"].items():
-            self._params[k][:] = v
-        for k, v in state["inputs"].items():
-            self._inputs[k][:] = v
-        if state["model"] is not None:
-            if self.model is None:
-                self.exit_initialization_mode()
-            self.model.set_state(state["model"])
+        try:
+            self._time = float(state["time"])
+            for k, v in state["params"].items():
+                self._params[k][:] = v
+            for k, v in state["inputs"].items():
+                self._inputs[k][:] = v
+            self._mode = state.get("mode", "step")
+            if state["model"] is not None:
+                if not self._ensure_model():
+                    raise ValueError("the saved parameters do not build a model")
+                self.model.set_state(state["model"])
+            self._state_error = None
+        except Exception as exc:
+            self._state_error = f"fmi2SetFMUstate failed: {exc}"
+            self._error(self._state_error)
         self._dirty = True
 
     # ------------------------------------------------------------------ model description
@@ -450,6 +632,14 @@ class ComponentSlave(Fmi2Slave):
                 refs = sorted(i for d in deps for i in port_of[d])
                 unknown_el.set("dependencies", " ".join(map(str, refs)))
                 unknown_el.set("dependenciesKind", " ".join(["dependent"] * len(refs)))
+            # Outputs are initial="calculated": a master may read them in Initialization Mode,
+            # where they depend on the parameters and inputs set so far (no dependencies
+            # attribute: on all of them).
+            initial = SubElement(root.find("ModelStructure"), "InitialUnknowns")
+            for unknown_el in outputs:
+                SubElement(initial, "Unknown", {"index": unknown_el.get("index")})
+        root.find("CoSimulation").set("canHandleVariableCommunicationStepSize",
+                                      "false" if self.FIXED_STEP is not None else "true")
         return root
 
 

@@ -6,8 +6,8 @@ from __future__ import annotations
 from dataclasses import fields
 from typing import Any, Dict, Tuple
 
-from components.fmi.adapter import Param
-from components.parameters import TABLE_II, BlueROV2
+from .adapter import Param
+from ..parameters import TABLE_II, BlueROV2
 
 UNIT = {
     "W": ("N", "weight"), "B": ("N", "buoyancy"), "I_y": ("kg.m2", "rigid-body pitch inertia"),
