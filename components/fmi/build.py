@@ -5,16 +5,27 @@ module name is unique across the project (pythonfmu imports the script by its fi
 two FMUs whose scripts share a name collide in ``sys.modules``). The script's
 :class:`~components.fmi.adapter.ComponentSlave` subclass gives the FMU its model identifier.
 
-Each FMU bundles the whole ``components`` package (so it runs where this project is not
-installed) and a ``requirements.txt`` with its third-party packages (``pythonfmu deploy``
-installs them). A ``source_hash.txt`` in its resources records the sources it was built from:
-:func:`ensure_built` rebuilds an FMU whose sources changed.
+Code isolation: an FMU runs its own build's code whatever else the host process has imported.
+Every pythonfmu FMU puts its resources first on ``sys.path`` and imports from there, and a
+process has one ``sys.modules``: a top-level package named ``components`` would be shared by
+every FMU in the process (the first one loaded would supply the code for all) and would clash
+with any host module of that name. So each FMU bundles the package under a name derived from
+its sources' hash, ``wave_preview_<hash>`` (:func:`bundle_name`), with the package's absolute
+imports rewritten to it, and its entry module (the script, rewritten the same way) is
+``<script>_<hash>``. Two FMUs built from the same sources share the package; FMUs of different
+builds never do.
+
+Each FMU also carries a ``requirements.txt`` with its third-party packages as loose as the
+project's own dependencies (``pythonfmu deploy`` installs them) and a ``source_hash.txt``
+recording the sources it was built from: :func:`ensure_built` rebuilds an FMU whose sources
+changed. Archives are deflated.
 """
 from __future__ import annotations
 
 import ast
 import hashlib
 import os
+import re
 import shutil
 import tempfile
 import zipfile
@@ -31,6 +42,10 @@ from pythonfmu.builder import FmuBuilder
 
 PACKAGE_DIR = Path(components.__file__).resolve().parent
 REQUIREMENTS = ("numpy", "scipy", "casadi")
+DISTRIBUTION = "wave-preview-nmpc"
+# The model options every FMU declares; canHandleVariableCommunicationStepSize comes from the
+# slave class (ComponentSlave.FIXED_STEP).
+MODEL_OPTIONS = dict(canGetAndSetFMUstate=True, canSerializeFMUstate=True, needsExecutionTool=True)
 
 
 @dataclass(frozen=True)
@@ -88,13 +103,53 @@ def _bundled_files() -> Iterable[Path]:
 
 
 def requirements_text() -> str:
+    """The FMU's third-party requirements, as the project's own dependencies state them
+    (``numpy>=1.24``), not the versions this machine happens to have."""
+    try:
+        declared = metadata.requires(DISTRIBUTION) or []
+    except metadata.PackageNotFoundError:
+        declared = []
     lines = []
     for pkg in REQUIREMENTS:
-        try:
-            lines.append(f"{pkg}>={metadata.version(pkg)}")
-        except metadata.PackageNotFoundError:
-            lines.append(pkg)
+        spec = next((r.split(";")[0].strip() for r in declared
+                     if re.match(rf"{re.escape(pkg)}\b(?![-_.\w])", r) and "extra ==" not in r), pkg)
+        lines.append(spec)
     return "\n".join(lines) + "\n"
+
+
+def bundle_name(digest: Optional[str] = None) -> str:
+    """The top-level name the package is bundled under in an FMU of these sources."""
+    return f"wave_preview_{(digest or source_hash())[:16]}"
+
+
+_IMPORT = re.compile(r"^(\s*)(from|import)\s+components(?=[\s.])", re.M)
+
+
+def rewrite_imports(source: str, package: str) -> str:
+    """``source`` with its absolute imports of ``components`` redirected to ``package``."""
+    def repl(m):
+        indent, keyword = m.group(1), m.group(2)
+        line_end = source.find("\n", m.end())
+        rest = source[m.end():line_end if line_end >= 0 else len(source)]
+        if keyword == "import" and not rest.startswith("."):   # ``import components`` itself
+            return f"{indent}import {package} as components" if not rest.strip() else f"{indent}import {package}"
+        return f"{indent}{keyword} {package}"
+    out = _IMPORT.sub(repl, source)
+    left = [n for n in ast.walk(ast.parse(out))
+            if isinstance(n, ast.ImportFrom) and n.level == 0 and (n.module or "").split(".")[0] == "components"
+            or isinstance(n, ast.Import) and any(a.name.split(".")[0] == "components" for a in n.names)]
+    if left:
+        raise ValueError(f"an import of components the build cannot redirect, line {left[0].lineno}")
+    return out
+
+
+def _bundle_package(dest: Path, package: str) -> Path:
+    """Copy the package to ``dest/package`` with its imports rewritten."""
+    pkg = dest / package
+    shutil.copytree(PACKAGE_DIR, pkg, ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+    for f in pkg.rglob("*.py"):
+        f.write_text(rewrite_imports(f.read_text(), package))
+    return pkg
 
 
 def build(name: str, dest: Optional[Path] = None, sources: Optional[Dict[str, FmuSource]] = None) -> Path:
@@ -105,26 +160,79 @@ def build(name: str, dest: Optional[Path] = None, sources: Optional[Dict[str, Fm
     dest = Path(dest or default_fmu_dir())
     dest.mkdir(parents=True, exist_ok=True)
     src = sources[name]
+    digest = source_hash()
+    package = bundle_name(digest)
+    script_text = src.script.read_text()
+    entry_module = f"{src.script.stem}_{hashlib.sha256((digest + script_text).encode()).hexdigest()[:12]}"
     with tempfile.TemporaryDirectory(prefix="wave_nmpc_fmu_") as tmp:
         tmp = Path(tmp)
-        pkg = tmp / "components"
-        shutil.copytree(PACKAGE_DIR, pkg, ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
-        (tmp / "requirements.txt").write_text(requirements_text())
-        (tmp / "source_hash.txt").write_text(source_hash())
-        staged = FmuBuilder.build_FMU(
-            src.script, dest=tmp / f"{name}.fmu",
-            project_files=[pkg, tmp / "requirements.txt", tmp / "source_hash.txt"],
-            canGetAndSetFMUstate=True, canSerializeFMUstate=True,
-            canHandleVariableCommunicationStepSize=True, needsExecutionTool=True,
-        )
+        stage = tmp / "src"
+        stage.mkdir()
+        pkg = _bundle_package(stage, package)
+        entry = stage / f"{entry_module}.py"
+        entry.write_text(rewrite_imports(script_text, package))
+        (stage / "requirements.txt").write_text(requirements_text())
+        (stage / "source_hash.txt").write_text(digest)
+        try:
+            slave = _slave_class(entry, src.name)
+            staged = FmuBuilder.build_FMU(
+                entry, dest=tmp / f"{name}.fmu",
+                project_files=[pkg, stage / "requirements.txt", stage / "source_hash.txt"],
+                **MODEL_OPTIONS,
+            )
+        finally:
+            # The staged copies were imported from folders about to be deleted.
+            _forget_modules(package, entry_module)
         _check_binaries(Path(staged))
+        _check_step_flag(Path(staged), slave)
         # Built aside and moved in one step: a reader of fmus/ (another run, a study worker)
         # never sees a half-written zip.
         out = dest / f"{name}.fmu"
         part = dest / f".{name}.fmu.{os.getpid()}.part"
-        shutil.copy2(staged, part)
+        _deflate(Path(staged), part)
         os.replace(part, out)
     return out
+
+
+def _slave_class(entry: Path, name: str):
+    """The slave class of a staged entry module (imported as pythonfmu's builder will)."""
+    import importlib.util
+    import sys
+    sys.path.insert(0, str(entry.parent))
+    try:
+        spec = importlib.util.spec_from_file_location(entry.stem, entry)
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[entry.stem] = module
+        spec.loader.exec_module(module)
+        return getattr(module, name)
+    finally:
+        sys.path.remove(str(entry.parent))
+
+
+def _forget_modules(*names: str) -> None:
+    import sys
+    for mod in [m for m in sys.modules if m.split(".")[0] in names]:
+        del sys.modules[mod]
+
+
+def _check_step_flag(path: Path, slave) -> None:
+    import xml.etree.ElementTree as ET
+    with zipfile.ZipFile(path) as z:
+        cs = ET.fromstring(z.read("modelDescription.xml")).find("CoSimulation")
+    declared = cs.get("canHandleVariableCommunicationStepSize")
+    expected = "false" if getattr(slave, "FIXED_STEP", None) else "true"
+    if declared != expected:
+        raise RuntimeError(f"{path.name}: canHandleVariableCommunicationStepSize={declared}, expected {expected}")
+
+
+def _deflate(src: Path, dest: Path) -> None:
+    """A deflated copy of the (stored) archive pythonfmu writes."""
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dest, "w", zipfile.ZIP_DEFLATED, compresslevel=9) as zout:
+        for info in zin.infolist():
+            data = zin.read(info.filename)
+            out = zipfile.ZipInfo(info.filename, info.date_time)
+            out.external_attr = info.external_attr
+            zout.writestr(out, data, compress_type=zipfile.ZIP_DEFLATED, compresslevel=9)
 
 
 def _check_binaries(path: Path) -> None:

@@ -35,7 +35,9 @@ BUOY_CASES = ("W1", "W2", "W3")
 
 @functools.lru_cache(maxsize=None)
 def _buoy_table() -> dict:
-    text = resources.files("components").joinpath("data/buoy_spectra.csv").read_text("utf-8")
+    # The top-level package by its own name: an FMU bundles it under a build-specific one.
+    package = __name__.split(".")[0]
+    text = resources.files(package).joinpath("data/buoy_spectra.csv").read_text("utf-8")
     table: dict[str, tuple[list, list]] = {}
     for row in csv.DictReader(io.StringIO(text)):
         f, s = table.setdefault(row["case"], ([], []))
