@@ -34,9 +34,11 @@ vector (the observers see it), and each FMU's input buffer is gathered from it w
 
 Errors (DESIGN.md, "Errors"): a call returning Discard, Error or Fatal stops the run with a
 message naming the instance, the FMU, the function, the simulated time and the instance's
-log messages; the observers then get ``on_end`` with status "failed", so that what was
-recorded up to then is written. A failed instance gets no further call but
-``fmi2FreeInstance`` (none at all for a pythonfmu FMU, see :meth:`_Slave.close`).
+log messages; so does an error an FMU logs while its calls return OK (how a pythonfmu FMU
+refuses a value without going Fatal, :meth:`_Slave.check_log`). The observers then get
+``on_end`` with status "failed", so that what was recorded up to then is written. An instance
+that returned Error or Fatal gets no further call but ``fmi2FreeInstance`` (none at all for a
+pythonfmu FMU, see :meth:`_Slave.close`); one that discarded a step is terminated and freed.
 
 Timing: ``RunResult.wall`` holds the whole run, the initialisation, the stepping loop (also
 in process CPU time), the time inside each instance's FMI calls while stepping, and the
@@ -217,9 +219,11 @@ class _Slave:
         self.inst = inst
         self.env = next(_ENV_IDS)
         self.messages: List[LogMessage] = []
+        self.seen = 0                        # messages already checked by check_log
         _LOGBOOKS[self.env] = self.messages
         _BY_NAME[inst.name] = self.messages
         self.failed = False
+        self.fatal = False                   # an Error or Fatal status: only fmi2FreeInstance is allowed
         self.instantiated = False
         self.seconds = 0.0
         self.pythonfmu = (inst.model_description.generationTool or "").startswith("PythonFMU")
@@ -253,6 +257,7 @@ class _Slave:
 
     def error(self, function: str, status: int, t: float, context: str = "") -> FmuCallError:
         self.failed = True
+        self.fatal = self.fatal or status >= 3
         label = STATUS[status] if 0 <= status < len(STATUS) else str(status)
         return FmuCallError(f"{self.inst.label} failed at t = {t:.10g} s: {function} returned {label}"
                             f"{context}{self.log_text()}", self.inst.name)
@@ -281,21 +286,35 @@ class _Slave:
             fmu.exitInitializationMode()
         except FMICallException as exc:
             raise self.error(step, exc.status, start, " during initialisation") from None
+        self.check_log(start, " during initialisation")
+
+    def check_log(self, t: float, context: str = "") -> None:
+        """Fail on an error the FMU logged with an OK status. pythonfmu can only return OK or
+        Fatal from most calls, so our FMUs refuse a bad value by logging it at error level and
+        discarding the next step; an error logged during initialisation or an exchange is
+        therefore a failure of that FMU at that time."""
+        new, self.seen = self.messages[self.seen:], len(self.messages)
+        bad = next((m for m in new if m.status in ("Error", "Fatal")), None)
+        if bad is not None:
+            self.failed = True
+            raise FmuCallError(f"{self.inst.label} failed at t = {t:.10g} s: it logged an error{context}"
+                               f"{self.log_text()}", self.inst.name)
 
     def close(self) -> None:
         if not self.instantiated:
             return
         self.instantiated = False
         try:
-            if not self.failed:
+            if not self.fatal:
                 try:
                     self.fmu.terminate()
                 except Exception:
-                    self.failed = True
-            if self.failed and self.pythonfmu:
+                    self.fatal = True
+            if self.fatal and self.pythonfmu:
                 # pythonfmu 0.7 releases its Python objects when it reports an error and
                 # releases them again in fmi2FreeInstance: that double release corrupts the
-                # interpreter. A failed instance of such an FMU is left allocated (a small leak).
+                # interpreter. Such an instance is left allocated (a small leak). Our own FMUs
+                # never return Error or Fatal (components/fmi/adapter.py).
                 return
             # After Error/Fatal the FMI standard allows only fmi2FreeInstance. The shared
             # library stays loaded: other instances share it (see shared_library).
@@ -456,6 +475,9 @@ class Master:
                     if s > _WARNING:
                         result.failed_time = t
                         raise order[j].error("fmi2DoStep", s, t, f" (step to t = {exp.time(k + 1):.10g} s)")
+                    if len(order[j].messages) != order[j].seen:
+                        result.failed_time = t
+                        order[j].check_log(t)
                 result.steps = k + 1
         finally:
             for sl, sec in zip(order, spent):
