@@ -454,6 +454,8 @@ class Master:
                         spent[j] += clock() - c0
                         if s > _WARNING:
                             raise order[j].error("fmi2GetReal", s, t)
+                    if len(order[j].messages) != order[j].seen:
+                        order[j].check_log(t)
                 result.samples = k + 1
                 for f in on_step:
                     f(k, t, values)
@@ -467,6 +469,8 @@ class Master:
                     spent[j] += clock() - c0
                     if s > _WARNING:
                         raise order[j].error("fmi2SetReal", s, t)
+                    if len(order[j].messages) != order[j].seen:
+                        order[j].check_log(t)
                 # Phase 3: every FMU steps over [t_k, t_k + h].
                 for j, do_step, comp in phase3:
                     c0 = clock()

@@ -428,14 +428,16 @@ class ComponentSlave(Fmi2Slave):
         if self.model is None:
             self._set_outputs_nan()
             return
-        for name, arr in self._inputs.items():
-            if not np.isfinite(arr).all():
-                self._set_outputs_nan()
-                return
+        inputs, bad = self._inputs, [n for n, a in self._inputs.items() if not np.isfinite(a).all()]
+        if bad:   # the outputs that depend on a non-finite input read NaN, the others stay right
+            inputs = dict(inputs)
+            for port in self.INPUTS:
+                if port.name in bad:
+                    inputs[port.name] = np.array(port.start_list(), dtype=float)
         try:
-            out = self.model.output(self._time, self._inputs)
-            for name, arr in self._outputs.items():
-                arr[:] = out[name]
+            out = self.model.output(self._time, inputs)
+            for port in self.OUTPUTS:
+                self._outputs[port.name][:] = np.nan if set(port.depends_on) & set(bad) else out[port.name]
         except Exception as exc:
             self._error(f"output at t = {self._time:g} s failed: {exc}")
             self._set_outputs_nan()

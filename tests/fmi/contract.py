@@ -77,3 +77,72 @@ class FmuContract:
         result = run_isolated(fmu, self.case, n, tmp_path)
         assert "error" not in result, result.get("error")
         np.testing.assert_array_equal(np.array(result["rows"]), run_fmu(fmu, self.case, 0, n))
+
+    # ---- what a foreign master relies on (libcosim, a C host, FMPy's simulate) ----------
+    def test_initialization_mode_outputs_equal_the_outputs_after_it(self, fmu):
+        """A master that reads outputs during Initialization Mode (libcosim does) sees the
+        model's initial outputs, computed from the parameters and inputs set so far."""
+        inst = Instance(fmu, "init", self.case.params, self.case.t0, initialise=False)
+        for name, value in self.case.inputs(0, self.case.t0).items():
+            inst.set(name, value)
+        during = inst.get_outputs()
+        inst.fmu.exitInitializationMode()
+        after = inst.get_outputs()
+        np.testing.assert_array_equal(during, after)
+        np.testing.assert_array_equal(after, run_fmu(fmu, self.case, 0, 1)[0])
+        inst.close()
+
+    def test_default_experiment_runs_in_fmpy_simulate(self, fmu):
+        """``fmpy simulate X.fmu`` with no options: the DefaultExperiment's step and stop."""
+        from fmpy import read_model_description, simulate_fmu
+        md = read_model_description(str(fmu))
+        de = md.defaultExperiment
+        assert de is not None and de.stepSize is not None and de.stopTime is not None
+        result = simulate_fmu(str(fmu))
+        assert result["time"][-1] == pytest.approx(float(de.stopTime))
+        assert np.diff(result["time"]) == pytest.approx(float(de.stepSize))
+
+    def test_step_size_flag_tells_the_truth(self, fmu):
+        from fmpy import read_model_description
+        from fmpy.fmi1 import FMICallException
+        variable = read_model_description(str(fmu)).coSimulation.canHandleVariableCommunicationStepSize
+        inst = Instance(fmu, "half", self.case.params, self.case.t0)
+        for name, value in self.case.inputs(0, self.case.t0).items():
+            inst.set(name, value)
+        h = self.case.h / 2
+        if variable:
+            inst.fmu.doStep(self.case.t0, h)
+            inst.fmu.doStep(self.case.t0 + h, h)
+        else:
+            with pytest.raises(FMICallException) as exc:
+                inst.fmu.doStep(self.case.t0, h)
+            assert exc.value.status == 2   # Discard: the instance is intact
+            assert any("step size" in m for m in inst.log), inst.log
+            inst.fmu.doStep(self.case.t0, self.case.h)
+        inst.close()
+
+    def test_a_fixed_parameter_set_after_initialisation_is_refused(self, fmu):
+        inst = Instance(fmu, "late", self.case.params, self.case.t0)
+        real = next(v for v in inst.md.modelVariables if v.causality == "parameter" and v.type == "Real")
+        before = inst.fmu.getReal([real.valueReference])
+        inst.fmu.setReal([real.valueReference], [before[0] + 1.0])
+        assert inst.fmu.getReal([real.valueReference]) == before
+        assert any(f"{real.name} is fixed" in m for m in inst.log), inst.log
+        inst.close()
+
+    def test_a_nan_input_refuses_the_step_and_the_instance_still_answers(self, fmu):
+        from fmpy.fmi1 import FMICallException
+        inst = Instance(fmu, "nan", self.case.params, self.case.t0)
+        inputs = [v for v in inst.md.modelVariables if v.causality == "input" and v.type == "Real"]
+        if not inputs:
+            pytest.skip(f"{fmu.name} has no Real input")
+        state = inst.fmu.getFMUstate()
+        inst.fmu.setReal([inputs[0].valueReference], [float("nan")])
+        with pytest.raises(FMICallException) as exc:
+            inst.fmu.doStep(self.case.t0, self.case.h)
+        assert exc.value.status == 2
+        assert any(inputs[0].name in m for m in inst.log), inst.log
+        inst.get_outputs()
+        inst.fmu.setFMUstate(state)          # the state saved before the error recovers the run
+        np.testing.assert_array_equal(run_fmu(fmu, self.case, 0, 2, inst), run_fmu(fmu, self.case, 0, 2))
+        inst.close()

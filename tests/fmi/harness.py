@@ -67,7 +67,8 @@ class Instance:
 
     _extracted: Dict[str, str] = {}
 
-    def __init__(self, path: Path, name: str, params: Dict[str, object], t0: float = 0.0):
+    def __init__(self, path: Path, name: str, params: Dict[str, object], t0: float = 0.0,
+                 initialise: bool = True):
         self.md = read_model_description(str(path))
         key = str(path)
         if key not in Instance._extracted:
@@ -89,9 +90,10 @@ class Instance:
         self.fmu.enterInitializationMode()
         for pname, value in params.items():
             self.set(pname, value)
-        self.fmu.exitInitializationMode()
         self.outputs = [v.name for v in self.md.modelVariables if v.causality == "output"]
         self._out_vr = [self.vars[n].valueReference for n in self.outputs]
+        if initialise:   # else the caller is still in Initialization Mode
+            self.fmu.exitInitializationMode()
 
     def set(self, name: str, value) -> None:
         v = self.vars[name]

@@ -9,7 +9,7 @@ import pytest
 from fmpy.fmi1 import FMICallException
 
 from .contract import FmuContract
-from .harness import FmuCase, Instance, built
+from .harness import FmuCase, Instance, built, slave_class
 
 TOY = Path(__file__).resolve().parents[1] / "support" / "toy_fmu.py"
 
@@ -56,24 +56,125 @@ def test_model_structure_lists_feedthrough_dependencies(toy):
     assert {"m", "m/s", "1"} <= units
 
 
-def test_non_finite_input_is_an_error_naming_the_variable(toy):
+DISCARD = 2
+
+
+def _status(call):
+    """The FMI status of an FMPy call (FMPy raises for anything above Warning)."""
+    try:
+        call()
+    except FMICallException as exc:
+        return exc.status
+    return 0
+
+
+def test_non_finite_input_refuses_the_next_step_and_the_instance_recovers(toy):
     inst = Instance(toy, "nan", {})
-    with pytest.raises(FMICallException):
-        inst.set("u.v", float("nan"))
+    inst.set("u.v", float("nan"))          # accepted (pythonfmu could only say Fatal here)
     assert any("u.v" in m and "nan" in m for m in inst.log), inst.log
+    assert np.isnan(inst.get_outputs()[1])  # y depends on u; x does not
+    assert inst.get_outputs()[0] == 0.0
+    assert _status(lambda: inst.fmu.doStep(0.0, 0.1)) == DISCARD
+    assert any("refused" in m and "u.v" in m for m in inst.log), inst.log
+    inst.set("u.v", 2.0)
+    inst.fmu.doStep(0.0, 0.1)              # the same step, now with a finite input
+    assert inst.get_outputs()[0] == pytest.approx(0.2, abs=1e-15)
+    inst.close()
 
 
-def test_invalid_parameter_is_an_error_naming_it(toy):
-    with pytest.raises(FMICallException):
-        Instance(toy, "bad", {"gain": -1.0})
+def test_invalid_parameter_refuses_every_step_without_going_fatal(toy):
+    inst = Instance(toy, "bad", {"gain": -1.0})
+    assert any("invalid parameters" in m and "gain" in m for m in inst.log), inst.log
+    assert np.isnan(inst.get_outputs()).all()
+    for _ in range(3):                     # repeated error returns never crash the instance
+        assert _status(lambda: inst.fmu.doStep(0.0, 0.1)) == DISCARD
+    inst.close()
     # A second instance must still work after the failed one.
     Instance(toy, "good", {"gain": 1.0}).close()
 
 
-def test_model_failure_is_logged_with_time(toy):
+def test_model_failure_reads_nan_and_is_logged_with_time(toy):
     inst = Instance(toy, "boom", {})
     inst.fmu.doStep(0.0, 0.1)
     inst.set("u.v", 1e7)
-    with pytest.raises(FMICallException):
-        inst.get_outputs()
+    assert np.isnan(inst.get_outputs()[1])
     assert any("boom" in m and "t = 0.1" in m and "too big" in m for m in inst.log), inst.log
+    inst.set("u.v", 1.0)
+    assert inst.get_outputs()[1] == pytest.approx(0.0 + 2.0 * 1.0)
+    inst.close()
+
+
+def test_a_fixed_parameter_set_after_initialisation_is_refused_and_ignored(toy):
+    inst = Instance(toy, "late", {"gain": 1.5})
+    inst.set("gain", 9.0)
+    assert inst.fmu.getReal([inst.vars["gain"].valueReference]) == [1.5]
+    assert any("gain is fixed" in m for m in inst.log), inst.log
+    inst.set("u.v", 1.0)
+    assert inst.get_outputs()[1] == pytest.approx(1.5)   # the model kept the old gain
+    inst.close()
+
+
+def test_outputs_in_initialization_mode_come_from_the_parameters_and_inputs_set_so_far(toy):
+    """The outputs a master reads during Initialization Mode (libcosim does) are the model's,
+    not start values, and equal those right after it."""
+    inst = Instance(toy, "init", {"gain": 3.0}, initialise=False)
+    inst.set("u.v", 0.5)
+    assert list(inst.get_outputs()) == [0.0, 1.5]   # y = x + gain u with the gain and input just set
+    inst.set("gain", 4.0)                  # still allowed in Initialization Mode: rebuilt
+    assert list(inst.get_outputs()) == [0.0, 2.0]
+    inst.fmu.exitInitializationMode()
+    assert list(inst.get_outputs()) == [0.0, 2.0]
+    inst.close()
+
+
+def test_a_time_jump_is_refused(toy):
+    inst = Instance(toy, "jump", {})
+    inst.fmu.doStep(0.0, 0.1)
+    assert _status(lambda: inst.fmu.doStep(0.5, 0.1)) == DISCARD
+    assert any("time jump" in m for m in inst.log), inst.log
+    inst.fmu.doStep(0.1, 0.1)              # the contiguous step still works
+    inst.close()
+
+
+def test_a_state_saved_before_an_error_recovers_the_run_bit_identically(toy):
+    def run(inst, k0, n):
+        rows = []
+        for k in range(k0, k0 + n):
+            inst.set("u.v", toy_inputs(k, 0.1 * k)["u.v"])
+            rows.append(inst.get_outputs())
+            inst.fmu.doStep(0.1 * k, 0.1)
+        return np.array(rows)
+    clean = Instance(toy, "clean", {"gain": 1.5})
+    expected = run(clean, 0, 8)
+    inst = Instance(toy, "recover", {"gain": 1.5})
+    first = run(inst, 0, 4)
+    state = inst.fmu.getFMUstate()
+    inst.set("u.v", float("nan"))
+    assert _status(lambda: inst.fmu.doStep(0.4, 0.1)) == DISCARD
+    assert _status(lambda: inst.fmu.doStep(0.4, 0.1)) == DISCARD
+    inst.fmu.setFMUstate(state)
+    rest = run(inst, 4, 4)
+    assert np.array_equal(np.vstack([first, rest]), expected)
+    inst.fmu.freeFMUstate(state)
+    inst.close()
+    clean.close()
+
+
+def test_an_instance_is_released_when_the_host_frees_it():
+    """No reference cycle keeps a slave (and its model's CasADi objects) alive after
+    fmi2FreeInstance drops it: it goes without a garbage collection."""
+    import gc
+    import weakref
+    cls = slave_class(CASE)
+    gc.disable()
+    try:
+        slave = cls(instance_name="free")
+        slave.setup_experiment(0.0)
+        slave.enter_initialization_mode()
+        slave.exit_initialization_mode()
+        model = weakref.ref(slave.model)
+        ref = weakref.ref(slave)
+        del slave
+        assert ref() is None and model() is None
+    finally:
+        gc.enable()

@@ -71,17 +71,13 @@ def test_preview_used_follows_preview_valid(fmu):
 
 
 def test_horizon_longer_than_the_ports_fails_initialisation_naming_it(fmu):
-    log = []
-
-    class Logged(Instance):
-        def __init__(self, *args, **kwargs):
-            try:
-                super().__init__(*args, **kwargs)
-            finally:
-                log.extend(getattr(self, "log", []))
-    with pytest.raises(Exception):
-        Logged(fmu, "too_long", {"N": HORIZON_MAX + 1})
-    assert any(f"N must be <= {HORIZON_MAX}" in m for m in log), log
+    from fmpy.fmi1 import FMICallException
+    inst = Instance(fmu, "too_long", {"N": HORIZON_MAX + 1})
+    assert any(f"N must be <= {HORIZON_MAX}" in m for m in inst.log), inst.log
+    with pytest.raises(FMICallException) as exc:     # every step is refused, nothing is Fatal
+        inst.fmu.doStep(0.0, 0.1)
+    assert exc.value.status == 2
+    inst.close()
 
 
 def test_without_a_compiler_the_fmu_warns_and_still_controls(fmu, monkeypatch, tmp_path):
@@ -104,9 +100,13 @@ def test_a_block_of_inputs_with_a_nan_names_the_bad_one(fmu):
     from fmpy.fmi1 import FMICallException
     inst = Instance(fmu, "block_nan", {"timing": False})
     vrs = [inst.vars[n].valueReference for n in ("x_hat.x", "x_hat.depth", "x_hat.theta", "x_hat.u")]
-    with pytest.raises(FMICallException):
-        inst.fmu.setReal(vrs, [50.0, 8.0, float("nan"), 0.0])
+    inst.fmu.setReal(vrs, [50.0, 8.0, float("nan"), 0.0])
     assert any("x_hat.theta" in m and "nan" in m for m in inst.log), inst.log
+    assert not any("x_hat.x " in m or "x_hat.u " in m for m in inst.log), inst.log
+    with pytest.raises(FMICallException) as exc:
+        inst.fmu.doStep(0.0, 0.1)
+    assert exc.value.status == 2 and any("refused: input x_hat.theta" in m for m in inst.log), inst.log
+    inst.close()
 
 
 def test_re_sent_inputs_keep_the_outputs_and_a_changed_one_recomputes():

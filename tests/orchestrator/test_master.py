@@ -116,7 +116,7 @@ def test_a_failure_at_initialisation_names_the_parameter(tmp_path, probe):
     text = scenario_text({"a": probe}, params={"a": '{ fail_mode = "bogus" }'})
     out = run(write_scenario(tmp_path, text), out_dir=tmp_path / "out", figures=False)
     assert not out.ok
-    assert "a (FMU Probe) failed at t = 0 s: fmi2ExitInitializationMode" in out.result.message
+    assert "a (FMU Probe) failed at t = 0 s: it logged an error during initialisation" in out.result.message
     assert "fail_mode must be raise, nan or step, got 'bogus'" in out.result.message
     lines = (tmp_path / "out" / "timeseries.csv").read_text().splitlines()
     assert len(lines) == 1 and lines[0].startswith("time,")     # the header only
