@@ -7,6 +7,7 @@ from components.fmi.adapter import (DOF_LABELS, LOAD_LABELS, LOAD_UNITS, STATE_L
 from components.fmi.table_ii import rov_from, rov_params
 
 VARIANCE_UNITS = ("m2", "m2", "rad2", "m2/s2", "m2/s2", "rad2/s2")
+INTENSITY_UNITS = ("m2/s", "m2/s", "rad2/s", "m2/s3", "m2/s3", "rad2/s3")   # variance per second
 
 
 class EKF(ComponentSlave):
@@ -17,7 +18,9 @@ class EKF(ComponentSlave):
     PARAMETERS = (
         Param("x0", tuple(ekf.X0_DEFAULT), STATE_UNITS, "initial estimate", STATE_LABELS),
         Param("P0", tuple(ekf.P0_DEFAULT), VARIANCE_UNITS, "initial covariance (diagonal)", STATE_LABELS),
-        Param("Q", tuple(ekf.Q_DEFAULT), VARIANCE_UNITS, "process noise per 0.1 s step (diagonal)", STATE_LABELS),
+        Param("Q", tuple(ekf.Q_DEFAULT), INTENSITY_UNITS,
+              "process-noise intensity (diagonal, continuous time): each prediction over a step h adds Q h "
+              "to the covariance", STATE_LABELS),
         Param("R", tuple(ekf.R_DEFAULT), VARIANCE_UNITS, "measurement noise (diagonal)", STATE_LABELS),
         Param("n_substeps", 5, description="RK4 sub-steps of the prediction", kind=int),
     ) + rov_params()
