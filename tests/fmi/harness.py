@@ -194,9 +194,7 @@ def run_isolated(path: Path, case: FmuCase, n_steps: int, tmp: Path) -> dict:
         fmu.terminate()
         fmu.freeInstance()
         print(json.dumps({{"rows": rows}}), flush=True)
-        # Skip the native finalisers (see orchestrator/__main__.py): the answer is printed.
-        import os
-        os._exit(0)
+        # A normal exit: it must return 0 (components/fmi/teardown.py).
     """))
     site = sysconfig.get_paths()["purelib"]
     env = {k: v for k, v in os.environ.items() if not k.startswith("PYTHON")}
