@@ -131,8 +131,10 @@ def rewrite_imports(source: str, package: str) -> str:
         indent, keyword = m.group(1), m.group(2)
         line_end = source.find("\n", m.end())
         rest = source[m.end():line_end if line_end >= 0 else len(source)]
-        if keyword == "import" and not rest.startswith("."):   # ``import components`` itself
-            return f"{indent}import {package} as components" if not rest.strip() else f"{indent}import {package}"
+        if keyword == "import":
+            if rest.strip():   # ``import components.x``: later ``components.x`` references would break
+                raise ValueError(f"write 'from components... import ...' instead of 'import components{rest}'")
+            return f"{indent}import {package} as components"
         return f"{indent}{keyword} {package}"
     out = _IMPORT.sub(repl, source)
     left = [n for n in ast.walk(ast.parse(out))
