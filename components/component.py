@@ -1,6 +1,6 @@
 """The discrete-time component interface every model offers to the master and to its FMU.
 
-A component is stepped at communication points t_k = t_0 + k h (DESIGN.md, "Time" and
+A component is stepped at communication points t_k = t_0 + k h (docs/architecture.md, "Time" and
 "Sampling"):
 
 * ``output(t, inputs)`` gives the outputs at t_k from the internal state at t_k and the

@@ -1,4 +1,4 @@
-"""Frame conventions: the one place where frames are converted (DESIGN.md, "Frames").
+"""Frame conventions: the one place where frames are converted (docs/architecture.md, "Frames").
 
 Wave frame
     x along the direction of wave travel, buoy at x = 0, z **up**, z = 0 at still water,

@@ -1,4 +1,4 @@
-"""The FMPy-based co-simulation master (DESIGN.md, "Layout"): a scenario file
+"""The FMPy-based co-simulation master (docs/architecture.md, "Layout"): a scenario file
 (:mod:`orchestrator.scenario`) is resolved into a checked system of FMU instances and
 connections (:mod:`orchestrator.system`), stepped by a fixed-step master algorithm
 (:mod:`orchestrator.master`) that reports every step to observers (recorder, progress bar,

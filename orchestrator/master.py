@@ -1,11 +1,11 @@
 """The fixed-step co-simulation master: instantiate the FMUs with FMPy, initialise them,
 step them, report every communication point to the observers.
 
-Time (DESIGN.md, "Time"): t_k = start + k h from the integer k, k = 0 .. n with
+Time (docs/architecture.md, "Time"): t_k = start + k h from the integer k, k = 0 .. n with
 n = round((stop - start) / h). The outputs at t_0 .. t_n (n + 1 samples) go to the
 observers; the FMUs make n steps.
 
-Gauss-Seidel (default; DESIGN.md, "Sampling"), per communication point t_k:
+Gauss-Seidel (default; docs/architecture.md, "Sampling"), per communication point t_k:
 
 1. for each FMU in the feedthrough order (:func:`orchestrator.system.gauss_seidel_schedule`):
    set its inputs whose sources come earlier in the order (they already hold their t_k
@@ -32,7 +32,7 @@ FMPy's ctypes functions on preallocated buffers: all outputs anybody reads land 
 vector (the observers see it), and each FMU's input buffer is gathered from it with one
 ``numpy.take``.
 
-Errors (DESIGN.md, "Errors"): a call returning Discard, Error or Fatal stops the run with a
+Errors (docs/architecture.md, "Errors"): a call returning Discard, Error or Fatal stops the run with a
 message naming the instance, the FMU, the function, the simulated time and the instance's
 log messages; so does an error an FMU logs while its calls return OK (how a pythonfmu FMU
 refuses a value without going Fatal, :meth:`_Slave.check_log`). The observers then get

@@ -109,7 +109,7 @@ class ScenarioError(ValueError):
 
 @dataclass(frozen=True)
 class Experiment:
-    """Fixed-step experiment: t_k = start + k step, k = 0 .. n_steps (DESIGN.md, "Time")."""
+    """Fixed-step experiment: t_k = start + k step, k = 0 .. n_steps (docs/architecture.md, "Time")."""
 
     start: float
     stop: float

@@ -1,6 +1,6 @@
 """A minimal in-process closed loop for controller experiments: the vehicle, a controller
 (NMPC or C-PD), the square-mission reference and a disturbance with an optional preview of
-it, stepped as the Gauss-Seidel master does (DESIGN.md, "Sampling"): at t_k the controller
+it, stepped as the Gauss-Seidel master does (docs/architecture.md, "Sampling"): at t_k the controller
 reads x_hat_k, the reference horizon and the preview and gives mu_k; the vehicle then
 integrates [t_k, t_k + h] with mu_k and tau_E(t_k) held.
 

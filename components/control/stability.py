@@ -2,7 +2,7 @@
 
 The loop analysed is the one the co-simulation runs: at t_k the controller reads the state,
 computes mu_k, and the vehicle integrates [t_k, t_k + dt] with mu_k held (zero-order hold,
-DESIGN.md "Sampling"), so there is no extra delay. About rest (nu = 0, theta = 0, error 0)
+docs/architecture.md "Sampling"), so there is no extra delay. About rest (nu = 0, theta = 0, error 0)
 the body-frame rotation of the error is the identity and the quadratic drag has zero slope,
 so the loop is linear:
 

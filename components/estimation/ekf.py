@@ -11,7 +11,7 @@ Model
     load, zero when not connected.
 Measurement
     y_k = x_k + v_k, v_k ~ N(0, R), H = I (every state is measured, ``vehicle.sensors``).
-Sampling (DESIGN.md)
+Sampling (docs/architecture.md)
     ``output(t_k, {y})`` performs the measurement update of the prior at t_k with y_k and
     returns the posterior; it stores nothing (a cache keyed on y_k and the prior only saves
     recomputation). ``advance(t_k, h, {y, mu, tau_E})`` performs the same update, then the

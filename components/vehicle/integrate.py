@@ -1,7 +1,7 @@
 """Fixed-step fourth-order Runge-Kutta over one communication step (paper, after eq.
 `nmpc_ode`: x_{k+1} = F(x_k, mu_k) by RK4).
 
-The inputs are held over the step (zero-order hold, DESIGN.md "Sampling"); the step h is
+The inputs are held over the step (zero-order hold, docs/architecture.md "Sampling"); the step h is
 split into ``n_sub`` equal sub-steps. The same function builds a numeric step (numpy arrays)
 and a symbolic one (CasADi SX/MX: the EKF's transition and its Jacobian, the NMPC's shooting
 constraints): it uses only +, * and calls of ``f``.

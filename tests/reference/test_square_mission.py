@@ -12,7 +12,7 @@ CORNERS = np.array([[50.0, 8.0], [55.0, 8.0], [55.0, 3.0], [50.0, 3.0], [50.0, 8
 
 
 def grid(k, h=0.1):
-    """Communication time t_k from the integer k (DESIGN.md, "Time")."""
+    """Communication time t_k from the integer k (docs/architecture.md, "Time")."""
     return 0.0 + k * h
 
 
