@@ -11,7 +11,7 @@ Model
     load, zero when not connected.
 Measurement
     y_k = x_k + v_k, v_k ~ N(0, R), H = I (every state is measured, ``vehicle.sensors``).
-Sampling (DESIGN.md)
+Sampling (docs/architecture.md)
     ``output(t_k, {y})`` performs the measurement update of the prior at t_k with y_k and
     returns the posterior; it stores nothing (a cache keyed on y_k and the prior only saves
     recomputation). ``advance(t_k, h, {y, mu, tau_E})`` performs the same update, then the
@@ -57,7 +57,7 @@ import math
 
 import numpy as np
 
-from .. import checks
+from .. import caches, checks
 from ..component import Component
 from ..parameters import TABLE_II, BlueROV2
 from ..vehicle import dynamics, thrusters
@@ -85,7 +85,7 @@ def wave_process_noise(sigma_a=WAVE_ACCELERATION, h_ref: float = 0.1,
 
 Q_DEFAULT = wave_process_noise()
 
-_PREDICTORS: dict = {}
+_PREDICTORS: dict = caches.shared({})
 
 
 def _predictor(params: BlueROV2, n_substeps: int):
