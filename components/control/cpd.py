@@ -126,9 +126,10 @@ class CascadedPD(Component):
     body-frame error of the previous step and whether there is one.
 
     ``lag_steps`` (default 0: off) compensates a known exchange lag
-    (``components.control.lag``): the estimate reaching the controller ``lag_steps - 1``
-    steps late and the command applied one step late, as under a Jacobi master
-    (``lag_steps = 2`` there). The controller then computes, at ``advance(t_k)``, the command
+    (``components.control.lag``): the estimate is ``lag_steps`` steps old when the command
+    computed from it starts to act, i.e. it reaches the controller ``lag_steps - 1`` steps
+    late and the command is applied one step late, as under a Jacobi master (there
+    ``lag_steps = 2``: the estimate of y_{k-2} behind the command over [t_k, t_{k+1}]). The controller then computes, at ``advance(t_k)``, the command
     for [t_{k+1}, t_{k+2}] from the estimate predicted over ``lag_steps`` steps with the
     vehicle's model and its own past commands, and the reference extrapolated one step;
     ``output`` returns that held command (the plain law before the first step). Hidden state

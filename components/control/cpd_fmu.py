@@ -14,9 +14,10 @@ GAINS = (
     Param("dt", 0.1, "s", "controller sample time"),
 )
 # Compensation of a known exchange lag (components.control.lag), shared by the three controllers.
-LAG = Param("lag_steps", 0, description="0: off; L >= 1: compensate an estimate L - 1 steps late and the command applied "
-            "one step late (a Jacobi master: 2) by predicting the estimate L steps with the vehicle model and the "
-            "commands sent, and taking the reference one step ahead; mu is then held from the last step", kind=int)
+LAG = Param("lag_steps", 0, description="0: off; L >= 1: compensate an estimate L steps old when the command acts "
+            "(L - 1 steps late at the input, the command applied one step late; a Jacobi master: 2) by predicting it "
+            "L steps with the vehicle model and the commands sent, the reference one step ahead; mu is then "
+            "computed at the step before and held", kind=int)
 ESTIMATE = Port("x_hat", STATE_LABELS, STATE_UNITS, "state estimate", (50.0, 8.0, 0.0, 0.0, 0.0, 0.0))
 REFERENCE = Port("x_ref", POSE_LABELS, POSE_UNITS, "reference pose at t_k", (50.0, 8.0, 0.0))
 

@@ -62,8 +62,9 @@ Ports (contract)
 mu depends on all four inputs at t_k (direct feedthrough). Hidden state: the C-PD's.
 
 Lag compensation (``lag_steps``, default 0: off; ``components.control.lag``)
-    For a master that delivers the estimate ``lag_steps - 1`` steps late and applies the
-    command one step late (a Jacobi master: ``lag_steps = 2``). At ``advance(t_k)`` the FF
+    The estimate is ``lag_steps`` steps old when the command computed from it acts: it
+    reaches the controller ``lag_steps - 1`` steps late and the command is applied one step
+    late (a Jacobi master: ``lag_steps = 2``). At ``advance(t_k)`` the FF
     computes the command for [t_{k+1}, t_{k+2}] and holds it (``output`` returns it): the
     C-PD on the estimate predicted over ``lag_steps`` steps with the vehicle's model, its own
     past commands and the load it was given for each of those steps (tau_pred, zero without

@@ -100,8 +100,9 @@ Ports (a contract with the FMU adapter; element order as listed)
     Every output depends on every input at t_k (direct feedthrough: the solve).
 
 Lag compensation (``lag_steps``, default 0: off; ``components.control.lag``)
-    For a master that delivers the estimate ``lag_steps - 1`` steps late and applies the
-    command one step late (a Jacobi master: ``lag_steps = 2``). At ``advance(t_k)`` the NMPC
+    The estimate is ``lag_steps`` steps old when the command computed from it acts: it
+    reaches the controller ``lag_steps - 1`` steps late and the command is applied one step
+    late (a Jacobi master: ``lag_steps = 2``). At ``advance(t_k)`` the NMPC
     solves for the command over [t_{k+1}, t_{k+2}] and holds its outputs (``output`` returns
     them; before the first step it solves on the current inputs as without the option): the
     problem starts from the estimate predicted over ``lag_steps`` steps with the vehicle's
