@@ -95,8 +95,10 @@ actually applied (they are the controller's own, saturated as the vehicle satura
 reference), (iv) the loop was at rest in equilibrium before t_0 with zero commands (what
 the history starts with), and (v) the controller's memory (the C-PD's derivative, the NMPC's
 previous mu and warm start) is built from the compensated quantities, which then equal the
-undelayed ones. ``tests/control/test_lag.py`` checks this, and that the compensated loop
-tracks better than the uncompensated delayed one when the reference has corners.
+undelayed ones. ``tests/control/test_lag.py`` checks this in a plain loop, and that the
+compensated loop tracks better than the uncompensated delayed one when the reference has
+corners; ``tests/control/test_lag_cosim.py`` through the master and the FMUs (the NMPC fed
+the vehicle's noise-free y under Jacobi, ``lag_steps = 1``: the Gauss-Seidel run exactly).
 
 What it cannot do
 -----------------
