@@ -81,7 +81,10 @@ value (tau_u + j (tau_u - tau_u') for the j-th step predicted, j = 1..L). In sti
 and without noise tau_u is exactly zero. With it the compensated C-PD under Jacobi is
 within 0-5 % of its Gauss-Seidel RMSE in W1-W3 (README, "Jacobi masters"). The FF and the
 NMPC use the DSWP's load instead (adding the observer on top changed the FF's W1 RMSE by
-1-4 %, not all for the better: surge +1.4 %, heave -1.4 %, pitch +4.4 %).
+1-4 %, not all for the better: surge +1.4 %, heave -1.4 %, pitch +4.4 %). The price is busier commands: the
+estimate is a difference of noisy estimates, extrapolated (C-PD, W1: the RMS step-to-step
+change of mu is 3.4-3.5 times Gauss-Seidel's in surge and heave, the mean thruster power
+29 % higher).
 
 When it is exact
 ----------------
