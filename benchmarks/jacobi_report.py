@@ -18,7 +18,8 @@ feedthrough and the Gauss-Seidel order the master derives for each loop::
                                        [--workers 2] [--lag 2] [--out results/jacobi_report]
 
 Results: ``<out>/report.md``, ``<out>/report.json``, every run's folder ``<out>/runs/*``.
-An NMPC run takes 25-50 s, a C-PD or FF run 3-15 s.
+An NMPC run takes 30-110 s (the uncompensated one under Jacobi up to 300 s: it solves twice
+per step), a C-PD or FF run 3-15 s; the whole report 6.5-12 min on 2 cores.
 """
 from __future__ import annotations
 
@@ -124,10 +125,7 @@ def _cell(run: Dict[str, Any]) -> str:
 def _change(run: Dict[str, Any], base: Dict[str, Any]) -> str:
     if run.get("status") != "ok" or base.get("status") != "ok":
         return "-"
-    parts = []
-    for d, key in (("surge", None), ("heave", None), ("pitch", None)):
-        a, b = run["rmse"][d], base["rmse"][d]
-        parts.append(f"{100.0 * (a / b - 1.0):+.0f}")
+    parts = [f"{100.0 * (run['rmse'][d] / base['rmse'][d] - 1.0):+.0f}" for d in ("surge", "heave", "pitch")]
     return " / ".join(parts) + " %"
 
 
