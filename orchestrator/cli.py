@@ -8,8 +8,10 @@
     python -m orchestrator build [NAMES ...] [--fmu-dir DIR]
 
 Exit status: 0 on success, 1 when a run failed (an FMU error; the results up to the failure
-are written), 2 for a scenario error (nothing was simulated) or bad usage, 130 when
-interrupted (Ctrl-C; the results up to then are written).
+are written; also a full disk), 2 for a scenario error, an unreadable input file or a
+results folder that cannot take the run (nothing was simulated) or bad usage, 130 when
+interrupted by SIGINT (Ctrl-C) and 143 by SIGTERM (the run stops between two steps; the
+results up to then are written). docs/reliability.md lists every case.
 """
 from __future__ import annotations
 
@@ -46,12 +48,16 @@ def cmd_run(args) -> int:
     except ScenarioError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt as exc:
-        print(f"{exc}; the results up to then are written", file=sys.stderr)
+    except KeyboardInterrupt:   # before the run started (no handler of the master's yet)
+        print("interrupted before the run started; nothing was simulated", file=sys.stderr)
         return 130
     result = outcome.result
     wall = result.wall
-    if outcome.ok:
+    for text in outcome.warnings:
+        print(f"warning: {text}", file=sys.stderr)
+    if result.status == "interrupted":
+        print(f"{result.message}; the results up to then are written", file=sys.stderr)
+    elif outcome.ok:
         m = outcome.summary.get("metrics") or {}
         print(f"{outcome.summary['name']}: {result.steps} steps in {wall['total']:.2f} s "
               f"({outcome.summary['real_time_factor']:.0f}x real time)")
@@ -72,7 +78,7 @@ def cmd_run(args) -> int:
     else:
         print(f"run failed: {result.message}", file=sys.stderr)
     print(f"results in {outcome.out_dir}")
-    return 0 if outcome.ok else 1
+    return outcome.exit_code
 
 
 def cmd_list(args) -> int:
@@ -87,7 +93,7 @@ def cmd_list(args) -> int:
         try:
             data = tomllib.loads(f.read_text())
             desc = data.get("description", "")
-        except (tomllib.TOMLDecodeError, OSError) as exc:
+        except (tomllib.TOMLDecodeError, UnicodeDecodeError, OSError) as exc:
             desc = f"(unreadable: {exc})"
         print(f"  {f.stem:20s} {desc}")
     print("FMUs that can be built:")

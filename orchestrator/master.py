@@ -50,7 +50,9 @@ import ctypes
 import hashlib
 import itertools
 import os
+import signal
 import tempfile
+import threading
 import time
 from dataclasses import dataclass, field
 from typing import Any, Dict, List, Optional, Sequence
@@ -72,6 +74,11 @@ from .system import Instance, Schedule, System, Variable
 
 STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
 _WARNING = 1
+
+
+class OutputError(RuntimeError):
+    """Writing the run's results failed while it ran (a full disk, a file-size limit): an
+    observer raises it from ``on_step`` and the run stops with status "failed"."""
 
 
 class FmuCallError(RuntimeError):
@@ -133,6 +140,7 @@ class RunResult:
     logs: Dict[str, List[Dict[str, Any]]] = field(default_factory=dict)
     algorithm: str = "gauss-seidel"
     order: List[str] = field(default_factory=list)
+    signal: Optional[int] = None         # the signal that interrupted the run (SIGINT, SIGTERM)
 
 
 class Layout:
@@ -325,6 +333,32 @@ class _Slave:
                 del _BY_NAME[self.inst.name]
 
 
+_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+def _install_handlers(stop_flag: List[Optional[int]]):
+    """Handlers of SIGINT and SIGTERM that only record the signal (Master.run); the
+    previous handlers, to restore. Outside the main thread Python allows no handler: none."""
+    if threading.current_thread() is not threading.main_thread():
+        return None
+
+    def handler(signum, frame):
+        if stop_flag[0] is None:
+            stop_flag[0] = signum
+
+    previous = {}
+    for sig in _SIGNALS:
+        previous[sig] = signal.getsignal(sig)
+        signal.signal(sig, handler)
+    return previous
+
+
+def _restore_handlers(previous) -> None:
+    if previous:
+        for sig, old in previous.items():
+            signal.signal(sig, old if old is not None else signal.SIG_DFL)
+
+
 class _Exchange:
     """Preallocated buffers and value references of one FMU's input or output block."""
 
@@ -353,6 +387,20 @@ class Master:
         self.order = list(self.schedule.order)
 
     def run(self, observers: Sequence[Observer] = ()) -> RunResult:
+        """Run to the stop time, or until an FMU fails, an observer cannot record
+        (:class:`OutputError`) or SIGINT / SIGTERM arrives. The signals are caught by handlers
+        installed for the run (main thread only; the previous ones are restored after it):
+        they set a flag the loop reads once per communication point, so an FMU is never
+        interrupted inside a call, and the run ends with status "interrupted" and
+        ``signal`` set, after the observers have written what was recorded."""
+        stop_flag: List[Optional[int]] = [None]
+        previous = _install_handlers(stop_flag)
+        try:
+            return self._run(observers, stop_flag)
+        finally:
+            _restore_handlers(previous)
+
+    def _run(self, observers, stop_flag) -> RunResult:
         system, exp = self.system, self.system.scenario.experiment
         result = RunResult("ok", algorithm=self.algorithm, order=list(self.order))
         layout = Layout(system, self.schedule)
@@ -373,16 +421,20 @@ class Master:
             started = True
             for ob in observers:
                 ob.on_start(system, layout)
-            self._loop(slaves, layout, values, observers, result)
+            if stop_flag[0] is None:
+                self._loop(slaves, layout, values, observers, result, stop_flag)
         except FmuCallError as exc:
             result.status = "failed"
             result.message = str(exc)
             result.failed_instance = exc.instance
             if result.failed_time is None:
                 result.failed_time = exp.time(result.steps) if started else exp.start
-        except KeyboardInterrupt:
-            result.status = "interrupted"
-            result.message = f"interrupted at t = {exp.time(result.steps):.10g} s"
+        except OutputError as exc:
+            result.status = "failed"
+            result.message = str(exc)
+            result.failed_time = exp.time(result.steps)
+        except KeyboardInterrupt:   # raised by other code (no handler of ours in this thread)
+            stop_flag[0] = stop_flag[0] or signal.SIGINT
         finally:
             wall = time.perf_counter() - wall0
             cpu = time.process_time() - cpu0 if started else 0.0
@@ -395,17 +447,21 @@ class Master:
             loop = wall - t_init
             result.wall = {"total": wall, "initialisation": t_init, "loop": loop, "fmus": fmus,
                            "master": loop - sum(fmus.values()), "loop_cpu": cpu}
+        if stop_flag[0] is not None and result.status == "ok":
+            result.status = "interrupted"
+            result.signal = int(stop_flag[0])
+            result.message = (f"interrupted by {signal.Signals(stop_flag[0]).name} at "
+                              f"t = {exp.time(result.steps):.10g} s")
         if not started:  # failed before the observers started: let them start on an empty run
             for ob in observers:
                 ob.on_start(system, layout)
         for ob in observers:
             ob.on_end(result)
-        if result.status == "interrupted":   # what was recorded is written; now stop
-            raise KeyboardInterrupt(result.message)
         return result
 
     # ------------------------------------------------------------------ stepping
-    def _loop(self, slaves, layout: Layout, values: np.ndarray, observers, result: RunResult):
+    def _loop(self, slaves, layout: Layout, values: np.ndarray, observers, result: RunResult,
+              stop_flag: List[Optional[int]]):
         exp = self.system.scenario.experiment
         sources = self.system.source_of()
         order = [slaves[n] for n in self.order]
@@ -459,7 +515,7 @@ class Master:
                 result.samples = k + 1
                 for f in on_step:
                     f(k, t, values)
-                if k == n:
+                if k == n or stop_flag[0] is not None:
                     break
                 # Phase 2: the remaining inputs, now that every source holds its t_k value.
                 for j, set_real, comp, ivr, i_n, iptr, ibuf, isrc in phase2:

@@ -15,10 +15,13 @@ A missing role skips the metrics that need it, with a note in the summary.
 """
 from __future__ import annotations
 
+import errno
 import json
 import math
+import os
 import platform
 import sys
+import tempfile
 import time
 from importlib import metadata
 from pathlib import Path
@@ -27,7 +30,7 @@ from typing import Any, Dict, List, Optional, Sequence
 import numpy as np
 
 from . import power
-from .master import Layout, Observer, RunResult
+from .master import Layout, Observer, OutputError, RunResult
 from .system import System
 
 DOFS = ("surge", "heave", "pitch")
@@ -70,35 +73,170 @@ class Series(Observer):
         self.rows = k + 1
 
 
+# Outputs that measure wall-clock time (the NMPC's stats.solve_time): they differ between
+# reruns, so the recorder keeps them out of timeseries.csv, in walltime.csv.
+WALL_CLOCK_NAMES = ("solve_time",)
+TIMESERIES, PARTIAL, WALLTIME, SUMMARY = ("timeseries.csv", "timeseries.partial.csv", "walltime.csv",
+                                         "summary.json")
+# Files of an earlier run in the folder that would look current next to a new run's.
+STALE = (TIMESERIES, PARTIAL, WALLTIME, "trajectory.png", "errors.png")
+RESERVE = ".space-reserve"       # freed to write the summary when the disk fills up
+RESERVE_BYTES = 256 * 1024
+_OUT_OF_SPACE = (errno.ENOSPC, errno.EFBIG, getattr(errno, "EDQUOT", errno.ENOSPC))
+
+
+def is_wall_clock(variable) -> bool:
+    return variable.name.rsplit(".", 1)[-1] in WALL_CLOCK_NAMES
+
+
+def write_atomic(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file in the same folder and
+    ``os.replace``: a reader (or a kill) never sees a half-written file."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", newline="\n") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+
+
+def describe_os_error(exc: OSError, path) -> str:
+    if exc.errno in _OUT_OF_SPACE:
+        return f"out of space writing {path}: {exc.strerror or exc}"
+    return f"cannot write {path}: {exc.strerror or exc}"
+
+
 class Recorder(Series):
     """Writes ``timeseries.csv`` (time and the ``record`` variables, '%.17g' so that a run
-    repeated with the same seeds gives a byte-identical file) and ``summary.json``."""
+    repeated with the same seeds gives a byte-identical file), ``walltime.csv`` (time and the
+    recorded wall-clock outputs, :data:`WALL_CLOCK_NAMES`, if any) and ``summary.json``.
 
-    def __init__(self, out_dir, metrics: Optional["Metrics"] = None):
+    The folder is marked at the start: the files of an earlier run (:data:`STALE`) are
+    removed and ``summary.json`` says status "running" (written atomically, as every
+    summary). The rows are streamed to ``timeseries.partial.csv`` as the run goes, flushed
+    every ``flush_seconds`` of simulated time, and the file is renamed ``timeseries.csv``
+    when the run ends (also a failed or interrupted one: it then holds the rows up to the
+    end). A killed process therefore leaves the rows up to its last flush in
+    ``timeseries.partial.csv`` beside a summary saying "running". Running out of space
+    raises :class:`OutputError` (the run fails); the partial file keeps its name and the
+    summary, written with the space of a small reserve file freed for it, says so."""
+
+    def __init__(self, out_dir, metrics: Optional["Metrics"] = None, flush_seconds: float = 2.0):
         super().__init__()
         self.out_dir = Path(out_dir)
         self.metrics = metrics
+        self.flush_seconds = float(flush_seconds)
         self.summary: Dict[str, Any] = {}
+        self.error: Optional[str] = None          # why the results could not all be written
+        self._file = None
+        self._written = 0
 
     def on_start(self, system: System, layout: Layout) -> None:
         self.system = system
         self.variables = list(system.record)
         super().on_start(system, layout)
+        self.error = None
+        self._written = 0
+        self._columns = np.array([i for i, v in enumerate(self.variables) if not is_wall_clock(v)], dtype=np.intp)
+        self._wall = np.array([i for i, v in enumerate(self.variables) if is_wall_clock(v)], dtype=np.intp)
+        exp = system.scenario.experiment
+        self._every = max(1, int(self.flush_seconds / exp.step))
+        out = self.out_dir
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+            for name in STALE:
+                try:
+                    (out / name).unlink()
+                except FileNotFoundError:
+                    pass
+            write_atomic(out / SUMMARY, json.dumps(
+                {"name": system.scenario.name, "status": "running",
+                 "message": "the run has not finished (or was killed): the rows written so far are in "
+                            f"{PARTIAL}", "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+                 "pid": os.getpid()}, indent=2) + "\n")
+            with open(out / RESERVE, "wb") as f:
+                f.write(b"\0" * RESERVE_BYTES)
+            self._file = open(out / PARTIAL, "w", newline="\n")
+            self._file.write(",".join(["time"] + [self.variables[i].full for i in self._columns]) + "\n")
+        except OSError as exc:
+            self.error = describe_os_error(exc, exc.filename or out)
+            self._close()
+            raise OutputError(f"results folder {out}: {self.error}") from None
+
+    def on_step(self, k: int, t: float, values: np.ndarray) -> None:
+        super().on_step(k, t, values)
+        if self.rows - self._written >= self._every and self._file is not None:
+            self._flush()
+
+    def _flush(self) -> None:
+        try:
+            self._write_rows(self._file, self._written, self.rows, self._columns)
+            self._file.flush()
+        except OSError as exc:
+            self.error = describe_os_error(exc, self.out_dir / PARTIAL)
+            self._close()
+            raise OutputError(self.error) from None
+        self._written = self.rows
+
+    def _write_rows(self, f, start: int, stop: int, columns) -> None:
+        if stop > start:
+            rows = np.column_stack([self.times[start:stop], self.data[start:stop][:, columns]])
+            np.savetxt(f, rows, fmt="%.17g", delimiter=",")
+
+    def _close(self) -> None:
+        if self._file is not None:
+            f, self._file = self._file, None
+            try:
+                f.close()
+            except OSError as exc:
+                self.error = self.error or describe_os_error(exc, self.out_dir / PARTIAL)
 
     def on_end(self, result: RunResult) -> None:
-        self.out_dir.mkdir(parents=True, exist_ok=True)
-        self.write_csv(self.out_dir / "timeseries.csv")
+        out = self.out_dir
+        if self._file is not None:
+            try:
+                self._flush()
+                self._close()
+                os.replace(out / PARTIAL, out / TIMESERIES)
+                if len(self._wall):
+                    self.write_csv(out / WALLTIME, self._wall)
+            except (OSError, OutputError) as exc:
+                self.error = self.error or describe_os_error(exc, out / PARTIAL)
+                self._close()
         self.summary = self.make_summary(result)
-        (self.out_dir / "summary.json").write_text(
-            json.dumps(_finite(self.summary), indent=2, allow_nan=False, default=_jsonable) + "\n")
+        text = json.dumps(_finite(self.summary), indent=2, allow_nan=False, default=_jsonable) + "\n"
+        for attempt in range(2):
+            if attempt or self.error:   # free the reserve for the summary
+                try:
+                    (out / RESERVE).unlink()
+                except OSError:
+                    pass
+            try:
+                write_atomic(out / SUMMARY, text)
+                break
+            except OSError as exc:
+                if attempt:
+                    self.error = (self.error + "; " if self.error else "") + describe_os_error(exc, out / SUMMARY)
+        try:
+            (out / RESERVE).unlink()
+        except OSError:
+            pass
 
-    def write_csv(self, path: Path) -> None:
-        header = ",".join(["time"] + [v.full for v in self.variables])
-        rows = np.column_stack([self.times[:self.rows], self.data[:self.rows]])
+    def write_csv(self, path: Path, columns=None) -> None:
+        """The recorded rows (of ``columns``, default those of timeseries.csv) as a CSV file."""
+        columns = self._columns if columns is None else columns
+        header = ",".join(["time"] + [self.variables[i].full for i in columns])
         with open(path, "w", newline="\n") as f:
             f.write(header + "\n")
-            if self.rows:
-                np.savetxt(f, rows, fmt="%.17g", delimiter=",")
+            self._write_rows(f, 0, self.rows, columns)
 
     def make_summary(self, result: RunResult) -> Dict[str, Any]:
         scenario = self.system.scenario
@@ -107,8 +245,13 @@ class Recorder(Series):
             "scenario": scenario.data,
             "name": scenario.name,
             "source": str(scenario.source) if scenario.source else None,
-            "status": result.status,
-            "message": result.message,
+            "status": "failed" if self.error and result.status == "ok" else result.status,
+            "message": result.message or (self.error or ""),
+            "signal": result.signal,
+            "output_error": self.error,
+            "files": {"timeseries": TIMESERIES if (self.out_dir / TIMESERIES).exists() else PARTIAL,
+                      "timeseries_rows": self._written, "timeseries_complete": not self.error,
+                      "walltime": WALLTIME if len(self._wall) else None},
             "failed_instance": result.failed_instance,
             "failed_time": result.failed_time,
             "algorithm": result.algorithm,
@@ -201,6 +344,12 @@ class Metrics(Series):
         if "control" not in self.roles:
             self.notes.append("metrics: power skipped (control variables absent)")
         self._result = None
+        # Every preview flag the master reads (the DSWP's preview_valid): a run whose preview
+        # was not valid over the whole mission window says so in its notes.
+        self.preview = [v for inst in getattr(system, "instances", {}).values() for v in inst.outputs()
+                        if v.name == "preview_valid" and v.full in layout.index]
+        self._offset["preview"] = len(self.variables)
+        self.variables.extend(self.preview)
         super().on_start(system, layout)
 
     def column(self, role: str) -> Optional[np.ndarray]:
@@ -208,7 +357,25 @@ class Metrics(Series):
         if role not in self._offset:
             return None
         start = self._offset[role]
-        return self.data[:self.rows, start:start + len(self.roles[role])]
+        width = len(self.preview) if role == "preview" else len(self.roles[role])
+        return self.data[:self.rows, start:start + width]
+
+    def _preview_notes(self, mask: np.ndarray) -> List[str]:
+        notes = []
+        flags = self.column("preview")
+        t = self.times[:self.rows][mask]
+        for i, v in enumerate(self.preview):
+            valid = flags[mask, i] >= 0.5
+            if not len(t) or valid.all():
+                continue
+            window = f"[{self.exp.warmup:g}, {self.exp.stop:g}] s"
+            if not valid.any():
+                notes.append(f"preview: {v.full} was never 1 in the mission window {window}: the "
+                             f"controller ran without wave preview for the whole mission")
+            else:
+                notes.append(f"preview: {v.full} was 1 on only {100.0 * valid.mean():.1f} % of the mission "
+                             f"window {window} (first at t = {float(t[valid][0]):.10g} s)")
+        return notes
 
     def window(self) -> np.ndarray:
         """Boolean mask of the recorded communication points in [warmup, stop]."""
@@ -249,6 +416,11 @@ class Metrics(Series):
         stats = self.column("solver")
         if stats is not None and len(t):
             out["solver"] = _solver_summary(self.roles["solver"], stats[mask])
+        if self.preview:
+            flags = self.column("preview")[mask]
+            out["preview_valid_fraction"] = {v.full: float(np.mean(flags[:, i] >= 0.5)) if len(t) else 0.0
+                                             for i, v in enumerate(self.preview)}
+            self.notes.extend(self._preview_notes(mask))
         self._result = out
         return out
 

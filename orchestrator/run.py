@@ -4,13 +4,27 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, List, Optional, Union
+from typing import Callable, Dict, List, Optional, Union
+
+import os
+import shutil
+import signal
+import tempfile
 
 from . import scenario as scenario_mod
-from .master import Master, RunResult
-from .observers import Metrics, Progress, Recorder
-from .scenario import Scenario
+from .master import Master, OutputError, RunResult
+from .observers import RESERVE_BYTES, Metrics, Progress, Recorder, is_wall_clock
+from .scenario import Scenario, ScenarioError
 from .system import System, build_system
+
+# A '%.17g' value takes at most 24 characters and its comma: the estimate of timeseries.csv.
+_BYTES_PER_VALUE = 25
+_SUMMARY_BYTES = 1 << 20          # summary.json, walltime.csv's share and the figures, roughly
+_MEMORY_FRACTION = 0.8            # of the available memory a run's recording may take
+
+
+class OutputFolderError(ScenarioError):
+    """The results folder cannot take the run (not writable, not enough space)."""
 
 
 @dataclass
@@ -25,6 +39,76 @@ class Outcome:
     def ok(self) -> bool:
         return self.result.status == "ok"
 
+    @property
+    def exit_code(self) -> int:
+        """The command line's exit status: 0 ok, 1 failed, 128 + the signal if interrupted."""
+        if self.result.status == "interrupted":
+            return 128 + (self.result.signal or signal.SIGINT)
+        return 0 if self.ok else 1
+
+    @property
+    def warnings(self) -> List[str]:
+        """The FMUs' logged warnings (each once) and the summary's notes on the preview."""
+        seen: List[str] = []
+        for name, messages in self.result.logs.items():
+            for m in messages:
+                if m.get("status") == "Warning" and m.get("category") != "logAll":
+                    text = f"{name}: {m['message'].strip()}"
+                    if text not in seen:
+                        seen.append(text)
+        seen += [n for n in self.summary.get("notes", []) if n.startswith("preview:")]
+        return seen
+
+
+def _available_memory() -> Optional[int]:
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def estimate(system: System) -> Dict[str, int]:
+    """The bytes a run's recording takes: on disk (timeseries.csv and walltime.csv at
+    '%.17g', plus the summary) and in memory (the recorder's and the metrics' arrays)."""
+    rows = system.scenario.experiment.n_steps + 1
+    columns = len(system.record) + 1
+    metric_columns = sum(len(v) for v in system.roles.values()) + 4
+    return {"rows": rows, "disk": rows * columns * _BYTES_PER_VALUE + _SUMMARY_BYTES + RESERVE_BYTES,
+            "memory": rows * (columns + metric_columns) * 8}
+
+
+def check_output(out: Path, system: System) -> None:
+    """Before any FMU is instantiated: the run's rows fit in memory, ``out`` can be created
+    and written (a file is actually written: permission bits do not stop root, a read-only
+    mount does), and its file system has room for the estimated results."""
+    need = estimate(system)
+    exp = system.scenario.experiment
+    memory = _available_memory()
+    if memory is not None and need["memory"] > _MEMORY_FRACTION * memory:
+        raise ScenarioError(f"experiment: {exp.n_steps} steps of {exp.step!r} s need about "
+                            f"{need['memory'] / 1e9:.3g} GB of memory to record; {memory / 1e9:.3g} GB "
+                            f"are available")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=out) as f:
+            f.write(b"probe")
+            f.flush()
+            os.fsync(f.fileno())
+    except OSError as exc:
+        raise OutputFolderError(f"results folder {out} is not writable: {exc.strerror or exc}") from None
+    free = shutil.disk_usage(out).free
+    if need["disk"] > free:
+        raise OutputFolderError(f"results folder {out}: not enough space for the run's results "
+                                f"(about {need['disk'] / 1e6:.3g} MB for {need['rows']} rows; "
+                                f"{free / 1e6:.3g} MB free)")
+
 
 def default_out_dir(scenario: Scenario) -> Path:
     return Path("results") / scenario.name
@@ -34,22 +118,36 @@ def run(scenario: Union[Scenario, str, Path], out_dir=None, algorithm: Optional[
         quiet: bool = True, fmu_dir=None, figures: bool = True,
         log: Optional[Callable[[str], None]] = print) -> Outcome:
     """Co-simulate ``scenario`` (a :class:`Scenario` or a path to its file) and write the
-    results into ``out_dir`` (default ``results/<scenario name>/``). Scenario errors raise
-    ``ValueError`` before any FMU is instantiated; an FMU failing during the run gives an
-    :class:`Outcome` with status "failed" and everything recorded up to then written."""
+    results into ``out_dir`` (default ``results/<scenario name>/``). Scenario errors and a
+    results folder that cannot take the run (:func:`check_output`) raise ``ScenarioError``
+    before any FMU is instantiated; an FMU failing during the run, or the disk filling up,
+    gives an :class:`Outcome` with status "failed", SIGINT / SIGTERM one with status
+    "interrupted", each with everything recorded up to then written."""
     if not isinstance(scenario, Scenario):
         scenario = scenario_mod.load(scenario)
     if algorithm is not None and algorithm != scenario.experiment.algorithm:
         scenario = scenario.with_algorithm(algorithm)
     system = build_system(scenario, fmu_dir=fmu_dir, log=None if quiet else log)
     out = Path(out_dir) if out_dir is not None else default_out_dir(scenario)
+    check_output(out, system)
     metrics = Metrics()
     recorder = Recorder(out, metrics)
     progress = Progress(disable=True if quiet else None)
-    result = Master(system).run([metrics, recorder, progress])
-    files = [out / "timeseries.csv", out / "summary.json"]
-    if figures:
+    try:
+        result = Master(system).run([metrics, recorder, progress])
+    except OutputError as exc:    # the folder became unusable before the run started
+        raise OutputFolderError(str(exc)) from None
+    if recorder.error and result.status == "ok":
+        result.status, result.message = "failed", recorder.error
+    files = [out / recorder.summary.get("files", {}).get("timeseries", "timeseries.csv"), out / "summary.json"]
+    if any(is_wall_clock(v) for v in system.record):
+        files.append(out / "walltime.csv")
+    if figures and not recorder.error:
         from . import figures as figures_mod
 
-        files += figures_mod.write_all(metrics, out)
+        try:
+            files += figures_mod.write_all(metrics, out)
+        except OSError as exc:
+            result.status = "failed" if result.status == "ok" else result.status
+            result.message = result.message or f"cannot write the figures in {out}: {exc.strerror or exc}"
     return Outcome(result, out, recorder.summary, files, system)

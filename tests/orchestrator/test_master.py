@@ -222,8 +222,9 @@ def test_an_interrupted_run_writes_what_it_recorded(tmp_path, probe):
 
     s = load(tmp_path, {"a": probe}, params={"a": "{ rate = 1.0 }"}, extra='[output]\nrecord = ["a.r"]')
     recorder = Recorder(tmp_path / "out")
-    with pytest.raises(KeyboardInterrupt, match="interrupted at t = 0.3 s"):
-        Master(build_system(s, log=None)).run([recorder, Interrupt()])
+    result = Master(build_system(s, log=None)).run([recorder, Interrupt()])
+    assert result.status == "interrupted" and result.signal == 2
+    assert result.message == "interrupted by SIGINT at t = 0.3 s"
     c = columns(tmp_path / "out" / "timeseries.csv")
     np.testing.assert_allclose(c["a.r.v"], [0.0, 0.1, 0.2, 0.3], atol=1e-12)
     assert json.loads((tmp_path / "out" / "summary.json").read_text())["status"] == "interrupted"
