@@ -90,6 +90,13 @@ DEFAULT_ROLES = {"pose": "vehicle.eta", "reference": "reference.x_ref", "control
 
 # Relative tolerance within which (stop - start) / step counts as a whole number.
 _WHOLE_TOL = 1e-9
+# At most this many steps per run (a run's rows must also fit in memory and on disk,
+# orchestrator.run.check_output).
+MAX_STEPS = 10 ** 9
+# An FMI 2.0 Integer is a 32-bit C int (fmi2Integer): a larger value set through FMPy wraps
+# around silently. Seeds go through it, then to numpy's default_rng (which takes any
+# non-negative integer): a seed must lie in [0, INT32_MAX].
+INT32_MIN, INT32_MAX = -2 ** 31, 2 ** 31 - 1
 _INSTANCE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 
 _SECTIONS: Dict[str, Tuple[str, ...]] = {
@@ -214,6 +221,9 @@ def coerce_parameter(where: str, name: str, fmi_type: str, value: Any) -> Any:
     elif fmi_type in ("Integer", "Enumeration"):
         ok = isinstance(value, int) and not isinstance(value, bool)
         out = int(value) if ok else None
+        if ok and not INT32_MIN <= value <= INT32_MAX:
+            raise ScenarioError(f"{where}: parameter {name} is an FMI Integer (32 bits), it must lie in "
+                                f"[{INT32_MIN}, {INT32_MAX}], got {value!r}")
     elif fmi_type == "Boolean":
         ok = isinstance(value, bool)
         out = value
@@ -260,7 +270,14 @@ def read_toml(path, what: str = "scenario", error=None) -> Dict[str, Any]:
     if not path.is_file():
         raise error(f"{what} file {str(path)!r} does not exist")
     try:
-        return tomllib.loads(path.read_text())
+        text = path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise error(f"{path}: not UTF-8 text (TOML files are UTF-8): byte {exc.start} is "
+                    f"{exc.object[exc.start:exc.start + 1]!r}") from None
+    except OSError as exc:
+        raise error(f"{what} file {str(path)!r} cannot be read: {exc.strerror or exc}") from None
+    try:
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise error(f"{path}: not valid TOML: {exc}") from None
 
@@ -369,6 +386,9 @@ def _experiment(table) -> Experiment:
     if stop <= start:
         raise ScenarioError(f"experiment.stop must be > experiment.start = {start!r}, got {stop!r}")
     steps = (stop - start) / step
+    if not math.isfinite(steps) or steps > MAX_STEPS:
+        raise ScenarioError(f"experiment: (stop - start) / step = {steps!r} steps; at most {MAX_STEPS} "
+                            f"are allowed")
     if abs(steps - round(steps)) > _WHOLE_TOL * max(1.0, steps):
         raise ScenarioError(f"experiment: stop - start = {stop - start!r} is not a whole number of "
                             f"steps of {step!r} ({steps!r} steps)")
@@ -457,8 +477,9 @@ def _number(key: str, value) -> float:
 
 
 def _seed(key: str, value) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or value < 0:
-        raise ScenarioError(f"{key} must be a non-negative integer, got {value!r}")
+    if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= INT32_MAX:
+        raise ScenarioError(f"{key} must be an integer in [0, {INT32_MAX}] (the FMUs take it as a 32-bit "
+                            f"FMI Integer), got {value!r}")
     return value
 
 

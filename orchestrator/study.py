@@ -194,6 +194,7 @@ def parse(data: Dict[str, Any], default_name: str = "study", base_dir=None,
     seeds = _int("study.seeds", st.get("seeds", 1), minimum=1)
     wave_seed = _int("study.wave_seed", st.get("wave_seed", 1), minimum=0)
     noise_seed = _int("study.noise_seed", st.get("noise_seed", 2), minimum=0)
+    _seed_range(seeds, wave_seed, noise_seed)
     workers = _int("study.workers", st.get("workers", os.cpu_count() or 1), minimum=1)
     run_figures = st.get("run_figures", False)
     if not isinstance(run_figures, bool):
@@ -295,10 +296,19 @@ def _is_number(v) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
 
 
-def _int(key: str, value, minimum: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-        raise StudyError(f"{key} must be an integer >= {minimum}, got {value!r}")
+def _int(key: str, value, minimum: int, maximum: int = sc.INT32_MAX) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or not minimum <= value <= maximum:
+        raise StudyError(f"{key} must be an integer in [{minimum}, {maximum}], got {value!r}")
     return value
+
+
+def _seed_range(seeds: int, wave_seed: int, noise_seed: int) -> None:
+    """Run i takes the seeds wave_seed + i and noise_seed + i: the last run's must still fit
+    the FMUs' 32-bit Integer (orchestrator.scenario.INT32_MAX)."""
+    for key, first in (("study.wave_seed", wave_seed), ("study.noise_seed", noise_seed)):
+        if first + seeds - 1 > sc.INT32_MAX:
+            raise StudyError(f"{key} = {first} with seeds = {seeds}: the last run's seed {first + seeds - 1} "
+                             f"exceeds {sc.INT32_MAX} (the FMUs take seeds as 32-bit FMI Integers)")
 
 
 # ---------------------------------------------------------------------------- selection and plan
@@ -326,6 +336,8 @@ def select(study: Study, controllers: Optional[Sequence[str]] = None, cases: Opt
     compare = tuple(c for c in study.compare if c.candidate in ctrl and c.baseline in ctrl)
     figures = {k: v for k, v in study.figures.items()
                if k == "segment" or v in chosen_cases}
+    if seeds is not None:
+        _seed_range(_int("seeds", seeds, 1), study.wave_seed, study.noise_seed)
     return Study(study.name, study.description, tuple(chosen_cases), ctrl,
                  _int("seeds", seeds, 1) if seeds is not None else study.seeds,
                  study.wave_seed, study.noise_seed,

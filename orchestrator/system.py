@@ -9,7 +9,14 @@ and raised as a :class:`SystemError_` (a ``ValueError``) naming the culprit:
 * a connection in the wrong direction (``from`` must be an output, ``to`` an input), between
   variables of different types or of different declared units (a missing unit on one side is
   accepted), or between prefix blocks of different sizes;
-* an input connected twice; an unconnected input without a start value;
+* an input connected twice; an unconnected input without a start value (an unconnected
+  input with one keeps it for the whole run: the summary's notes list every such input);
+* a horizon input fed by a predictor of a shorter horizon: an instance with an Integer
+  parameter ``N`` whose horizon rows (``port[j]...``) come from an instance with a smaller
+  ``N`` (the NMPC's tau_pred from the DSWP) would see zero rows beyond the source's N while
+  the preview is flagged valid;
+* an FMU file that is not a zip archive or has an entry name that is absolute, has a
+  drive letter, a backslash or a ``..`` component (it would extract outside its folder);
 * an unknown parameter name or a parameter value of the wrong type;
 * an algebraic loop: a cycle in the variable graph made of the connections (output -> input)
   and the ModelStructure dependencies (input -> output of the same FMU); an FMU whose
@@ -27,6 +34,8 @@ been read, before stepping (:mod:`orchestrator.master`).
 """
 from __future__ import annotations
 
+import re
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
@@ -185,6 +194,7 @@ def read_instance(name: str, spec: str, path: Path) -> Instance:
     The description is read without FMPy's schema validation (``fmpy validate`` is the full
     check): the master checks what it relies on itself, and accepts, e.g., an input without a
     start value as long as it is connected."""
+    _check_archive(name, path)
     try:
         md = read_model_description(str(path), validate=False)
     except Exception as exc:
@@ -205,6 +215,23 @@ def read_instance(name: str, spec: str, path: Path) -> Instance:
     return Instance(name, spec, Path(path), md, variables, {})
 
 
+def _check_archive(name: str, path: Path) -> None:
+    """The FMU file is a zip archive whose entries all extract inside its folder."""
+    try:
+        with zipfile.ZipFile(path) as z:
+            names = z.namelist()
+    except (zipfile.BadZipFile, OSError, ValueError) as exc:
+        raise SystemError_(f"fmus.{name}: {path} is not a readable FMU (zip) archive: {exc}") from None
+    for entry in names:
+        parts = entry.split("/")
+        if (entry.startswith("/") or "\\" in entry or re.match(r"^[A-Za-z]:", entry)
+                or ".." in parts):
+            raise SystemError_(f"fmus.{name}: {path} is a malformed FMU archive: entry {entry!r} is "
+                               f"absolute, has a backslash or a '..' component")
+    if "modelDescription.xml" not in names:
+        raise SystemError_(f"fmus.{name}: {path} is a malformed FMU archive: no modelDescription.xml")
+
+
 def build_system(scenario: Scenario, fmu_dir: Optional[Path] = None,
                  log: Optional[Callable[[str], None]] = print) -> System:
     """Resolve and check everything the scenario refers to (module docstring)."""
@@ -219,10 +246,61 @@ def build_system(scenario: Scenario, fmu_dir: Optional[Path] = None,
 
     links = _links(scenario, instances)
     _check_inputs(instances, links)
+    _check_horizons(instances, links)
     _check_algebraic_loops(instances, links)
     record = _record(scenario, instances)
     roles, notes = _roles(scenario, instances)
+    notes = _unconnected(instances, links) + notes
     return System(scenario, instances, tuple(links), record, roles, notes)
+
+
+def _port(name: str) -> str:
+    """The port a variable belongs to: ``tau_pred[3].X`` -> ``tau_pred``, ``eta.x`` -> ``eta``."""
+    return re.split(r"[.\[]", name, maxsplit=1)[0]
+
+
+def _unconnected(instances: Dict[str, Instance], links: Sequence[Link]) -> List[str]:
+    """A note per input port left (partly) unconnected: it keeps its start values."""
+    connected = {l.target.full for l in links}
+    notes = []
+    for inst in instances.values():
+        ports: Dict[str, List[Variable]] = {}
+        for v in inst.inputs():
+            if v.full not in connected:
+                ports.setdefault(_port(v.name), []).append(v)
+        for port, vs in ports.items():
+            starts = sorted({str(v.start) for v in vs})
+            shown = ", ".join(starts[:4]) + (", ..." if len(starts) > 4 else "")
+            what = vs[0].full if len(vs) == 1 else f"{inst.name}.{port} ({len(vs)} variables)"
+            notes.append(f"unconnected input: {what} of {inst.label} keeps its start value"
+                         f"{'s' if len(vs) > 1 else ''} ({shown}) for the whole run")
+    return notes
+
+
+def _horizon(inst: Instance) -> Optional[int]:
+    """An instance's horizon: its Integer parameter N (set or the declared start), or None."""
+    v = inst.variables.get("N")
+    if v is None or v.causality != "parameter" or v.type != "Integer":
+        return None
+    value = inst.parameters.get("N", v.start)
+    try:
+        return int(value)
+    except (TypeError, ValueError):
+        return None
+
+
+def _check_horizons(instances: Dict[str, Instance], links: Sequence[Link]) -> None:
+    for l in links:
+        if "[" not in l.source.name or "[" not in l.target.name:
+            continue
+        src, dst = instances[l.source.instance], instances[l.target.instance]
+        n_src, n_dst = _horizon(src), _horizon(dst)
+        if n_src is not None and n_dst is not None and n_dst > n_src:
+            raise SystemError_(
+                f"{l.connection}: {dst.label} has the horizon N = {n_dst} but {src.label}, which feeds "
+                f"its {_port(l.target.name)}, predicts only N = {n_src} steps: rows {n_src + 1}..{n_dst} "
+                f"would be zero while the preview is flagged valid; set fmus.{src.name}.parameters.N "
+                f"to at least {n_dst} (or the horizons equal)")
 
 
 def _expand(instances: Dict[str, Instance], ref: str, where: str) -> List[Variable]:
