@@ -12,8 +12,18 @@ once and kept:
   ``$XDG_CACHE_HOME/wave-preview-nmpc``, else ``~/.cache/wave-preview-nmpc``;
 * the compiler is ``$CC`` if set, else ``gcc``, else ``cc``, with ``-O2`` (measured on the
   NMPC's N = 20 problem: 3 s of compilation, and -O3 runs no faster);
-* a library is compiled into a private temporary file in the cache folder and renamed into
-  place, so processes sharing the cache (a study's worker pool) never see a partial file;
+* the folder is created private to the user (mode 0700); an existing folder that is not the
+  user's own or that group or others can write is refused (whoever can write it could put
+  code into every NMPC process): the cache then falls back, with a warning, to the private
+  folder ``<tempdir>/wave-preview-nmpc-<uid>`` (refused in turn if it is not private);
+* each library ``<name>_<key>.so`` is stored with a record ``<name>_<key>.json`` of its
+  full key and SHA-256, and verified against both before it is returned: a truncated,
+  foreign (another configuration's) or modified library is rebuilt with a warning
+  (``RuntimeWarning``), never loaded;
+* a library is compiled into a private temporary folder in the cache folder and renamed into
+  place, under an exclusive lock (``<name>_<key>.lock``, ``fcntl.flock``) held while it is
+  verified or built, so processes sharing the cache (a study's worker pool) never see a
+  partial file and build each library once;
 * nothing is ever removed but an unloadable library: the folder may be deleted at any time
   (libraries are 0.2-0.6 MB each; a compile killed midway can leave a ``.name_*`` folder).
 
@@ -22,15 +32,24 @@ Every failure (no compiler, a compiler error, an unwritable cache) raises
 """
 from __future__ import annotations
 
+import contextlib
 import hashlib
+import json
 import os
 import platform
 import shlex
 import shutil
+import stat
 import subprocess
 import tempfile
+import warnings
 from pathlib import Path
 from typing import Iterable, Optional, Sequence
+
+try:
+    import fcntl
+except ImportError:       # pragma: no cover - not on POSIX: no lock (renames stay atomic)
+    fcntl = None
 
 CACHE_ENV = "WAVE_PREVIEW_NMPC_CACHE"
 FLAGS = ("-O2", "-fPIC", "-shared")
@@ -79,34 +98,132 @@ def generate_source(functions: Iterable, name: str) -> str:
         raise CodegenError(f"generating C for {name} failed: {e}") from e
 
 
+def fallback_dir() -> Path:
+    """The private folder used when the configured one is not private."""
+    return Path(tempfile.gettempdir()) / f"wave-preview-nmpc-{os.getuid()}"
+
+
+def _insecure(folder: Path) -> Optional[str]:
+    """Why ``folder`` (an existing path) must not hold code to load, or None."""
+    st = os.stat(folder)
+    if not stat.S_ISDIR(st.st_mode):
+        return "it is not a folder"
+    if hasattr(os, "getuid") and st.st_uid != os.getuid():
+        return f"it belongs to user id {st.st_uid}, not to this user ({os.getuid()})"
+    if st.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
+        return f"group or others can write it (mode {stat.S_IMODE(st.st_mode):04o})"
+    return None
+
+
+def _make_private(folder: Path) -> None:
+    if not folder.exists():
+        folder.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            folder.mkdir(mode=0o700)
+        except FileExistsError:
+            pass
+
+
+def private_cache_dir() -> Path:
+    """The cache folder, created private (0700) if missing; a folder others could write
+    falls back to :func:`fallback_dir` with a warning (module docstring)."""
+    folder = cache_dir()
+    try:
+        _make_private(folder)
+        why = _insecure(folder)
+    except OSError as e:
+        raise CodegenError(f"cannot write the compiled library to {folder}: {e}") from e
+    if why is None:
+        return folder
+    other = fallback_dir()
+    try:
+        _make_private(other)
+        why_other = _insecure(other)
+    except OSError as e:
+        raise CodegenError(f"the cache folder {folder} is refused ({why}) and the private fallback "
+                           f"{other} cannot be made: {e}") from e
+    if why_other is not None:
+        raise CodegenError(f"the cache folder {folder} is refused ({why}) and so is {other} ({why_other})")
+    warnings.warn(f"the compile cache {folder} is refused ({why}): using the private folder {other}",
+                  RuntimeWarning, stacklevel=3)
+    return other
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def verify(target: Path, key: str) -> Optional[str]:
+    """None when ``target`` is the library of ``key`` with the checksum recorded beside it
+    when it was built; else why not ("missing" when there is no library)."""
+    if not target.is_file():
+        return "missing"
+    try:
+        record = json.loads(target.with_suffix(".json").read_text())
+    except (OSError, ValueError):
+        return "it has no valid record of its key and SHA-256"
+    if not isinstance(record, dict) or record.get("key") != key:
+        return "it was built for another configuration (its record has another key)"
+    if record.get("sha256") != _sha256(target):
+        return "its SHA-256 does not match its record (truncated or modified)"
+    return None
+
+
+@contextlib.contextmanager
+def _locked(path: Path):
+    """An exclusive lock on ``path`` (created), held for the block."""
+    with open(path, "a") as f:
+        if fcntl is not None:
+            fcntl.flock(f.fileno(), fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            if fcntl is not None:
+                fcntl.flock(f.fileno(), fcntl.LOCK_UN)
+
+
 def library(source: str, name: str) -> Path:
-    """The shared library compiled from ``source``: from the cache, or compiled into it."""
+    """The shared library compiled from ``source``: from the cache once verified, or compiled
+    into it (module docstring)."""
     import casadi
     cc = compiler()
     if cc is None:
         raise CodegenError("no C compiler found (set CC, or install gcc)")
     key = hashlib.sha256("\0".join([source, " ".join(cc), " ".join(FLAGS), casadi.__version__,
-                                    platform.machine()]).encode()).hexdigest()[:24]
-    folder = cache_dir()
-    target = folder / f"{name}_{key}.so"
+                                    platform.machine()]).encode()).hexdigest()
+    folder = private_cache_dir()
+    stem = f"{name}_{key[:24]}"
+    target = folder / f"{stem}.so"
     try:
-        if target.is_file():
-            return target
-        folder.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryDirectory(prefix=f".{name}_", dir=folder) as tmp:
-            src = Path(tmp) / f"{name}.c"
-            src.write_text(source)
-            out = Path(tmp) / f"{name}.so"
-            cmd = [*cc, *FLAGS, str(src), "-o", str(out), "-lm"]
-            try:
-                proc = subprocess.run(cmd, capture_output=True, text=True, timeout=COMPILE_TIMEOUT)
-            except subprocess.TimeoutExpired:
-                raise CodegenError(f"{' '.join(cmd)} took more than {COMPILE_TIMEOUT:g} s") from None
-            if proc.returncode != 0 or not out.is_file():
-                tail = (proc.stderr or proc.stdout).strip().splitlines()[-5:]
-                raise CodegenError(f"{' '.join(cmd)} failed (exit {proc.returncode}): "
-                                   + " | ".join(tail))
-            os.replace(out, target)
+        with _locked(folder / f"{stem}.lock"):
+            why = verify(target, key)
+            if why is None:
+                return target
+            if why != "missing":
+                warnings.warn(f"the cached library {target} is not loaded: {why}; rebuilding it",
+                              RuntimeWarning, stacklevel=2)
+            with tempfile.TemporaryDirectory(prefix=f".{name}_", dir=folder) as tmp:
+                src = Path(tmp) / f"{name}.c"
+                src.write_text(source)
+                out = Path(tmp) / f"{name}.so"
+                cmd = [*cc, *FLAGS, str(src), "-o", str(out), "-lm"]
+                try:
+                    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=COMPILE_TIMEOUT)
+                except subprocess.TimeoutExpired:
+                    raise CodegenError(f"{' '.join(cmd)} took more than {COMPILE_TIMEOUT:g} s") from None
+                if proc.returncode != 0 or not out.is_file():
+                    tail = (proc.stderr or proc.stdout).strip().splitlines()[-5:]
+                    raise CodegenError(f"{' '.join(cmd)} failed (exit {proc.returncode}): "
+                                       + " | ".join(tail))
+                record = Path(tmp) / f"{name}.json"
+                record.write_text(json.dumps({"name": name, "key": key, "sha256": _sha256(out),
+                                              "bytes": out.stat().st_size}) + "\n")
+                os.replace(out, target)
+                os.replace(record, target.with_suffix(".json"))
     except OSError as e:
         raise CodegenError(f"cannot write the compiled library to {folder}: {e}") from e
     return target
@@ -114,7 +231,8 @@ def library(source: str, name: str) -> Path:
 
 def discard(path: Path) -> None:
     """Remove a cached library that would not load (it is rebuilt on the next request)."""
-    try:
-        Path(path).unlink()
-    except OSError:
-        pass
+    for p in (Path(path), Path(path).with_suffix(".json")):
+        try:
+            p.unlink()
+        except OSError:
+            pass

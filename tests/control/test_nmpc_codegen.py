@@ -75,7 +75,8 @@ def test_a_broken_cached_library_is_rebuilt(cache):
     TrackingOcp(OcpConfig(**SMALL))
     (library,) = cache.glob("*.so")
     library.write_bytes(b"not a shared library")
-    rebuilt = TrackingOcp(OcpConfig(**SMALL))
+    with pytest.warns(RuntimeWarning, match="SHA-256 does not match"):
+        rebuilt = TrackingOcp(OcpConfig(**SMALL))
     assert rebuilt.compiled
     assert library.read_bytes()[:4] == b"\x7fELF"
 
