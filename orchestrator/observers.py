@@ -89,12 +89,22 @@ def is_wall_clock(variable) -> bool:
     return variable.name.rsplit(".", 1)[-1] in WALL_CLOCK_NAMES
 
 
+def _umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+_FILE_MODE = 0o666 & ~_umask()
+
+
 def write_atomic(path: Path, text: str) -> None:
     """Write ``text`` to ``path`` through a temporary file in the same folder and
     ``os.replace``: a reader (or a kill) never sees a half-written file."""
     path = Path(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
+        os.fchmod(fd, _FILE_MODE)     # as open() would create it (mkstemp makes it 0600)
         with os.fdopen(fd, "w", newline="\n") as f:
             f.write(text)
             f.flush()
