@@ -554,12 +554,12 @@ def run_study(study: Study, out_dir=None, fmu_dir=None, reuse: bool = False, qui
         # Keep what finished: the manifest lists the rest as "not run" (python -m
         # orchestrator.report can still write the report, --reuse resumes).
         manifest = _manifest(study, out, tasks, results, time.perf_counter() - t_start, hashes)
-        (out / "study.json").write_text(json.dumps(manifest, indent=2, default=str) + "\n")
+        _write_manifest(out, manifest)
         raise
 
     wall = time.perf_counter() - t_start
     manifest = _manifest(study, out, tasks, results, wall, hashes)
-    (out / "study.json").write_text(json.dumps(manifest, indent=2, default=str) + "\n")
+    _write_manifest(out, manifest)
     outcome = StudyOutcome(study, out, manifest["runs"], wall)
     if report:
         from . import report as report_mod
@@ -569,7 +569,20 @@ def run_study(study: Study, out_dir=None, fmu_dir=None, reuse: bool = False, qui
     return outcome
 
 
+def _ignore_sigint() -> None:
+    """Pool worker initialiser: an idle worker ignores SIGINT (Ctrl-C reaches the whole
+    process group); a running one stops its run between two steps (the master's handler),
+    which then comes back with status "interrupted"."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def _execute(todo: List[Dict[str, Any]], workers: int, results: Dict[str, Dict[str, Any]], say) -> None:
+    """Run ``todo`` into ``results``. A run that comes back "interrupted" (SIGINT or SIGTERM
+    in its process) or Ctrl-C in this one stops the study: no further run starts, the runs
+    in progress (interrupted too when the signal reached the process group) are waited for
+    and recorded, then KeyboardInterrupt is raised."""
     total = len(todo)
     if not todo:
         return
@@ -577,13 +590,17 @@ def _execute(todo: List[Dict[str, Any]], workers: int, results: Dict[str, Dict[s
         for i, task in enumerate(todo, start=1):
             results[task["key"]] = r = run_one(task)
             say(f"[{i}/{total}] {task['key']}: {r['status']} ({r['wall_s']:.1f} s) {r.get('message', '')}")
+            if r["status"] == "interrupted":
+                raise KeyboardInterrupt(r["message"])
         return
     pending = list(todo)
     for attempt in (1, 2):   # a crashed worker breaks the pool: the runs it took down get one more try
         if not pending:
             return
-        with ProcessPoolExecutor(max_workers=min(workers, len(pending)), mp_context=get_context("spawn")) as pool:
+        with ProcessPoolExecutor(max_workers=min(workers, len(pending)), mp_context=get_context("spawn"),
+                                 initializer=_ignore_sigint) as pool:
             futures = {pool.submit(run_one, task): task for task in pending}
+            interrupted = False
             try:
                 for fut in as_completed(futures):
                     task = futures[fut]
@@ -594,16 +611,59 @@ def _execute(todo: List[Dict[str, Any]], workers: int, results: Dict[str, Dict[s
                     results[task["key"]] = r
                     say(f"[{len(results)}/{total}] {task['key']}: {r['status']} ({r['wall_s']:.1f} s) "
                         f"{r.get('message', '')}")
+                    if r["status"] == "interrupted":
+                        interrupted = True
+                        break
             except KeyboardInterrupt:
-                for fut in futures:
-                    fut.cancel()
-                raise
+                interrupted = True
+            if interrupted:
+                _collect_after_interrupt(pool, futures, results, say)
+                raise KeyboardInterrupt("study interrupted")
         pending = [t for t in pending if t["key"] not in results]
         if pending and attempt == 1:
             say(f"a worker process died; retrying {len(pending)} run(s) in a new pool")
     for task in pending:
         results[task["key"]] = {"key": task["key"], "folder": task["out_dir"], "status": "error",
                                 "message": "the worker process running it died (twice)"}
+
+
+def _collect_after_interrupt(pool, futures, results, say, timeout: float = 60.0) -> None:
+    """Cancel the runs not started, ask the ones in progress to stop (SIGINT to the
+    workers: their runs end "interrupted" at the next step; idle workers ignore it), wait
+    for them (up to ``timeout``; a second Ctrl-C gives up) and record what they return."""
+    import signal
+
+    from concurrent.futures import FIRST_COMPLETED, wait
+
+    for fut in futures:
+        fut.cancel()
+    # Futures already handed to the pool's queue cannot be cancelled: their runs start and
+    # are stopped by the next SIGINT, so the workers get one every half second.
+    running = {f for f in futures if not f.cancelled() and futures[f]["key"] not in results}
+    deadline = time.monotonic() + timeout
+    try:
+        while running and time.monotonic() < deadline:
+            for pid in list(getattr(pool, "_processes", None) or {}):
+                try:
+                    os.kill(pid, signal.SIGINT)
+                except OSError:
+                    pass
+            done, running = wait(running, timeout=0.5, return_when=FIRST_COMPLETED)
+            for fut in done:
+                try:
+                    r = fut.result()
+                except Exception:   # noqa: BLE001 - a broken pool: nothing to record
+                    continue
+                results[futures[fut]["key"]] = r
+                say(f"{futures[fut]['key']}: {r['status']} {r.get('message', '')}")
+    except KeyboardInterrupt:
+        pass
+
+
+def _write_manifest(out: Path, manifest: Dict[str, Any]) -> None:
+    from .observers import write_atomic
+
+    write_atomic(out / "study.json", json.dumps(manifest, indent=2, default=str) + "\n")
 
 
 def _manifest(study: Study, out: Path, tasks, results, wall: float, hashes) -> Dict[str, Any]:
@@ -649,7 +709,8 @@ def cli_run(path, out=None, quiet=False, fmu_dir=None, algorithm=None, controlle
         print(f"error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
+        print("interrupted: no further run started; study.json records every run's status "
+              "(--reuse resumes)", file=sys.stderr)
         return 130
     bad = [r for r in outcome.runs if r["status"] not in ("ok", "reused")]
     print(f"{study.name}: {len(outcome.runs)} runs in {outcome.wall_s:.0f} s wall "
