@@ -220,6 +220,15 @@ def shared_library(unzip_dir: str, model_identifier: str) -> Optional[str]:
     return _LIBRARIES.setdefault(digest, path)
 
 
+def _explain(message: str) -> str:
+    """pythonfmu reports a Python exception it cannot read (one raised without a value, as C
+    code raises KeyboardInterrupt) as "unknown error": say what that means."""
+    if message.endswith("unknown error") and "Fatal py exception" in message:
+        return (message + " (pythonfmu could not read the exception: one raised without a value, "
+                "e.g. KeyboardInterrupt or SystemExit from C code)")
+    return message
+
+
 class _Slave:
     """One FMU instance loaded with FMPy, with its own log book and timing."""
 
@@ -260,7 +269,7 @@ class _Slave:
         self.component = self.fmu.component
 
     def log_text(self) -> str:
-        lines = [f"[{m.status}] {m.message.strip()}" for m in self.messages if m.category != "logAll"]
+        lines = [f"[{m.status}] {_explain(m.message.strip())}" for m in self.messages if m.category != "logAll"]
         return ("; log: " + " | ".join(lines)) if lines else ""
 
     def error(self, function: str, status: int, t: float, context: str = "") -> FmuCallError:

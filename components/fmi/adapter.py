@@ -151,6 +151,12 @@ def horizon_port(name: str, fmi_base: str, n_steps: int, labels: Sequence[str], 
     return Port(name, labels, unit, description, start, depends_on, names)
 
 
+def _describe(exc: BaseException) -> str:
+    """An exception as a message: its text, else its type (never an empty message)."""
+    text = str(exc)
+    return text if text.strip() else f"{type(exc).__name__} (raised without a message)"
+
+
 class ComponentSlave(Fmi2Slave):
     """Generic pythonfmu slave around one :class:`Component`.
 
@@ -327,7 +333,7 @@ class ComponentSlave(Fmi2Slave):
                 model = self.make_model(current)
         except Exception as exc:
             self._forward_warnings(caught)
-            message = f"invalid parameters: {exc}"
+            message = f"invalid parameters: {_describe(exc)}"
             self._build_error = (key, message)
             self._error(message)
             return False
@@ -354,7 +360,7 @@ class ComponentSlave(Fmi2Slave):
         try:
             self._ensure_model()
         except Exception as exc:   # pragma: no cover - _ensure_model catches the model's errors
-            self._error(f"initialisation failed: {exc}")
+            self._error(f"initialisation failed: {_describe(exc)}")
         self._mode = "step"
         self._dirty = True
         teardown.protect_exit()
@@ -367,7 +373,7 @@ class ComponentSlave(Fmi2Slave):
                 return False
             self.model.advance(float(current_time), float(step_size), self._inputs)
         except Exception as exc:
-            self._error(f"step from t = {current_time:g} s failed: {exc}")
+            self._error(f"step from t = {current_time:g} s failed: {_describe(exc)}")
             return False
         self._time = float(current_time) + float(step_size)
         self._dirty = True
@@ -443,7 +449,7 @@ class ComponentSlave(Fmi2Slave):
             for port in self.OUTPUTS:
                 self._outputs[port.name][:] = np.nan if set(port.depends_on) & set(bad) else out[port.name]
         except Exception as exc:
-            self._error(f"output at t = {self._time:g} s failed: {exc}")
+            self._error(f"output at t = {self._time:g} s failed: {_describe(exc)}")
             self._set_outputs_nan()
 
     def _set_outputs_nan(self) -> None:
@@ -473,7 +479,7 @@ class ComponentSlave(Fmi2Slave):
                 out.extend(c[a:b].tolist() if isinstance(c, np.ndarray) else c[a:b])
             return out
         except Exception as exc:
-            self._error(f"fmi2GetReal failed: {exc}")
+            self._error(f"fmi2GetReal failed: {_describe(exc)}")
             return [math.nan] * len(vrs)
 
     def _plan(self, vrs):
@@ -517,7 +523,7 @@ class ComponentSlave(Fmi2Slave):
                 c[a:b] = v
                 self._dirty = True
         except Exception as exc:
-            self._error(f"fmi2SetReal failed: {exc}")
+            self._error(f"fmi2SetReal failed: {_describe(exc)}")
 
     def _input_plan(self, vrs):
         """Contiguous runs (array, start, stop) when every vr is an input, else ()."""
@@ -595,7 +601,7 @@ class ComponentSlave(Fmi2Slave):
                 self.model.set_state(state["model"])
             self._state_error = None
         except Exception as exc:
-            self._state_error = f"fmi2SetFMUstate failed: {exc}"
+            self._state_error = f"fmi2SetFMUstate failed: {_describe(exc)}"
             self._error(self._state_error)
         self._dirty = True
 

@@ -9,7 +9,9 @@ output, a clock, parameters of every FMI type, and a failure switch.
     echo = [dt, mission_start]     (parameters, to check the scenario bindings)
 
 ``fail_at`` >= 0 makes the FMU fail from that time on: ``fail_mode`` "raise" (output raises),
-"nan" (y becomes NaN, so the FMU it feeds rejects its input) or "step" (do_step raises).
+"nan" (y becomes NaN, so the FMU it feeds rejects its input), "step" (do_step raises),
+"silent" (do_step raises an exception without a message) or "base" (do_step raises
+SystemExit, which is not an Exception).
 """
 import numpy as np
 
@@ -43,6 +45,10 @@ class ProbeModel(Component):
     def advance(self, t, h, inputs):
         if self.fail_mode == "step" and self._failing(t):
             raise RuntimeError(f"probe step failure requested at t = {t:g}")
+        if self.fail_mode == "silent" and self._failing(t):
+            raise AssertionError()     # an exception without a message
+        if self.fail_mode == "base" and self._failing(t):
+            raise SystemExit(3)        # not an Exception: escapes the adapter
         self.s = self.s + h * inputs["u"]
         self.k += 1
 
@@ -60,7 +66,7 @@ class Probe(ComponentSlave):
     PARAMETERS = (
         Param("gain", 1.0, "1", "feedthrough gain"),
         Param("fail_at", -1.0, "s", "time from which the FMU fails (< 0: never)"),
-        Param("fail_mode", "raise", description="raise, nan or step", kind=str),
+        Param("fail_mode", "raise", description="raise, nan, step, silent or base", kind=str),
         Param("noise_seed", 0, description="seed of the noise output", kind=int),
         Param("noise", False, description="noise output on", kind=bool),
         Param("dt", 1.0, "s", "echoed on echo.dt (to test scenario bindings)"),
@@ -79,7 +85,7 @@ class Probe(ComponentSlave):
 
     @staticmethod
     def build(p):
-        if p["fail_mode"] not in ("raise", "nan", "step"):
-            raise ValueError(f"fail_mode must be raise, nan or step, got {p['fail_mode']!r}")
+        if p["fail_mode"] not in ("raise", "nan", "step", "silent", "base"):
+            raise ValueError(f"fail_mode must be raise, nan, step, silent or base, got {p['fail_mode']!r}")
         return ProbeModel(p["gain"], p["fail_at"], p["fail_mode"], p["noise_seed"], p["noise"],
                           p["rate"], [p["dt"], p["mission_start"]], p["s0"])
