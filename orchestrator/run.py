@@ -74,6 +74,16 @@ def _available_memory() -> Optional[int]:
         return None
 
 
+def _file_size_limit() -> Optional[int]:
+    try:
+        import resource
+
+        soft = resource.getrlimit(resource.RLIMIT_FSIZE)[0]
+    except (ImportError, OSError, ValueError):
+        return None
+    return None if soft == resource.RLIM_INFINITY else int(soft)
+
+
 def estimate(system: System) -> Dict[str, int]:
     """The bytes a run's recording takes: on disk (timeseries.csv and walltime.csv at
     '%.17g', plus the summary) and in memory (the recorder's and the metrics' arrays)."""
@@ -87,7 +97,9 @@ def estimate(system: System) -> Dict[str, int]:
 def check_output(out: Path, system: System) -> None:
     """Before any FMU is instantiated: the run's rows fit in memory, ``out`` can be created
     and written (a file is actually written: permission bits do not stop root, a read-only
-    mount does), and its file system has room for the estimated results."""
+    mount does), the file-size limit admits the estimated time series and the file system
+    has room for the estimated results (:func:`estimate`: '%.17g' values of at most 25
+    characters with their commas, an upper bound)."""
     need = estimate(system)
     exp = system.scenario.experiment
     memory = _available_memory()
@@ -103,6 +115,12 @@ def check_output(out: Path, system: System) -> None:
             os.fsync(f.fileno())
     except OSError as exc:
         raise OutputFolderError(f"results folder {out} is not writable: {exc.strerror or exc}") from None
+    limit = _file_size_limit()
+    largest = need["disk"] - _SUMMARY_BYTES - RESERVE_BYTES    # timeseries.csv, the largest file
+    if limit is not None and largest > limit:
+        raise OutputFolderError(f"results folder {out}: the file-size limit (ulimit -f) of {limit} bytes is "
+                                f"below the time series' estimated {largest / 1e6:.3g} MB "
+                                f"({need['rows']} rows)")
     free = shutil.disk_usage(out).free
     if need["disk"] > free:
         raise OutputFolderError(f"results folder {out}: not enough space for the run's results "
