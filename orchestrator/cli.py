@@ -7,9 +7,10 @@
     python -m orchestrator describe FMU [--fmu-dir DIR]
     python -m orchestrator build [NAMES ...] [--fmu-dir DIR]
 
-Exit status: 0 on success, 1 when a run failed (an FMU error; the results up to the failure
-are written; also a full disk), 2 for a scenario error, an unreadable input file or a
-results folder that cannot take the run (nothing was simulated) or bad usage, 130 when
+Exit status: 0 on success, 1 when a run failed while stepping (an FMU error; the results up
+to the failure are written; also a full disk), 2 for a scenario error, an unreadable input
+file, a results folder that cannot take the run, an FMU refusing its parameters at
+initialisation (nothing was simulated) or bad usage, 130 when
 interrupted by SIGINT (Ctrl-C) and 143 by SIGTERM (the run stops between two steps; the
 results up to then are written). docs/reliability.md lists every case.
 """

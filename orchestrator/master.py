@@ -141,6 +141,7 @@ class RunResult:
     algorithm: str = "gauss-seidel"
     order: List[str] = field(default_factory=list)
     signal: Optional[int] = None         # the signal that interrupted the run (SIGINT, SIGTERM)
+    phase: str = ""                      # where it failed: instantiation, initialisation, stepping
 
 
 class Layout:
@@ -419,12 +420,15 @@ class Master:
         wall0 = time.perf_counter()
         t_init = cpu0 = 0.0
         started = False
+        phase = ["instantiation"]
         try:
             for name in self.order:
                 inst = system.instances[name]
                 slaves[name] = _Slave(inst, unzipped(inst.path))
+            phase[0] = "initialisation"
             for name in self.order:
                 slaves[name].initialise(exp.start, exp.stop)
+            phase[0] = "stepping"
             t_init = time.perf_counter() - wall0
             cpu0 = time.process_time()
             started = True
@@ -434,12 +438,14 @@ class Master:
                 self._loop(slaves, layout, values, observers, result, stop_flag)
         except FmuCallError as exc:
             result.status = "failed"
+            result.phase = phase[0]
             result.message = str(exc)
             result.failed_instance = exc.instance
             if result.failed_time is None:
                 result.failed_time = exp.time(result.steps) if started else exp.start
         except OutputError as exc:
             result.status = "failed"
+            result.phase = "stepping"
             result.message = str(exc)
             result.failed_time = exp.time(result.steps)
         except KeyboardInterrupt:   # raised by other code (no handler of ours in this thread)

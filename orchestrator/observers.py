@@ -264,6 +264,7 @@ class Recorder(Series):
                       "walltime": WALLTIME if len(self._wall) else None},
             "failed_instance": result.failed_instance,
             "failed_time": result.failed_time,
+            "failed_phase": result.phase or None,
             "algorithm": result.algorithm,
             "order": result.order,
             "seeds": scenario.seeds(),

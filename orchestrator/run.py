@@ -41,10 +41,14 @@ class Outcome:
 
     @property
     def exit_code(self) -> int:
-        """The command line's exit status: 0 ok, 1 failed, 128 + the signal if interrupted."""
+        """The command line's exit status: 0 ok, 1 failed while stepping, 2 failed before the
+        first step (an FMU refused its parameters: a bad input), 128 + the signal if
+        interrupted."""
         if self.result.status == "interrupted":
             return 128 + (self.result.signal or signal.SIGINT)
-        return 0 if self.ok else 1
+        if self.ok:
+            return 0
+        return 2 if self.result.phase in ("instantiation", "initialisation") else 1
 
     @property
     def warnings(self) -> List[str]:
@@ -53,7 +57,8 @@ class Outcome:
         for name, messages in self.result.logs.items():
             for m in messages:
                 if m.get("status") == "Warning" and m.get("category") != "logAll":
-                    text = f"{name}: {m['message'].strip()}"
+                    text = m["message"].strip()
+                    text = text if text.startswith(f"{name}:") else f"{name}: {text}"
                     if text not in seen:
                         seen.append(text)
         seen += [n for n in self.summary.get("notes", []) if n.startswith("preview:")]
