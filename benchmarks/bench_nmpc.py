@@ -66,16 +66,23 @@ def nmpc_instance(scenario) -> str:
 
 
 def read_stats(csv: Path, instance: str):
-    with open(csv) as f:
-        header = f.readline().strip().split(",")
-    data = np.loadtxt(csv, delimiter=",", skiprows=1)
+    """The time and the stats columns of a run; the wall-clock solve times are in the
+    walltime.csv beside timeseries.csv (orchestrator.observers.WALL_CLOCK_NAMES)."""
+    header, data = [], []
+    for path in (csv, csv.parent / "walltime.csv"):
+        if path.is_file():
+            with open(path) as f:
+                header.append(f.readline().strip().split(","))
+            data.append(np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2))
     cols = {}
     for name in STATS:
         full = f"{instance}.stats.{name}"
-        if full not in header:
+        found = [(h, d) for h, d in zip(header, data) if full in h]
+        if not found:
             raise SystemExit(f"{csv} does not record {full}: add '{instance}.stats' to output.record")
-        cols[name] = data[:, header.index(full)]
-    return data[:, 0], cols
+        h, d = found[0]
+        cols[name] = d[:, h.index(full)]
+    return data[0][:, 0], cols
 
 
 def describe(ms: np.ndarray) -> str:
