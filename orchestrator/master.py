@@ -39,6 +39,15 @@ refuses a value without going Fatal, :meth:`_Slave.check_log`). The observers th
 ``on_end`` with status "failed", so that what was recorded up to then is written. An instance
 that returned Error or Fatal gets no further call but ``fmi2FreeInstance`` (none at all for a
 pythonfmu FMU, see :meth:`_Slave.close`); one that discarded a step is terminated and freed.
+An observer that cannot record (a full disk) raises :class:`OutputError`: the run fails the
+same way, with no instance to blame.
+
+Interruption: :meth:`Master.run` installs handlers of SIGINT and SIGTERM (main thread only,
+the previous ones restored after the run) that only set a flag; the loop reads it once per
+communication point, after the observers have seen t_k. So a signal never interrupts an FMU
+inside a call (a KeyboardInterrupt raised in an FMU's Python used to fail that FMU); the run
+ends with status "interrupted", ``RunResult.signal`` set and what was recorded written, and
+``run`` returns normally (the CLI exits 128 + the signal). docs/reliability.md has the rest.
 
 Timing: ``RunResult.wall`` holds the whole run, the initialisation, the stepping loop (also
 in process CPU time), the time inside each instance's FMI calls while stepping, and the
