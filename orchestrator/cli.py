@@ -58,6 +58,11 @@ def cmd_run(args) -> int:
         print(f"warning: {text}", file=sys.stderr)
     if result.status == "interrupted":
         print(f"{result.message}; the results up to then are written", file=sys.stderr)
+    elif result.signal:
+        import signal
+
+        print(f"{signal.Signals(result.signal).name} arrived after the last step: the run is complete",
+              file=sys.stderr)
     elif outcome.ok:
         m = outcome.summary.get("metrics") or {}
         print(f"{outcome.summary['name']}: {result.steps} steps in {wall['total']:.2f} s "

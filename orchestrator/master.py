@@ -355,6 +355,20 @@ class _Slave:
 _SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
+class deferred_signals:
+    """``with deferred_signals() as caught:`` SIGINT and SIGTERM during the block only set
+    ``caught[0]`` (the run's figures are written whole; the caller acts on the signal)."""
+
+    def __enter__(self):
+        self.caught: List[Optional[int]] = [None]
+        self.previous = _install_handlers(self.caught)
+        return self.caught
+
+    def __exit__(self, *exc):
+        _restore_handlers(self.previous)
+        return False
+
+
 def _install_handlers(stop_flag: List[Optional[int]]):
     """Handlers of SIGINT and SIGTERM that only record the signal (Master.run); the
     previous handlers, to restore. Outside the main thread Python allows no handler: none."""
@@ -471,11 +485,13 @@ class Master:
             loop = wall - t_init
             result.wall = {"total": wall, "initialisation": t_init, "loop": loop, "fmus": fmus,
                            "master": loop - sum(fmus.values()), "loop_cpu": cpu}
-        if stop_flag[0] is not None and result.status == "ok":
-            result.status = "interrupted"
+        if stop_flag[0] is not None:
             result.signal = int(stop_flag[0])
-            result.message = (f"interrupted by {signal.Signals(stop_flag[0]).name} at "
-                              f"t = {exp.time(result.steps):.10g} s")
+            if result.status == "ok" and result.steps < exp.n_steps:
+                result.status = "interrupted"
+                result.message = (f"interrupted by {signal.Signals(stop_flag[0]).name} at "
+                                  f"t = {exp.time(result.steps):.10g} s")
+            # (a signal after the last step leaves a complete run "ok", with its signal noted)
         if not started:  # failed before the observers started: let them start on an empty run
             for ob in observers:
                 ob.on_start(system, layout)

@@ -12,7 +12,7 @@ import signal
 import tempfile
 
 from . import scenario as scenario_mod
-from .master import Master, OutputError, RunResult
+from .master import Master, OutputError, RunResult, deferred_signals
 from .observers import RESERVE_BYTES, Metrics, Progress, Recorder, is_wall_clock
 from .scenario import Scenario, ScenarioError
 from .system import System, build_system
@@ -43,8 +43,9 @@ class Outcome:
     def exit_code(self) -> int:
         """The command line's exit status: 0 ok, 1 failed while stepping, 2 failed before the
         first step (an FMU refused its parameters: a bad input), 128 + the signal if
-        interrupted."""
-        if self.result.status == "interrupted":
+        interrupted (also by a signal that arrived after the last step: the run is complete
+        and "ok", but the process was asked to stop)."""
+        if self.result.status == "interrupted" or self.result.signal:
             return 128 + (self.result.signal or signal.SIGINT)
         if self.ok:
             return 0
@@ -168,9 +169,11 @@ def run(scenario: Union[Scenario, str, Path], out_dir=None, algorithm: Optional[
     if figures and not recorder.error:
         from . import figures as figures_mod
 
-        try:
-            files += figures_mod.write_all(metrics, out)
-        except OSError as exc:
-            result.status = "failed" if result.status == "ok" else result.status
-            result.message = result.message or f"cannot write the figures in {out}: {exc.strerror or exc}"
+        with deferred_signals() as caught:
+            try:
+                files += figures_mod.write_all(metrics, out)
+            except OSError as exc:
+                result.status = "failed" if result.status == "ok" else result.status
+                result.message = result.message or f"cannot write the figures in {out}: {exc.strerror or exc}"
+        result.signal = result.signal or caught[0]
     return Outcome(result, out, recorder.summary, files, system)

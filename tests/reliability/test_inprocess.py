@@ -242,3 +242,18 @@ def test_no_extraction_folder_is_left_after_the_process_exits(tmp_path, probe):
     assert proc.returncode == 0, proc.stderr
     assert list(tmp.iterdir()) == []
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["summary.json", "timeseries.csv"]
+
+
+def test_a_signal_after_the_last_step_leaves_the_run_complete_but_is_honoured(tmp_path, probe):
+    s = probe_scenario(tmp_path, probe, stop=0.5)
+    result = Master(build_system(s, log=None)).run([SendSignal(signal.SIGTERM, at=5)])
+    assert result.status == "ok" and result.steps == 5 and result.signal == signal.SIGTERM
+    assert run_mod.Outcome(result, tmp_path, {}).exit_code == 143
+
+
+def test_signals_while_the_figures_are_written_are_deferred(monkeypatch):
+    with master_mod.deferred_signals() as caught:
+        os.kill(os.getpid(), signal.SIGTERM)
+        os.kill(os.getpid(), signal.SIGINT)
+    assert caught[0] == signal.SIGTERM
+    assert signal.getsignal(signal.SIGTERM) == signal.SIG_DFL
