@@ -70,6 +70,21 @@ def test_a_signal_mid_run_writes_everything_recorded_and_exits_128_plus_it(tmp_p
     assert {p.name for p in out.iterdir()} == {"summary.json", "timeseries.csv"}
 
 
+def test_sigint_while_the_nmpc_solves_stops_the_run_between_steps(tmp_path, fmu_dir):
+    """Most of an NMPC run's time is inside IPOPT (CasADi checks for Ctrl-C there): the
+    run still stops between two steps, with no FMU failing."""
+    out = tmp_path / "out"
+    proc = start(fmu_dir, out, scenario=ROOT / "scenarios" / "nmpc_W1.toml")
+    wait_for_rows(out / "timeseries.partial.csv", 100, proc, timeout=300)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    s = summary(out)
+    assert s["status"] == "interrupted" and s["failed_instance"] is None
+    assert all(m["status"] not in ("Error", "Fatal") for ms in s["logs"].values() for m in ms)
+    assert len((out / "walltime.csv").read_text().splitlines()) == s["samples"] + 1
+
+
 def test_sigkill_mid_run_leaves_the_rows_so_far_and_a_folder_marked_running(tmp_path, fmu_dir):
     out = tmp_path / "out"
     an_older_complete_run(out)
