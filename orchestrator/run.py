@@ -100,6 +100,19 @@ def estimate(system: System) -> Dict[str, int]:
             "memory": rows * (columns + metric_columns) * 8}
 
 
+def check_folder(out: Path, what: str = "results folder", error=None) -> None:
+    """``out`` can be created and a file written in it (permission bits do not stop root, a
+    read-only mount does); else ``error`` (default :class:`OutputFolderError`)."""
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=out) as f:
+            f.write(b"probe")
+            f.flush()
+            os.fsync(f.fileno())
+    except OSError as exc:
+        raise (error or OutputFolderError)(f"{what} {out} is not writable: {exc.strerror or exc}") from None
+
+
 def check_output(out: Path, system: System) -> None:
     """Before any FMU is instantiated: the run's rows fit in memory, ``out`` can be created
     and written (a file is actually written: permission bits do not stop root, a read-only
@@ -113,14 +126,7 @@ def check_output(out: Path, system: System) -> None:
         raise ScenarioError(f"experiment: {exp.n_steps} steps of {exp.step!r} s need about "
                             f"{need['memory'] / 1e9:.3g} GB of memory to record; {memory / 1e9:.3g} GB "
                             f"are available")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryFile(dir=out) as f:
-            f.write(b"probe")
-            f.flush()
-            os.fsync(f.fileno())
-    except OSError as exc:
-        raise OutputFolderError(f"results folder {out} is not writable: {exc.strerror or exc}") from None
+    check_folder(out)
     limit = _file_size_limit()
     largest = need["disk"] - _SUMMARY_BYTES - RESERVE_BYTES    # timeseries.csv, the largest file
     if limit is not None and largest > limit:

@@ -367,11 +367,7 @@ def scenario_data(study: Study, spec: RunSpec, fmu_paths: Optional[Dict[str, Pat
     """The TOML data of one run: the controller's scenario file with the case as sea state,
     the run's seeds, the study's experiment overrides and the controller's parameter
     overrides; FMU model identifiers replaced by the paths in ``fmu_paths`` (if given)."""
-    try:
-        data = tomllib.loads(spec.scenario_path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise StudyError(f"{spec.scenario_path}: not valid TOML: {exc}") from None
-    data = copy.deepcopy(data)
+    data = copy.deepcopy(read_toml(spec.scenario_path, "scenario", StudyError))
     data["name"] = spec.key
     data.setdefault("sea", {})
     data["sea"]["state"] = spec.case
@@ -510,7 +506,9 @@ def run_study(study: Study, out_dir=None, fmu_dir=None, reuse: bool = False, qui
     out = Path(out_dir) if out_dir is not None else Path("results") / study.name
     runs = plan(study)
     names = fmu_names(study, runs)
-    out.mkdir(parents=True, exist_ok=True)
+    from .run import check_folder
+
+    check_folder(out, "study folder", StudyError)
     fmu_paths = prepare_fmus(names, out, fmu_dir, log=say)
     hashes = {n: fmu_source_hash(p) for n, p in fmu_paths.items()}
 

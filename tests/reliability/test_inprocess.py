@@ -180,6 +180,12 @@ def test_a_non_utf8_scenario_or_study_file_is_a_named_error(tmp_path, probe, cap
     assert "not UTF-8 text" in capsys.readouterr().err
     with pytest.raises(study_mod.StudyError, match="not UTF-8 text"):
         study_mod.load(path)
+    # a study's scenario file
+    (tmp_path / "cpd_W1.toml").write_bytes(path.read_bytes())
+    study = tmp_path / "study.toml"
+    study.write_text('[study]\ncases = ["W1"]\n[study.controllers]\ncpd = "cpd_{case}.toml"\n')
+    assert cli.main(["run", str(study), "--out", str(tmp_path / "s"), "--quiet"]) == 2
+    assert "cpd_W1.toml: not UTF-8 text" in capsys.readouterr().err
 
 
 def _archive(tmp_path, probe, extra_name):
@@ -257,3 +263,13 @@ def test_signals_while_the_figures_are_written_are_deferred(monkeypatch):
         os.kill(os.getpid(), signal.SIGINT)
     assert caught[0] == signal.SIGTERM
     assert signal.getsignal(signal.SIGTERM) == signal.SIG_DFL
+
+
+def test_an_unwritable_study_folder_is_a_named_error(tmp_path, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    path = tmp_path / "study.toml"
+    scenarios = Path(__file__).resolve().parents[2] / "scenarios"
+    path.write_text(f'[study]\ncases = ["W1"]\n[study.controllers]\ncpd = "{scenarios}/cpd_{{case}}.toml"\n')
+    assert cli.main(["run", str(path), "--out", str(blocker / "study"), "--quiet"]) == 2
+    assert f"error: study folder {blocker / 'study'} is not writable" in capsys.readouterr().err
