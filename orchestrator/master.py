@@ -204,6 +204,38 @@ _UNZIP_ROOT: Optional[tempfile.TemporaryDirectory] = None
 _LIBRARIES: Dict[str, str] = {}   # content hash -> the first path it was loaded from
 
 
+_UNZIP_PREFIX = "wave_nmpc_fmus_"
+
+
+def remove_stale_extractions() -> List[str]:
+    """Remove the extraction folders of processes of this user that no longer exist (a run
+    killed with SIGKILL cannot remove its own); return their paths."""
+    import shutil
+
+    removed = []
+    root = tempfile.gettempdir()
+    try:
+        entries = os.listdir(root)
+    except OSError:
+        return removed
+    for entry in entries:
+        if not entry.startswith(_UNZIP_PREFIX):
+            continue
+        pid = entry[len(_UNZIP_PREFIX):].split("_", 1)[0]
+        path = os.path.join(root, entry)
+        try:
+            if not pid.isdigit() or os.stat(path).st_uid != os.getuid():
+                continue
+            os.kill(int(pid), 0)
+            continue                      # alive (or another process now has the pid)
+        except ProcessLookupError:
+            shutil.rmtree(path, ignore_errors=True)
+            removed.append(path)
+        except OSError:
+            continue
+    return removed
+
+
 def unzipped(path) -> str:
     """The folder an FMU file is extracted to: once per file and content per process (its
     shared library stays loaded, see :meth:`_Slave.close`), removed at exit."""
@@ -212,7 +244,8 @@ def unzipped(path) -> str:
     key = (str(path), st.st_mtime_ns, st.st_size)
     if key not in _UNZIPPED:
         if _UNZIP_ROOT is None:
-            _UNZIP_ROOT = tempfile.TemporaryDirectory(prefix="wave_nmpc_fmus_")
+            remove_stale_extractions()
+            _UNZIP_ROOT = tempfile.TemporaryDirectory(prefix=f"{_UNZIP_PREFIX}{os.getpid()}_")
         _UNZIPPED[key] = extract(str(path), unzipdir=os.path.join(_UNZIP_ROOT.name, str(len(_UNZIPPED))))
     return _UNZIPPED[key]
 

@@ -89,6 +89,7 @@ from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 from . import scenario as sc
 from .scenario import ScenarioError, name_and_description, read_toml
 
+MAX_SEEDS = 100_000      # runs per case and controller (the plan is built in memory)
 EXPERIMENT_KEYS = ("start", "stop", "step", "warmup", "algorithm")
 _STUDY_KEYS = ("cases", "seeds", "wave_seed", "noise_seed", "workers", "run_figures", "controllers",
                "experiment", "compare", "figures")
@@ -191,7 +192,7 @@ def parse(data: Dict[str, Any], default_name: str = "study", base_dir=None,
     if (not isinstance(cases, list) or not cases or not all(isinstance(c, str) and c for c in cases)
             or len(set(cases)) != len(cases)):
         raise StudyError(f"study.cases must be a non-empty list of distinct sea-state names, got {cases!r}")
-    seeds = _int("study.seeds", st.get("seeds", 1), minimum=1)
+    seeds = _int("study.seeds", st.get("seeds", 1), minimum=1, maximum=MAX_SEEDS)
     wave_seed = _int("study.wave_seed", st.get("wave_seed", 1), minimum=0)
     noise_seed = _int("study.noise_seed", st.get("noise_seed", 2), minimum=0)
     _seed_range(seeds, wave_seed, noise_seed)
@@ -337,7 +338,7 @@ def select(study: Study, controllers: Optional[Sequence[str]] = None, cases: Opt
     figures = {k: v for k, v in study.figures.items()
                if k == "segment" or v in chosen_cases}
     if seeds is not None:
-        _seed_range(_int("seeds", seeds, 1), study.wave_seed, study.noise_seed)
+        _seed_range(_int("seeds", seeds, 1, MAX_SEEDS), study.wave_seed, study.noise_seed)
     return Study(study.name, study.description, tuple(chosen_cases), ctrl,
                  _int("seeds", seeds, 1) if seeds is not None else study.seeds,
                  study.wave_seed, study.noise_seed,

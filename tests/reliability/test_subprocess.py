@@ -103,6 +103,22 @@ def test_sigkill_mid_run_leaves_the_rows_so_far_and_a_folder_marked_running(tmp_
     assert all(line.count(",") == width for line in lines[:-1])
 
 
+def test_the_extraction_folder_of_a_killed_run_is_removed_by_the_next_run(tmp_path, fmu_dir):
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    out = tmp_path / "out"
+    proc = start(fmu_dir, out, env={"TMPDIR": str(tmp)})
+    wait_for_rows(out / "timeseries.partial.csv", 50, proc)
+    proc.kill()
+    proc.communicate(timeout=60)
+    (left,) = [p.name for p in tmp.iterdir()]
+    assert left.startswith(f"wave_nmpc_fmus_{proc.pid}_")
+    again = start(fmu_dir, tmp_path / "again", env={"TMPDIR": str(tmp)})
+    _, err = again.communicate(timeout=300)
+    assert again.returncode == 0, err
+    assert list(tmp.iterdir()) == []
+
+
 def test_a_disk_that_fills_up_mid_run_is_a_named_error_with_the_summary_written(tmp_path, fmu_dir, tmpfs):
     """A real full disk: a 6 MB tmpfs (the preflight estimate of this run, 5 MB, fits), filled
     by another file once the run is going."""
