@@ -102,6 +102,14 @@ DEFAULT_COMPARE = (("nmpc", "ff"), ("ff", "cpd"), ("nmpc", "cpd"))
 _COST = {"nmpc": 10.0, "ff": 2.5, "cpd": 1.0}
 
 
+class StudyInterrupted(KeyboardInterrupt):
+    """A study stopped by a signal (``signal``: the one, when known)."""
+
+    def __init__(self, message: str = "", signal: Optional[int] = None):
+        super().__init__(message)
+        self.signal = signal
+
+
 class StudyError(ScenarioError):
     """A study file that does not follow the format, or a requested scenario that is missing."""
 
@@ -461,7 +469,7 @@ def run_one(task: Dict[str, Any]) -> Dict[str, Any]:
                             source=Path(task["source"]))
         outcome = run(scenario, out_dir=out_dir, quiet=True, figures=task["figures"], log=None)
         res = outcome.result
-        return {**base, "status": res.status, "message": res.message,
+        return {**base, "status": res.status, "message": res.message, "signal": res.signal,
                 "failed_instance": res.failed_instance, "failed_time": res.failed_time,
                 "wall_s": time.perf_counter() - t0, "loop_s": res.wall.get("loop"),
                 "loop_cpu_s": res.wall.get("loop_cpu"), "pid": os.getpid()}
@@ -590,7 +598,7 @@ def _execute(todo: List[Dict[str, Any]], workers: int, results: Dict[str, Dict[s
             results[task["key"]] = r = run_one(task)
             say(f"[{i}/{total}] {task['key']}: {r['status']} ({r['wall_s']:.1f} s) {r.get('message', '')}")
             if r["status"] == "interrupted":
-                raise KeyboardInterrupt(r["message"])
+                raise StudyInterrupted(r["message"], r.get("signal"))
         return
     pending = list(todo)
     for attempt in (1, 2):   # a crashed worker breaks the pool: the runs it took down get one more try
@@ -617,7 +625,7 @@ def _execute(todo: List[Dict[str, Any]], workers: int, results: Dict[str, Dict[s
                 interrupted = True
             if interrupted:
                 _collect_after_interrupt(pool, futures, results, say)
-                raise KeyboardInterrupt("study interrupted")
+                raise StudyInterrupted("study interrupted")
         pending = [t for t in pending if t["key"] not in results]
         if pending and attempt == 1:
             say(f"a worker process died; retrying {len(pending)} run(s) in a new pool")
@@ -697,8 +705,32 @@ def _manifest(study: Study, out: Path, tasks, results, wall: float, hashes) -> D
 # ---------------------------------------------------------------------------- command line
 def cli_run(path, out=None, quiet=False, fmu_dir=None, algorithm=None, controllers=None, cases=None,
             seeds=None, workers=None, reuse=False, experiment=None) -> int:
-    """Run a study file from the command line; exit status as :mod:`orchestrator.cli`."""
+    """Run a study file from the command line; exit status as :mod:`orchestrator.cli`
+    (SIGTERM stops the study as Ctrl-C does, exit 143)."""
+    import signal
+    import threading
+
     log = lambda m: print(m, file=sys.stderr)   # noqa: E731
+    received: List[int] = []
+
+    def on_term(signum, frame):
+        received.append(signum)
+        raise StudyInterrupted("study interrupted", signum)
+
+    main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, on_term) if main else None
+    try:
+        return _cli_run(path, out, quiet, fmu_dir, algorithm, controllers, cases, seeds, workers, reuse,
+                        experiment, log, received)
+    finally:
+        if main:
+            signal.signal(signal.SIGTERM, previous if previous is not None else signal.SIG_DFL)
+
+
+def _cli_run(path, out, quiet, fmu_dir, algorithm, controllers, cases, seeds, workers, reuse, experiment,
+             log, received) -> int:
+    import signal
+
     try:
         study = select(load(path), controllers=controllers, cases=cases, seeds=seeds, workers=workers,
                        experiment=experiment)
@@ -707,10 +739,11 @@ def cli_run(path, out=None, quiet=False, fmu_dir=None, algorithm=None, controlle
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print("interrupted: no further run started; study.json records every run's status "
-              "(--reuse resumes)", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:
+        sig = getattr(exc, "signal", None) or (received[0] if received else signal.SIGINT)
+        print(f"interrupted by {signal.Signals(sig).name}: no further run started; study.json records "
+              f"every run's status (--reuse resumes)", file=sys.stderr)
+        return 128 + sig
     bad = [r for r in outcome.runs if r["status"] not in ("ok", "reused")]
     print(f"{study.name}: {len(outcome.runs)} runs in {outcome.wall_s:.0f} s wall "
           f"({len(bad)} not ok); report in {outcome.out_dir / 'report.md'}")

@@ -203,6 +203,23 @@ def test_ctrl_c_in_a_study_records_the_runs_in_progress_as_interrupted(tmp_path,
     assert list(tmp.iterdir()) == [], "no temporary files are left"
 
 
+def test_sigterm_to_a_study_stops_it_like_ctrl_c_and_exits_143(tmp_path, fmu_dir):
+    path = tmp_path / "study.toml"
+    path.write_text(STUDY.format(scenarios=ROOT / "scenarios"))
+    out = tmp_path / "study"
+    proc = subprocess.Popen([sys.executable, "-m", "orchestrator", "run", str(path), "--out", str(out),
+                             "--fmu-dir", str(fmu_dir)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, cwd=ROOT)
+    wait_for_rows(out / "runs" / "cpd_W1_seed0" / "timeseries.partial.csv", 100, proc, timeout=300)
+    proc.terminate()                         # the study's own process only
+    _, err = proc.communicate(timeout=300)
+    assert proc.returncode == 143, err
+    assert "interrupted by SIGTERM: no further run started" in err
+    runs = {r["key"]: r for r in json.loads((out / "study.json").read_text())["runs"]}
+    assert runs["cpd_W1_seed0"]["status"] == "interrupted"
+    assert "failed" not in {r["status"] for r in runs.values()}
+
+
 def test_a_study_leaves_no_temporary_files(tmp_path, fmu_dir):
     path = tmp_path / "study.toml"
     path.write_text(STUDY.format(scenarios=ROOT / "scenarios").replace("seeds = 3", "seeds = 2")
