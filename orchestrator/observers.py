@@ -1,6 +1,8 @@
 """Observers of a co-simulation run (:class:`orchestrator.master.Observer`): the recorder
-(``timeseries.csv`` and ``summary.json``), the progress bar, and the tracking and power
-metrics of the paper's results (Section "Trajectory Tracking Performance").
+(``timeseries.csv`` streamed as the run goes, ``walltime.csv`` for the wall-clock outputs,
+``summary.json`` written atomically; docs/reliability.md), the progress bar, and the
+tracking and power metrics of the paper's results (Section "Trajectory Tracking
+Performance").
 
 Metrics (over the mission window [warmup, stop], the communication points t_k in it):
 
@@ -11,7 +13,9 @@ Metrics (over the mission window [warmup, stop], the communication points t_k in
   ``controller.mu``) through :mod:`orchestrator.power`: mean power and energy, with mu_k held
   over [t_k, t_k + h) for the t_k in [warmup, stop).
 
-A missing role skips the metrics that need it, with a note in the summary.
+A missing role skips the metrics that need it, with a note in the summary. Every
+``preview_valid`` output the master reads is watched too: the fraction of the window in which
+it was 1 goes into the metrics, and a note (printed by the CLI) when it was not 1 throughout.
 """
 from __future__ import annotations
 
