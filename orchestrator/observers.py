@@ -82,8 +82,9 @@ class Series(Observer):
 WALL_CLOCK_NAMES = ("solve_time",)
 TIMESERIES, PARTIAL, WALLTIME, SUMMARY = ("timeseries.csv", "timeseries.partial.csv", "walltime.csv",
                                          "summary.json")
+WALL_PARTIAL = "walltime.partial.csv"
 # Files of an earlier run in the folder that would look current next to a new run's.
-STALE = (TIMESERIES, PARTIAL, WALLTIME, "trajectory.png", "errors.png")
+STALE = (TIMESERIES, PARTIAL, WALLTIME, WALL_PARTIAL, "trajectory.png", "errors.png")
 RESERVE = ".space-reserve"       # freed to write the summary when the disk fills up
 RESERVE_BYTES = 256 * 1024
 _OUT_OF_SPACE = (errno.ENOSPC, errno.EFBIG, getattr(errno, "EDQUOT", errno.ENOSPC))
@@ -151,6 +152,7 @@ class Recorder(Series):
         self.summary: Dict[str, Any] = {}
         self.error: Optional[str] = None          # why the results could not all be written
         self._file = None
+        self._wfile = None
         self._written = 0
 
     def on_start(self, system: System, layout: Layout) -> None:
@@ -180,6 +182,9 @@ class Recorder(Series):
                 f.write(b"\0" * RESERVE_BYTES)
             self._file = open(out / PARTIAL, "w", newline="\n")
             self._file.write(",".join(["time"] + [self.variables[i].full for i in self._columns]) + "\n")
+            if len(self._wall):
+                self._wfile = open(out / WALL_PARTIAL, "w", newline="\n")
+                self._wfile.write(",".join(["time"] + [self.variables[i].full for i in self._wall]) + "\n")
         except OSError as exc:
             self.error = describe_os_error(exc, exc.filename or out)
             self._close()
@@ -194,6 +199,9 @@ class Recorder(Series):
         try:
             self._write_rows(self._file, self._written, self.rows, self._columns)
             self._file.flush()
+            if self._wfile is not None:
+                self._write_rows(self._wfile, self._written, self.rows, self._wall)
+                self._wfile.flush()
         except OSError as exc:
             self.error = describe_os_error(exc, self.out_dir / PARTIAL)
             self._close()
@@ -206,12 +214,14 @@ class Recorder(Series):
             np.savetxt(f, rows, fmt="%.17g", delimiter=",")
 
     def _close(self) -> None:
-        if self._file is not None:
-            f, self._file = self._file, None
-            try:
-                f.close()
-            except OSError as exc:
-                self.error = self.error or describe_os_error(exc, self.out_dir / PARTIAL)
+        for attr, name in (("_file", PARTIAL), ("_wfile", WALL_PARTIAL)):
+            f = getattr(self, attr)
+            if f is not None:
+                setattr(self, attr, None)
+                try:
+                    f.close()
+                except OSError as exc:
+                    self.error = self.error or describe_os_error(exc, self.out_dir / name)
 
     def on_end(self, result: RunResult) -> None:
         out = self.out_dir
@@ -221,7 +231,7 @@ class Recorder(Series):
                 self._close()
                 os.replace(out / PARTIAL, out / TIMESERIES)
                 if len(self._wall):
-                    self.write_csv(out / WALLTIME, self._wall)
+                    os.replace(out / WALL_PARTIAL, out / WALLTIME)
             except (OSError, OutputError) as exc:
                 self.error = self.error or describe_os_error(exc, out / PARTIAL)
                 self._close()

@@ -83,6 +83,7 @@ def test_sigint_while_the_nmpc_solves_stops_the_run_between_steps(tmp_path, fmu_
     assert s["status"] == "interrupted" and s["failed_instance"] is None
     assert all(m["status"] not in ("Error", "Fatal") for ms in s["logs"].values() for m in ms)
     assert len((out / "walltime.csv").read_text().splitlines()) == s["samples"] + 1
+    assert not (out / "walltime.partial.csv").exists()
 
 
 def test_sigkill_mid_run_leaves_the_rows_so_far_and_a_folder_marked_running(tmp_path, fmu_dir):
