@@ -106,10 +106,12 @@ def test_when_the_fallback_is_not_private_either_the_nmpc_runs_uncompiled(tmp_pa
 
 
 RACE = textwrap.dedent("""
-    import sys, time
+    import os, sys, time
+    from pathlib import Path
     from components.control.nmpc_ocp import OcpConfig, TrackingOcp
-    start = float(sys.argv[1])
-    while time.time() < start:
+    barrier = Path(sys.argv[1])
+    (barrier / str(os.getpid())).touch()          # ready; start when both are
+    while len(list(barrier.iterdir())) < 2:
         time.sleep(0.001)
     ocp = TrackingOcp(OcpConfig(N=6, Q=(250.0, 250.0, 5.0e4), P=(250.0, 250.0, 5.0e4)))
     print("compiled" if ocp.compiled else "not compiled: " + str(ocp.codegen_error))
@@ -117,13 +119,13 @@ RACE = textwrap.dedent("""
 
 
 def test_two_processes_building_the_same_library_at_once(cache, tmp_path):
-    import time
-
     script = tmp_path / "race.py"
     script.write_text(RACE)
+    barrier = tmp_path / "barrier"
+    barrier.mkdir()
+    # a rebuild would warn: as an error, it fails the process (neither may see a bad library)
     env = {**os.environ, codegen.CACHE_ENV: str(cache), "PYTHONWARNINGS": "error::RuntimeWarning"}
-    start = str(time.time() + 3.0)
-    procs = [subprocess.Popen([sys.executable, str(script), start], stdout=subprocess.PIPE,
+    procs = [subprocess.Popen([sys.executable, str(script), str(barrier)], stdout=subprocess.PIPE,
                               stderr=subprocess.PIPE, text=True, env=env) for _ in range(2)]
     outs = [p.communicate(timeout=300) for p in procs]
     for p, (out, err) in zip(procs, outs):
