@@ -89,6 +89,7 @@ from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 from . import scenario as sc
 from .scenario import ScenarioError, name_and_description, read_toml
 
+MAX_SEEDS = 100_000      # runs per case and controller (the plan is built in memory)
 EXPERIMENT_KEYS = ("start", "stop", "step", "warmup", "algorithm")
 _STUDY_KEYS = ("cases", "seeds", "wave_seed", "noise_seed", "workers", "run_figures", "controllers",
                "experiment", "compare", "figures")
@@ -99,6 +100,14 @@ LABELS = {"cpd": "C-PD", "ff": "FF", "nmpc": "NMPC"}
 DEFAULT_COMPARE = (("nmpc", "ff"), ("ff", "cpd"), ("nmpc", "cpd"))
 # Relative cost of one run by controller (scheduling order only: the longest start first).
 _COST = {"nmpc": 10.0, "ff": 2.5, "cpd": 1.0}
+
+
+class StudyInterrupted(KeyboardInterrupt):
+    """A study stopped by a signal (``signal``: the one, when known)."""
+
+    def __init__(self, message: str = "", signal: Optional[int] = None):
+        super().__init__(message)
+        self.signal = signal
 
 
 class StudyError(ScenarioError):
@@ -191,9 +200,10 @@ def parse(data: Dict[str, Any], default_name: str = "study", base_dir=None,
     if (not isinstance(cases, list) or not cases or not all(isinstance(c, str) and c for c in cases)
             or len(set(cases)) != len(cases)):
         raise StudyError(f"study.cases must be a non-empty list of distinct sea-state names, got {cases!r}")
-    seeds = _int("study.seeds", st.get("seeds", 1), minimum=1)
+    seeds = _int("study.seeds", st.get("seeds", 1), minimum=1, maximum=MAX_SEEDS)
     wave_seed = _int("study.wave_seed", st.get("wave_seed", 1), minimum=0)
     noise_seed = _int("study.noise_seed", st.get("noise_seed", 2), minimum=0)
+    _seed_range(seeds, wave_seed, noise_seed)
     workers = _int("study.workers", st.get("workers", os.cpu_count() or 1), minimum=1)
     run_figures = st.get("run_figures", False)
     if not isinstance(run_figures, bool):
@@ -295,10 +305,19 @@ def _is_number(v) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
 
 
-def _int(key: str, value, minimum: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-        raise StudyError(f"{key} must be an integer >= {minimum}, got {value!r}")
+def _int(key: str, value, minimum: int, maximum: int = sc.INT32_MAX) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or not minimum <= value <= maximum:
+        raise StudyError(f"{key} must be an integer in [{minimum}, {maximum}], got {value!r}")
     return value
+
+
+def _seed_range(seeds: int, wave_seed: int, noise_seed: int) -> None:
+    """Run i takes the seeds wave_seed + i and noise_seed + i: the last run's must still fit
+    the FMUs' 32-bit Integer (orchestrator.scenario.INT32_MAX)."""
+    for key, first in (("study.wave_seed", wave_seed), ("study.noise_seed", noise_seed)):
+        if first + seeds - 1 > sc.INT32_MAX:
+            raise StudyError(f"{key} = {first} with seeds = {seeds}: the last run's seed {first + seeds - 1} "
+                             f"exceeds {sc.INT32_MAX} (the FMUs take seeds as 32-bit FMI Integers)")
 
 
 # ---------------------------------------------------------------------------- selection and plan
@@ -326,6 +345,8 @@ def select(study: Study, controllers: Optional[Sequence[str]] = None, cases: Opt
     compare = tuple(c for c in study.compare if c.candidate in ctrl and c.baseline in ctrl)
     figures = {k: v for k, v in study.figures.items()
                if k == "segment" or v in chosen_cases}
+    if seeds is not None:
+        _seed_range(_int("seeds", seeds, 1, MAX_SEEDS), study.wave_seed, study.noise_seed)
     return Study(study.name, study.description, tuple(chosen_cases), ctrl,
                  _int("seeds", seeds, 1) if seeds is not None else study.seeds,
                  study.wave_seed, study.noise_seed,
@@ -355,11 +376,7 @@ def scenario_data(study: Study, spec: RunSpec, fmu_paths: Optional[Dict[str, Pat
     """The TOML data of one run: the controller's scenario file with the case as sea state,
     the run's seeds, the study's experiment overrides and the controller's parameter
     overrides; FMU model identifiers replaced by the paths in ``fmu_paths`` (if given)."""
-    try:
-        data = tomllib.loads(spec.scenario_path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise StudyError(f"{spec.scenario_path}: not valid TOML: {exc}") from None
-    data = copy.deepcopy(data)
+    data = copy.deepcopy(read_toml(spec.scenario_path, "scenario", StudyError))
     data["name"] = spec.key
     data.setdefault("sea", {})
     data["sea"]["state"] = spec.case
@@ -452,7 +469,7 @@ def run_one(task: Dict[str, Any]) -> Dict[str, Any]:
                             source=Path(task["source"]))
         outcome = run(scenario, out_dir=out_dir, quiet=True, figures=task["figures"], log=None)
         res = outcome.result
-        return {**base, "status": res.status, "message": res.message,
+        return {**base, "status": res.status, "message": res.message, "signal": res.signal,
                 "failed_instance": res.failed_instance, "failed_time": res.failed_time,
                 "wall_s": time.perf_counter() - t0, "loop_s": res.wall.get("loop"),
                 "loop_cpu_s": res.wall.get("loop_cpu"), "pid": os.getpid()}
@@ -498,7 +515,9 @@ def run_study(study: Study, out_dir=None, fmu_dir=None, reuse: bool = False, qui
     out = Path(out_dir) if out_dir is not None else Path("results") / study.name
     runs = plan(study)
     names = fmu_names(study, runs)
-    out.mkdir(parents=True, exist_ok=True)
+    from .run import check_folder
+
+    check_folder(out, "study folder", StudyError)
     fmu_paths = prepare_fmus(names, out, fmu_dir, log=say)
     hashes = {n: fmu_source_hash(p) for n, p in fmu_paths.items()}
 
@@ -542,12 +561,12 @@ def run_study(study: Study, out_dir=None, fmu_dir=None, reuse: bool = False, qui
         # Keep what finished: the manifest lists the rest as "not run" (python -m
         # orchestrator.report can still write the report, --reuse resumes).
         manifest = _manifest(study, out, tasks, results, time.perf_counter() - t_start, hashes)
-        (out / "study.json").write_text(json.dumps(manifest, indent=2, default=str) + "\n")
+        _write_manifest(out, manifest)
         raise
 
     wall = time.perf_counter() - t_start
     manifest = _manifest(study, out, tasks, results, wall, hashes)
-    (out / "study.json").write_text(json.dumps(manifest, indent=2, default=str) + "\n")
+    _write_manifest(out, manifest)
     outcome = StudyOutcome(study, out, manifest["runs"], wall)
     if report:
         from . import report as report_mod
@@ -557,7 +576,20 @@ def run_study(study: Study, out_dir=None, fmu_dir=None, reuse: bool = False, qui
     return outcome
 
 
+def _ignore_sigint() -> None:
+    """Pool worker initialiser: an idle worker ignores SIGINT (Ctrl-C reaches the whole
+    process group); a running one stops its run between two steps (the master's handler),
+    which then comes back with status "interrupted"."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def _execute(todo: List[Dict[str, Any]], workers: int, results: Dict[str, Dict[str, Any]], say) -> None:
+    """Run ``todo`` into ``results``. A run that comes back "interrupted" (SIGINT or SIGTERM
+    in its process) or Ctrl-C in this one stops the study: no further run starts, the runs
+    in progress (interrupted too when the signal reached the process group) are waited for
+    and recorded, then KeyboardInterrupt is raised."""
     total = len(todo)
     if not todo:
         return
@@ -565,13 +597,17 @@ def _execute(todo: List[Dict[str, Any]], workers: int, results: Dict[str, Dict[s
         for i, task in enumerate(todo, start=1):
             results[task["key"]] = r = run_one(task)
             say(f"[{i}/{total}] {task['key']}: {r['status']} ({r['wall_s']:.1f} s) {r.get('message', '')}")
+            if r["status"] == "interrupted":
+                raise StudyInterrupted(r["message"], r.get("signal"))
         return
     pending = list(todo)
     for attempt in (1, 2):   # a crashed worker breaks the pool: the runs it took down get one more try
         if not pending:
             return
-        with ProcessPoolExecutor(max_workers=min(workers, len(pending)), mp_context=get_context("spawn")) as pool:
+        with ProcessPoolExecutor(max_workers=min(workers, len(pending)), mp_context=get_context("spawn"),
+                                 initializer=_ignore_sigint) as pool:
             futures = {pool.submit(run_one, task): task for task in pending}
+            interrupted = False
             try:
                 for fut in as_completed(futures):
                     task = futures[fut]
@@ -582,16 +618,59 @@ def _execute(todo: List[Dict[str, Any]], workers: int, results: Dict[str, Dict[s
                     results[task["key"]] = r
                     say(f"[{len(results)}/{total}] {task['key']}: {r['status']} ({r['wall_s']:.1f} s) "
                         f"{r.get('message', '')}")
+                    if r["status"] == "interrupted":
+                        interrupted = True
+                        break
             except KeyboardInterrupt:
-                for fut in futures:
-                    fut.cancel()
-                raise
+                interrupted = True
+            if interrupted:
+                _collect_after_interrupt(pool, futures, results, say)
+                raise StudyInterrupted("study interrupted")
         pending = [t for t in pending if t["key"] not in results]
         if pending and attempt == 1:
             say(f"a worker process died; retrying {len(pending)} run(s) in a new pool")
     for task in pending:
         results[task["key"]] = {"key": task["key"], "folder": task["out_dir"], "status": "error",
                                 "message": "the worker process running it died (twice)"}
+
+
+def _collect_after_interrupt(pool, futures, results, say, timeout: float = 60.0) -> None:
+    """Cancel the runs not started, ask the ones in progress to stop (SIGINT to the
+    workers: their runs end "interrupted" at the next step; idle workers ignore it), wait
+    for them (up to ``timeout``; a second Ctrl-C gives up) and record what they return."""
+    import signal
+
+    from concurrent.futures import FIRST_COMPLETED, wait
+
+    for fut in futures:
+        fut.cancel()
+    # Futures already handed to the pool's queue cannot be cancelled: their runs start and
+    # are stopped by the next SIGINT, so the workers get one every half second.
+    running = {f for f in futures if not f.cancelled() and futures[f]["key"] not in results}
+    deadline = time.monotonic() + timeout
+    try:
+        while running and time.monotonic() < deadline:
+            for pid in list(getattr(pool, "_processes", None) or {}):
+                try:
+                    os.kill(pid, signal.SIGINT)
+                except OSError:
+                    pass
+            done, running = wait(running, timeout=0.5, return_when=FIRST_COMPLETED)
+            for fut in done:
+                try:
+                    r = fut.result()
+                except Exception:   # noqa: BLE001 - a broken pool: nothing to record
+                    continue
+                results[futures[fut]["key"]] = r
+                say(f"{futures[fut]['key']}: {r['status']} {r.get('message', '')}")
+    except KeyboardInterrupt:
+        pass
+
+
+def _write_manifest(out: Path, manifest: Dict[str, Any]) -> None:
+    from .observers import write_atomic
+
+    write_atomic(out / "study.json", json.dumps(manifest, indent=2, default=str) + "\n")
 
 
 def _manifest(study: Study, out: Path, tasks, results, wall: float, hashes) -> Dict[str, Any]:
@@ -626,8 +705,32 @@ def _manifest(study: Study, out: Path, tasks, results, wall: float, hashes) -> D
 # ---------------------------------------------------------------------------- command line
 def cli_run(path, out=None, quiet=False, fmu_dir=None, algorithm=None, controllers=None, cases=None,
             seeds=None, workers=None, reuse=False, experiment=None) -> int:
-    """Run a study file from the command line; exit status as :mod:`orchestrator.cli`."""
+    """Run a study file from the command line; exit status as :mod:`orchestrator.cli`
+    (SIGTERM stops the study as Ctrl-C does, exit 143)."""
+    import signal
+    import threading
+
     log = lambda m: print(m, file=sys.stderr)   # noqa: E731
+    received: List[int] = []
+
+    def on_term(signum, frame):
+        received.append(signum)
+        raise StudyInterrupted("study interrupted", signum)
+
+    main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, on_term) if main else None
+    try:
+        return _cli_run(path, out, quiet, fmu_dir, algorithm, controllers, cases, seeds, workers, reuse,
+                        experiment, log, received)
+    finally:
+        if main:
+            signal.signal(signal.SIGTERM, previous if previous is not None else signal.SIG_DFL)
+
+
+def _cli_run(path, out, quiet, fmu_dir, algorithm, controllers, cases, seeds, workers, reuse, experiment,
+             log, received) -> int:
+    import signal
+
     try:
         study = select(load(path), controllers=controllers, cases=cases, seeds=seeds, workers=workers,
                        experiment=experiment)
@@ -636,9 +739,11 @@ def cli_run(path, out=None, quiet=False, fmu_dir=None, algorithm=None, controlle
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:
+        sig = getattr(exc, "signal", None) or (received[0] if received else signal.SIGINT)
+        print(f"interrupted by {signal.Signals(sig).name}: no further run started; study.json records "
+              f"every run's status (--reuse resumes)", file=sys.stderr)
+        return 128 + sig
     bad = [r for r in outcome.runs if r["status"] not in ("ok", "reused")]
     print(f"{study.name}: {len(outcome.runs)} runs in {outcome.wall_s:.0f} s wall "
           f"({len(bad)} not ok); report in {outcome.out_dir / 'report.md'}")
