@@ -1,7 +1,8 @@
 """What a Jacobi master costs, and what the controllers' lag compensation gives back.
 
 For C-PD, FF and NMPC in W1-W3 (the scenario files ``scenarios/{cpd,ff,nmpc}_W*.toml`` as
-they are: wave seed 1, noise seed 2, 600 s with the 300 s mission), three runs each through
+they are: wave seed 1, noise seed 2, or those of run i of a study with ``--seed-index i``; 600 s
+with the 300 s mission), three runs each through
 the co-simulation master:
 
 * ``gauss-seidel``: the paper's loop (the scenario as it is);
@@ -15,7 +16,8 @@ Gauss-Seidel; and, from the FMUs' own ModelStructure, which outputs of each FMU 
 feedthrough and the Gauss-Seidel order the master derives for each loop::
 
     python benchmarks/jacobi_report.py [--controllers cpd ff nmpc] [--cases W1 W2 W3]
-                                       [--workers 2] [--lag 2] [--out results/jacobi_report]
+                                       [--workers 2] [--lag 2] [--seed-index 0]
+                                       [--out results/jacobi_report]
 
 Results: ``<out>/report.md``, ``<out>/report.json``, every run's folder ``<out>/runs/*``.
 An NMPC run takes 30-110 s (the uncompensated one under Jacobi up to 300 s: it solves twice
@@ -41,10 +43,13 @@ LABELS = {"gauss-seidel": "Gauss-Seidel", "jacobi": "Jacobi", "jacobi+lag": "Jac
 CONTROLLERS = {"cpd": "C-PD", "ff": "FF", "nmpc": "NMPC"}
 
 
-def scenario_data(controller: str, case: str, variant: str, lag: int) -> Dict[str, Any]:
+def scenario_data(controller: str, case: str, variant: str, lag: int, seed_index: int = 0) -> Dict[str, Any]:
     from orchestrator import scenario as sc
 
     data = copy.deepcopy(sc.read_toml(SCENARIOS / f"{controller}_{case}.toml"))
+    if seed_index:   # as a study numbers its runs: sea.seed = 1 + i, noise.seed = 2 + i
+        data["sea"]["seed"] = data["sea"]["seed"] + seed_index
+        data["noise"]["seed"] = data["noise"]["seed"] + seed_index
     if variant != "gauss-seidel":
         data["experiment"]["algorithm"] = "jacobi"
     if variant == "jacobi+lag":
@@ -147,6 +152,8 @@ def main(argv=None) -> int:
     ap.add_argument("--cases", nargs="+", default=["W1", "W2", "W3"])
     ap.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
     ap.add_argument("--lag", type=int, default=2, help="lag_steps of the compensated runs (default 2)")
+    ap.add_argument("--seed-index", type=int, default=0,
+                    help="i: wave seed 1 + i, noise seed 2 + i, as run i of a study (default 0: the files' seeds)")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", type=Path, default=ROOT / "results" / "jacobi_report")
     args = ap.parse_args(argv)
@@ -162,7 +169,7 @@ def main(argv=None) -> int:
         for case in args.cases:
             for variant in args.variants:
                 key = f"{c}_{case}_{variant.replace('+', '_')}"
-                data = scenario_data(c, case, variant, args.lag)
+                data = scenario_data(c, case, variant, args.lag, args.seed_index)
                 for spec in data["fmus"].values():
                     spec["fmu"] = str(fmu_paths[spec["fmu"]])
                 tasks.append({"key": key, "data": data,
@@ -182,8 +189,9 @@ def main(argv=None) -> int:
     structure = feedthrough_table(args.controllers, args.cases[0])
     table = markdown(results, args.controllers, args.cases, args.lag)
     args.out.mkdir(parents=True, exist_ok=True)
+    seeds = f"wave seed {1 + args.seed_index}, noise seed {2 + args.seed_index}"
     report = [f"# Jacobi masters: cost and lag compensation\n",
-              f"One run per cell (wave seed 1, noise seed 2), mission RMSE surge / heave (m) / pitch (deg); "
+              f"One run per cell ({seeds}), mission RMSE surge / heave (m) / pitch (deg); "
               f"change of the RMSE against Gauss-Seidel. {len(tasks)} runs in {wall:.0f} s on "
               f"{args.workers} worker(s).\n", table, "\n## Feedthrough (ModelStructure)\n"]
     for fmu, e in sorted(structure["fmus"].items()):
