@@ -2,8 +2,7 @@
 
 For C-PD, FF and NMPC in W1-W3 (the scenario files ``scenarios/{cpd,ff,nmpc}_W*.toml`` as
 they are: wave seed 1, noise seed 2, or those of run i of a study with ``--seed-index i``; 600 s
-with the 300 s mission), three runs each through
-the co-simulation master:
+with the 300 s mission), three runs each through the co-simulation master:
 
 * ``gauss-seidel``: the paper's loop (the scenario as it is);
 * ``jacobi``: ``experiment.algorithm = "jacobi"``, which stands in for a Jacobi-only master
@@ -69,6 +68,7 @@ def run_task(task: Dict[str, Any]) -> Dict[str, Any]:
         outcome = run(scenario, out_dir=task["out_dir"], quiet=True, figures=False, log=None)
         m = outcome.summary.get("metrics") or {}
         return {**task["meta"], "status": outcome.result.status, "message": outcome.result.message,
+                "failed_time": outcome.result.failed_time,
                 "rmse": {d: m[d]["rmse"] for d in ("surge", "heave", "pitch") if d in m},
                 "pitch_rmse_deg": m.get("pitch", {}).get("rmse_deg"),
                 "loss_of_control": m.get("loss_of_control"), "wall_s": time.perf_counter() - t0}
@@ -118,7 +118,8 @@ def _ports(inst) -> Dict[str, list]:
 
 def _cell(run: Dict[str, Any]) -> str:
     if run.get("status") != "ok" or "pitch_rmse_deg" not in run or run["pitch_rmse_deg"] is None:
-        return f"{run.get('status')}: {run.get('message', '')[:60]}"
+        when = run.get("failed_time")
+        return f"**{run.get('status')}**" + ("" if when is None else f" at t = {when:.1f} s")
     r = run["rmse"]
     text = f"{r['surge']:.3f} / {r['heave']:.3f} / {run['pitch_rmse_deg']:.1f}"
     lost = run.get("loss_of_control") or {}
@@ -201,6 +202,10 @@ def main(argv=None) -> int:
     for c, o in structure["orders"].items():
         report.append(f"* {CONTROLLERS[c]}: {' -> '.join(o['order'])}; visits: {' | '.join(o['visits'])}; "
                       f"set after all outputs: {o['late']}")
+    failures = [r for r in sorted(results, key=lambda r: r["key"]) if r["status"] != "ok"]
+    if failures:
+        report.append("\n## Runs that did not finish\n")
+        report += [f"* {r['key']}: {r.get('message', '')}" for r in failures]
     text = "\n".join(report) + "\n"
     (args.out / "report.md").write_text(text)
     (args.out / "report.json").write_text(json.dumps({"runs": sorted(results, key=lambda r: r["key"]),
