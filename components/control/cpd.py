@@ -129,11 +129,13 @@ class CascadedPD(Component):
     (``components.control.lag``): the estimate is ``lag_steps`` steps old when the command
     computed from it starts to act, i.e. it reaches the controller ``lag_steps - 1`` steps
     late and the command is applied one step late, as under a Jacobi master (there
-    ``lag_steps = 2``: the estimate of y_{k-2} behind the command over [t_k, t_{k+1}]). The controller then computes, at ``advance(t_k)``, the command
-    for [t_{k+1}, t_{k+2}] from the estimate predicted over ``lag_steps`` steps with the
-    vehicle's model and its own past commands, and the reference extrapolated one step;
-    ``output`` returns that held command (the plain law before the first step). Hidden state
-    then also holds the command history, the held command and the previous reference.
+    ``lag_steps = 2``: the estimate of y_{k-2} behind the command over [t_k, t_{k+1}]). The
+    controller then computes, at ``advance(t_k)``, the command for [t_{k+1}, t_{k+2}] from
+    the estimate predicted over ``lag_steps`` steps with the vehicle's model, its own past
+    commands and the load that explains the last step of the estimates, and the reference
+    extrapolated one step; ``output`` returns that held command (the plain law before the
+    first step). Hidden state then also holds the command history, the held command, the
+    previous estimate, load estimate and reference.
     """
 
     def __init__(self, Kp=KP_DEFAULT, Kd=KD_DEFAULT, Kv=KV_DEFAULT,

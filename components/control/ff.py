@@ -67,8 +67,9 @@ Lag compensation (``lag_steps``, default 0: off; ``components.control.lag``)
     late (a Jacobi master: ``lag_steps = 2``). At ``advance(t_k)`` the FF
     computes the command for [t_{k+1}, t_{k+2}] and holds it (``output`` returns it): the
     C-PD on the estimate predicted over ``lag_steps`` steps with the vehicle's model, its own
-    past commands and the load it was given for each of those steps (tau_pred, zero without
-    a valid preview), with the reference extrapolated one step; plus the feed-forward of the
+    past commands and the load it was given for each of those steps (tau_pred; without a
+    valid preview, the load that explains the last step of the estimates), with the reference
+    extrapolated one step; plus the feed-forward of the
     load one step ahead, extrapolated linearly from this step's and the previous step's
     tau_pred (2 tau_k - tau_{k-1}; tau_k alone when the previous one was not valid).
 """

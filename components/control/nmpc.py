@@ -107,7 +107,8 @@ Lag compensation (``lag_steps``, default 0: off; ``components.control.lag``)
     them; before the first step it solves on the current inputs as without the option): the
     problem starts from the estimate predicted over ``lag_steps`` steps with the vehicle's
     model, the NMPC's own past commands and, for each of those steps, row 0 of the
-    tau_pred it was given then (zero without the preview); the reference and the preview
+    tau_pred it was given then (without the preview: the load that explains the last step
+    of the estimates, ``components.control.lag``); the reference and the preview
     are taken one row later (rows 1..N + 1 of x_ref_horizon, 1..N of tau_pred: both inputs
     must carry N + 2 and N + 1 rows, as the FMU's horizon ports do for N < HORIZON_MAX). The
     previous mu of the delta-mu cost is the command applied over [t_k, t_{k+1}], and the
@@ -412,9 +413,8 @@ class NMPC(Component):
         if use:
             tau_all = _vector(inputs, "tau_pred", minimum=NP * (N + 1))
             shifted["tau_pred"] = tau_all[NP:]
-        for name in ("preview_valid",):
-            if name in inputs:
-                shifted[name] = inputs[name]
+        if "preview_valid" in inputs:
+            shifted["preview_valid"] = inputs["preview_valid"]
         d = self._decide(shifted)
         held = d.outputs(self._fallbacks, self._overruns)
         self._commit(t, h, shifted)
