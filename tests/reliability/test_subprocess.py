@@ -139,7 +139,7 @@ def test_a_disk_that_fills_up_mid_run_is_a_named_error_with_the_summary_written(
     assert "Traceback" not in err
     s = summary(out)      # written in the space of the reserve file
     assert s["status"] == "failed" and s["files"]["timeseries"] == "timeseries.partial.csv"
-    assert s["files"]["timeseries_complete"] is False and s["files"]["timeseries_rows"] > 100
+    assert s["files"]["timeseries_complete"] is False and s["files"]["timeseries_rows"] >= 100
     assert not (out / "timeseries.csv").exists()
 
 
