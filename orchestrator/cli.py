@@ -1,6 +1,8 @@
 """Command line of the master::
 
     python -m orchestrator run SCENARIO [--out DIR] [--quiet] [--algorithm jacobi] [--fmu-dir DIR]
+    python -m orchestrator run FILE.ssp [...]        (an SSP archive: see orchestrator.ssp)
+    python -m orchestrator export SCENARIO --ssp FILE.ssp [--fmu-dir DIR] [--quiet]
     python -m orchestrator run STUDY [--out DIR] [--quiet] [--fmu-dir DIR]   (a file with [study]:
                                       see orchestrator.study; more options: python -m orchestrator.study)
     python -m orchestrator list [--scenarios DIR]
@@ -15,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import tempfile
 import tomllib
 from pathlib import Path
 from typing import List, Optional
@@ -35,13 +38,26 @@ def _scenario_dir(given: Optional[Path]) -> Path:
 
 def cmd_run(args) -> int:
     from . import study
-    from .run import run
 
+    if args.scenario.suffix.lower() == ".ssp":   # an SSP archive, extracted for the run
+        with tempfile.TemporaryDirectory(prefix="wave_nmpc_ssp_") as workdir:
+            return _run(args, workdir)
     if study.is_study(args.scenario):   # a study file ([study] table): the whole matrix
         return study.cli_run(args.scenario, out=args.out, quiet=args.quiet, fmu_dir=args.fmu_dir,
                              algorithm=args.algorithm)
+    return _run(args)
+
+
+def _run(args, ssp_workdir: Optional[str] = None) -> int:
+    from .run import run
+
     try:
-        outcome = run(args.scenario, out_dir=args.out, algorithm=args.algorithm, quiet=args.quiet,
+        scenario = args.scenario
+        if ssp_workdir is not None:
+            from . import ssp
+
+            scenario = ssp.load(args.scenario, ssp_workdir)
+        outcome = run(scenario, out_dir=args.out, algorithm=args.algorithm, quiet=args.quiet,
                       fmu_dir=args.fmu_dir, log=lambda m: print(m, file=sys.stderr))
     except ScenarioError as exc:
         print(f"error: {exc}", file=sys.stderr)
@@ -73,6 +89,21 @@ def cmd_run(args) -> int:
         print(f"run failed: {result.message}", file=sys.stderr)
     print(f"results in {outcome.out_dir}")
     return 0 if outcome.ok else 1
+
+
+def cmd_export(args) -> int:
+    from . import ssp
+
+    try:
+        system = ssp.export(args.scenario, args.ssp, fmu_dir=args.fmu_dir,
+                            log=None if args.quiet else (lambda m: print(m, file=sys.stderr)))
+    except ScenarioError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    n_params = sum(len(i.parameters) for i in system.instances.values())
+    print(f"{args.ssp}: {len(system.instances)} components, {len(system.links)} connections, "
+          f"{n_params} parameter values")
+    return 0
 
 
 def cmd_list(args) -> int:
@@ -142,12 +173,18 @@ def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m orchestrator", description="FMI co-simulation master")
     sub = p.add_subparsers(dest="command", required=True)
     r = sub.add_parser("run", help="co-simulate a scenario")
-    r.add_argument("scenario", type=Path, help="scenario TOML file")
+    r.add_argument("scenario", type=Path, help="scenario TOML file, study file or .ssp archive")
     r.add_argument("--out", type=Path, default=None, help="results folder (default results/<name>/)")
     r.add_argument("--quiet", action="store_true", help="no progress bar, no build messages")
     r.add_argument("--algorithm", choices=ALGORITHMS, default=None, help="override the scenario's master algorithm")
     r.add_argument("--fmu-dir", type=Path, default=None, help="where FMUs are built (default fmus/)")
     r.set_defaults(func=cmd_run)
+    e = sub.add_parser("export", help="write a scenario as an SSP 1.0 archive (FMUs, system, parameters)")
+    e.add_argument("scenario", type=Path, help="scenario TOML file")
+    e.add_argument("--ssp", type=Path, required=True, help="the .ssp file to write")
+    e.add_argument("--quiet", action="store_true", help="no build messages")
+    e.add_argument("--fmu-dir", type=Path, default=None, help="where FMUs are built (default fmus/)")
+    e.set_defaults(func=cmd_export)
     ls = sub.add_parser("list", help="list the scenarios and the FMUs that can be built")
     ls.add_argument("--scenarios", type=Path, default=None, help="scenario folder (default scenarios/)")
     ls.set_defaults(func=cmd_list)
