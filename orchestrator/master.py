@@ -26,6 +26,12 @@ FMUs are evaluated in parallel fashion, so a feedthrough output read at t_k was 
 inputs set at t_{k-1}: each feedthrough link of a chain adds one step of lag. On this
 project's loop the wave load applied over [t_k, t_k + h] is the one at the pose of t_{k-1},
 and mu_k comes from the reference of t_{k-1} and the estimate from the measurement y_{k-2}.
+At t_0 there is no t_{-1}: before the first communication point the master reads every
+output and sets every input once per FMU, so that the feedthrough outputs at t_0 are
+consistent with the connected values (as a Gauss-Seidel pass would give them) instead of
+being computed from the inputs' start values. This is what libcosim's fixed-step algorithm
+does in its initialisation (as many exchange rounds as there are FMUs), so the two masters
+step the same system from the same values.
 
 Values are exchanged with one ``fmi2GetReal``/``fmi2SetReal`` call per FMU per phase, through
 FMPy's ctypes functions on preallocated buffers: all outputs anybody reads land in one numpy
@@ -418,6 +424,8 @@ class Master:
         take = np.take
         on_step = [ob.on_step for ob in observers]
         try:
+            if self.algorithm == "jacobi":
+                self._settle(phase1, phase2, values, take, spent, order, start)
             for k in range(n + 1):
                 t = start + k * h
                 # Phase 1: each visit's inputs (sources already read), then its outputs.
@@ -460,3 +468,25 @@ class Master:
         finally:
             for sl, sec in zip(order, spent):
                 sl.seconds += sec
+
+    @staticmethod
+    def _settle(phase1, phase2, values, take, spent, order, t):
+        """Jacobi at t_0: read every output and set every input, once per FMU, so that the
+        feedthrough outputs at t_0 follow from the connected values rather than from the
+        inputs' start values (module docstring)."""
+        clock = time.perf_counter
+        for _ in range(len(order)):
+            for j, set_real, get_real, comp, ivr, i_n, iptr, ibuf, isrc, ovr, o_n, optr in phase1:
+                if o_n:
+                    c0 = clock()
+                    s = get_real(comp, ovr, o_n, optr)
+                    spent[j] += clock() - c0
+                    if s > _WARNING:
+                        raise order[j].error("fmi2GetReal", s, t)
+            for j, set_real, comp, ivr, i_n, iptr, ibuf, isrc in phase2:
+                take(values, isrc, out=ibuf)
+                c0 = clock()
+                s = set_real(comp, ivr, i_n, iptr)
+                spent[j] += clock() - c0
+                if s > _WARNING:
+                    raise order[j].error("fmi2SetReal", s, t)
