@@ -60,7 +60,12 @@ def _run(args, ssp_workdir: Optional[str] = None) -> int:
         outcome = run(scenario, out_dir=args.out, algorithm=args.algorithm, quiet=args.quiet,
                       fmu_dir=args.fmu_dir, log=lambda m: print(m, file=sys.stderr))
     except ScenarioError as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        message = str(exc)
+        if ssp_workdir is not None and not message.startswith(str(args.scenario)):
+            # found when checking the system against the FMUs: "connection 3" is the third
+            # ssd:Connection, "fmus.waves" the component waves
+            message = f"{args.scenario}: SystemStructure.ssd: {message}"
+        print(f"error: {message}", file=sys.stderr)
         return 2
     except KeyboardInterrupt as exc:
         print(f"{exc}; the results up to then are written", file=sys.stderr)

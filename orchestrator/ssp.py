@@ -118,10 +118,15 @@ def validate(path, kind: str, where: str = "") -> None:
     """Check the XML file ``path`` against the SSP 1.0 schema ``kind`` ("ssd" or "ssv");
     raise :class:`SspError` naming ``where`` (default: the path), the element and the line."""
     import xmlschema
+    from lxml import etree as ET
 
     where = where or str(path)
     try:
-        _schema(kind).validate(str(path))
+        tree = ET.parse(str(path))   # lxml, so that an invalid element has its line
+    except ET.XMLSyntaxError as exc:
+        raise SspError(f"{where}: not well-formed XML: {exc}") from None
+    try:
+        _schema(kind).validate(tree)
     except xmlschema.XMLSchemaValidationError as exc:
         line = getattr(getattr(exc, "elem", None), "sourceline", None)
         at = f" line {line}" if line else ""

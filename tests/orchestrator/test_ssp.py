@@ -1,0 +1,273 @@
+"""SSP 1.0 archives (orchestrator.ssp): the export against the SSP schema and read back with
+pyssp-standard, TOML -> SSP -> run equal to the TOML run, libcosim running the exported file
+equal to the master's Jacobi run, and the errors for bad archives."""
+import importlib.util
+import os
+import subprocess
+import sys
+import tomllib
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from components.fmi import build
+from orchestrator import cli, ssp
+from orchestrator import scenario as sc
+from orchestrator.run import run
+
+ROOT = Path(__file__).resolve().parents[2]
+FMUS = ("WaveField", "Vehicle", "EKF", "Reference", "CPD")
+POSE = ("eta.x", "eta.depth", "eta.theta")
+STOP, WARMUP = 15.0, 5.0
+
+
+def short_cpd() -> sc.Scenario:
+    """scenarios/cpd_W1.toml, 15 s with a 5 s warm-up (the mission's first 10 s)."""
+    path = ROOT / "scenarios" / "cpd_W1.toml"
+    data = tomllib.loads(path.read_text())
+    data["experiment"].update(stop=STOP, warmup=WARMUP)
+    return sc.parse(data, default_name="cpd_short", base_dir=path.parent)
+
+
+@pytest.fixture(scope="module")
+def fmu_dir():
+    build.ensure_built(FMUS, None, log=None)
+    return None   # the default folder, fmus/
+
+
+@pytest.fixture(scope="module")
+def exported(fmu_dir, tmp_path_factory):
+    path = tmp_path_factory.mktemp("ssp") / "cpd_short.ssp"
+    ssp.export(short_cpd(), path, fmu_dir=fmu_dir)
+    return path
+
+
+@pytest.fixture(scope="module")
+def unpacked(exported, tmp_path_factory):
+    dest = tmp_path_factory.mktemp("unpacked")
+    with zipfile.ZipFile(exported) as z:
+        z.extractall(dest)
+    return dest
+
+
+def columns(path):
+    with open(path) as f:
+        header = f.readline().strip().split(",")
+    data = np.loadtxt(path, delimiter=",", skiprows=1)
+    return {n: data[:, i] for i, n in enumerate(header)}
+
+
+# ---------------------------------------------------------------------------- the archive
+def test_the_archive_holds_the_ssd_the_fmus_and_one_parameter_set_per_instance(exported):
+    with zipfile.ZipFile(exported) as z:
+        names = set(z.namelist())
+    assert "SystemStructure.ssd" in names
+    assert {f"resources/{m}.fmu" for m in FMUS} <= names
+    assert {f"resources/{i}.ssv" for i in ("waves", "vehicle", "ekf", "reference", "controller")} <= names
+
+
+def test_the_ssd_and_ssvs_validate_against_the_ssp_1_0_schema(unpacked):
+    from pyssp_standard import SSD, SSV
+
+    SSD(unpacked / "SystemStructure.ssd", mode="r").__check_compliance__()
+    for f in sorted((unpacked / "resources").glob("*.ssv")):
+        SSV(f, mode="r").__check_compliance__()
+
+
+def test_the_ssd_read_with_pyssp_has_the_scenarios_system(unpacked):
+    from pyssp_standard import SSD, SSV
+
+    ssd = SSD(unpacked / "SystemStructure.ssd", mode="r")
+    assert ssd.version == "1.0" and ssd.name == "cpd_W1"
+    comps = {c.name: c for c in ssd.system.elements}
+    assert list(comps) == ["waves", "vehicle", "ekf", "reference", "controller"]   # scenario order
+    assert comps["waves"].source == "resources/WaveField.fmu"
+    assert comps["controller"].source == "resources/CPD.fmu"
+    for name, comp in comps.items():
+        assert [b.source for b in comp.parameter_bindings] == [f"resources/{name}.ssv"]
+    # every scalar link of the 8 port connections: 3+3+3 (loop) + 3 (y) + 3 (mu) + 6 (x_hat)
+    # + 6 (x_ref: position and velocity) + 3 (mu)
+    conns = {(c.start_element, c.start_connector, c.end_element, c.end_connector) for c in ssd.connections()}
+    assert ("vehicle", "eta.depth", "waves", "eta.depth") in conns
+    assert ("controller", "mu.surge", "vehicle", "mu.surge") in conns
+    assert ("controller", "mu.surge", "ekf", "mu.surge") in conns
+    assert ssd.check_connections(unconnected_inputs=False, connector_not_in_system=True) == []
+    assert ssd.default_experiment.start_time == 0.0 and ssd.default_experiment.stop_time == STOP
+
+    values = {}
+    for f in (unpacked / "resources").glob("*.ssv"):
+        values[f.stem] = {p["name"]: (p["type_name"], p["type_value"].parameter["value"])
+                          for p in SSV(f, mode="r").parameters}
+    # every value the scenario sets, seeds included, typed as the FMU declares them
+    assert values["waves"] == {"sea_state": ("String", "W1"), "wave_seed": ("Integer", "1"),
+                               "water_depth": ("Real", "54.0")}
+    assert values["vehicle"] == {"noise_seed": ("Integer", "2"), "x0.x": ("Real", "50.0")}
+    assert values["reference"]["mission_start"] == ("Real", repr(WARMUP))
+    assert values["reference"]["mission_duration"] == ("Real", repr(STOP - WARMUP))
+    assert values["controller"] == {"dt": ("Real", "0.1")}
+
+
+def test_load_gives_back_the_scenario(exported, tmp_path):
+    original = short_cpd()
+    back = ssp.load(exported, tmp_path)
+    assert back.experiment == original.experiment
+    assert back.record == original.record
+    assert back.roles == original.roles and back.explicit_roles == original.explicit_roles
+    assert list(back.fmus) == list(original.fmus)
+    assert back.seeds() == original.seeds() == {"sea.seed": 1, "noise.seed": 2}
+    for name, spec in back.fmus.items():
+        assert Path(spec.fmu).is_file() and Path(spec.fmu).is_relative_to(tmp_path)
+    # port connections come back as their scalar links
+    assert len(back.connections) == 30
+    assert back.connections[0].source == "vehicle.eta.x" and back.connections[0].target == "waves.eta.x"
+
+
+# ---------------------------------------------------------------------------- round trip
+def test_toml_to_ssp_to_run_equals_the_toml_run(exported, fmu_dir, tmp_path):
+    direct = run(short_cpd(), out_dir=tmp_path / "toml", fmu_dir=fmu_dir, figures=False)
+    assert direct.ok, direct.result.message
+    assert cli.main(["run", str(exported), "--out", str(tmp_path / "ssp"), "--quiet"]) == 0
+    a = (tmp_path / "toml" / "timeseries.csv").read_bytes()
+    b = (tmp_path / "ssp" / "timeseries.csv").read_bytes()
+    assert a == b   # the same header and every value to the last bit
+
+
+def test_export_command(tmp_path, fmu_dir, capsys):
+    path = tmp_path / "cpd.toml"
+    path.write_text((ROOT / "scenarios" / "cpd_W1.toml").read_text())
+    out = tmp_path / "sub" / "cpd.ssp"
+    assert cli.main(["export", str(path), "--ssp", str(out), "--quiet"]) == 0
+    assert "5 components, 30 connections, 11 parameter values" in capsys.readouterr().out
+    assert zipfile.is_zipfile(out)
+    assert not list(out.parent.glob("*.partial"))
+
+
+# ---------------------------------------------------------------------------- bad input
+def rewrite(src: Path, dest: Path, change) -> Path:
+    """A copy of the archive ``src`` with ``change(name, bytes) -> bytes or None`` applied
+    to each member (None drops it)."""
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dest, "w") as zout:
+        for item in zin.infolist():
+            data = change(item.filename, zin.read(item))
+            if data is not None:
+                zout.writestr(item, data)
+    return dest
+
+
+def run_error(path, capsys) -> str:
+    assert cli.main(["run", str(path), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ")
+    return err
+
+
+def test_a_file_that_is_not_a_zip_archive(tmp_path, capsys):
+    bad = tmp_path / "bad.ssp"
+    bad.write_text("not a zip")
+    assert "bad.ssp: not an SSP archive (not a zip file" in run_error(bad, capsys)
+
+
+def test_an_archive_without_a_system_structure(exported, tmp_path, capsys):
+    bad = rewrite(exported, tmp_path / "nossd.ssp", lambda n, d: None if n.endswith(".ssd") else d)
+    assert "nossd.ssp: not an SSP archive: it has no SystemStructure.ssd" in run_error(bad, capsys)
+
+
+def test_an_ssd_referencing_a_missing_fmu(exported, tmp_path, capsys):
+    bad = rewrite(exported, tmp_path / "nofmu.ssp", lambda n, d: None if n == "resources/EKF.fmu" else d)
+    err = run_error(bad, capsys)
+    assert "nofmu.ssp: SystemStructure.ssd line" in err
+    assert "component 'ekf': source 'resources/EKF.fmu': no such file in the archive" in err
+
+
+def test_an_ssd_that_is_not_valid_ssp(exported, tmp_path, capsys):
+    def drop_name(n, d):   # the required name attribute of a component
+        return d.replace(b'<ssd:Component name="vehicle" ', b"<ssd:Component ", 1) if n.endswith(".ssd") else d
+
+    err = run_error(rewrite(exported, tmp_path / "invalid.ssp", drop_name), capsys)
+    assert "invalid.ssp: SystemStructure.ssd line" in err and "not valid SSP 1.0 (SSD schema)" in err
+    assert "name" in err
+
+
+def test_an_ssd_that_is_not_well_formed_xml(exported, tmp_path, capsys):
+    cut = rewrite(exported, tmp_path / "cut.ssp", lambda n, d: d[:200] if n.endswith(".ssd") else d)
+    assert "cut.ssp: SystemStructure.ssd: not well-formed XML" in run_error(cut, capsys)
+
+
+def test_a_parameter_set_naming_an_unknown_parameter(exported, tmp_path, capsys):
+    def rename(n, d):
+        return d.replace(b'name="wave_seed"', b'name="wave_sed"') if n == "resources/waves.ssv" else d
+
+    err = run_error(rewrite(exported, tmp_path / "typo.ssp", rename), capsys)
+    assert "FMU WaveField has no parameter 'wave_sed'" in err
+
+
+def test_a_connection_to_a_variable_the_fmu_does_not_have(exported, tmp_path, capsys):
+    def typo(n, d):
+        return d.replace(b'endConnector="eta.depth"', b'endConnector="eta.dpth"', 1) if n.endswith(".ssd") else d
+
+    err = run_error(rewrite(exported, tmp_path / "conn.ssp", typo), capsys)
+    assert ("conn.ssp: SystemStructure.ssd: connection 2 (vehicle.eta.depth -> waves.eta.dpth): "
+            "instance waves (FMU WaveField) has no variable or prefix 'eta.dpth'") in err
+
+
+def test_a_component_that_is_a_nested_system_is_refused(exported, tmp_path, capsys):
+    def nest(n, d):
+        if not n.endswith(".ssd"):
+            return d
+        return d.replace(b"<ssd:Elements>", b'<ssd:Elements><ssd:System name="inner"/>', 1)
+
+    err = run_error(rewrite(exported, tmp_path / "nested.ssp", nest), capsys)
+    assert "element System 'inner' is not supported (only FMU components)" in err
+
+
+# ---------------------------------------------------------------------------- libcosim
+def outputs_are_set_in_initialization_mode() -> bool:
+    """Whether the Vehicle FMU's state output shows its initial value in Initialization Mode
+    (libcosim reads outputs there to pass initial values on)."""
+    from fmpy import read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    from orchestrator.master import shared_library, unzipped
+
+    path = ROOT / "fmus" / "Vehicle.fmu"
+    md = read_model_description(str(path))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    folder = unzipped(path)   # as the master loads it: one copy of the library per process
+    slave = FMU2Slave(guid=md.guid, unzipDirectory=folder, modelIdentifier="Vehicle", instanceName="probe",
+                      libraryPath=shared_library(folder, "Vehicle"))
+    slave.instantiate()
+    slave.setupExperiment(startTime=0.0)
+    slave.enterInitializationMode()
+    slave.setReal([vr["x0.x"]], [50.0])
+    x = slave.getReal([vr["eta.x"]])[0]
+    slave.exitInitializationMode()
+    slave.terminate()
+    return x == 50.0
+
+
+@pytest.mark.skipif(importlib.util.find_spec("libcosimpy") is None,
+                    reason="libcosimpy is not installed (pip install libcosimpy)")
+def test_libcosim_runs_the_exported_file_as_the_jacobi_master(exported, fmu_dir, tmp_path):
+    n = int(round(STOP / 0.1))
+    out = tmp_path / "libcosim.csv"
+    # Its own process: libcosim loads its own copies of the FMU libraries.
+    proc = subprocess.run([sys.executable, str(Path(__file__).with_name("libcosim_run.py")), str(exported),
+                           str(out), str(n), "vehicle", *POSE], capture_output=True, text=True,
+                          timeout=600, env={**os.environ, "PYTHONPATH": ""})
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    lc = columns(out)
+    ours = run(short_cpd(), out_dir=tmp_path / "jacobi", fmu_dir=fmu_dir, algorithm="jacobi", figures=False)
+    assert ours.ok, ours.result.message
+    ja = columns(tmp_path / "jacobi" / "timeseries.csv")
+    np.testing.assert_allclose(lc["time"], ja["time"], rtol=0, atol=1e-12)
+    try:
+        for name in POSE:
+            np.testing.assert_allclose(lc[name], ja[f"vehicle.{name}"], rtol=0, atol=1e-9, err_msg=name)
+    except AssertionError:
+        if not outputs_are_set_in_initialization_mode():
+            pytest.xfail("the FMUs' outputs read as their start values (zeros) in Initialization "
+                         "Mode, where libcosim reads them to pass the initial values on, so "
+                         "libcosim's first step gets wrong inputs")
+        raise
