@@ -62,9 +62,28 @@ def test_jacobi_lags_a_feedthrough_link_by_one_step(tmp_path, probe):
     j = chain(tmp_path, probe, "jacobi")
     r = gs["a.r.v"]
     # The states see the same inputs (set before every step); the feedthrough output read at
-    # t_k was computed from the input set at t_{k-1} (the start value 0 at t_0).
+    # t_k was computed from the input set at t_{k-1} (at t_0 from the connected value r_0 = 0).
     np.testing.assert_allclose(j["b.s.a"], gs["b.s.a"], atol=1e-12)
     np.testing.assert_allclose(j["b.y.a"], gs["b.s.a"] + 3.0 * np.concatenate([[0.0], r[:-1]]), atol=1e-12)
+
+
+def test_jacobi_starts_from_a_consistent_exchange_at_t0(tmp_path, probe):
+    # a.r = 2 t feeds b.u.a, b.y.a = b.s.a + 3 b.u.a feeds c.u.a (two feedthrough hops), from
+    # t_0 = 1 s where a.r is not 0: at t_0 every feedthrough output follows the connected
+    # values (libcosim's initialisation), from t_1 on each hop lags one step.
+    s = load(tmp_path, {"a": probe, "b": probe, "c": probe}, [("a.r", "b.u.a"), ("b.y.a", "c.u.a")],
+             experiment='start = 1.0\nstop = 2.0\nalgorithm = "jacobi"',
+             params={"a": "{ rate = 2.0 }", "b": "{ gain = 3.0 }", "c": "{ gain = 0.5 }"},
+             extra='[output]\nrecord = ["a.r", "b.s", "b.y", "c.s", "c.y"]')
+    out = run(s, out_dir=tmp_path / "out", figures=False)
+    assert out.ok, out.result.message
+    c = columns(tmp_path / "out" / "timeseries.csv")
+    r = c["a.r.v"]
+    b_u = np.concatenate([[r[0]], r[:-1]])                  # the input b.y.a was computed from
+    np.testing.assert_allclose(c["b.y.a"], c["b.s.a"] + 3.0 * b_u, atol=1e-12)
+    c_u = np.concatenate([[c["b.y.a"][0]], c["b.y.a"][:-1]])
+    np.testing.assert_allclose(c["c.y.a"], c["c.s.a"] + 0.5 * c_u, atol=1e-12)
+    assert c["c.y.a"][0] == pytest.approx(0.5 * 3.0 * 2.0)  # r(1 s) = 2 through both hops
 
 
 def test_mutual_feeding_without_an_algebraic_loop(tmp_path, probe):
