@@ -97,8 +97,12 @@ def _run(args, ssp_workdir: Optional[str] = None) -> int:
 
 
 def cmd_export(args) -> int:
-    from . import ssp
+    from . import ssp, study
 
+    if study.is_study(args.scenario):
+        print(f"error: {args.scenario} is a study file ([study]); export one scenario file",
+              file=sys.stderr)
+        return 2
     try:
         system = ssp.export(args.scenario, args.ssp, fmu_dir=args.fmu_dir,
                             log=None if args.quiet else (lambda m: print(m, file=sys.stderr)))

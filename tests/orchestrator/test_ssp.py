@@ -17,6 +17,8 @@ from orchestrator import cli, ssp
 from orchestrator import scenario as sc
 from orchestrator.run import run
 
+from .helpers import scenario_text, write_scenario
+
 ROOT = Path(__file__).resolve().parents[2]
 FMUS = ("WaveField", "Vehicle", "EKF", "Reference", "CPD")
 POSE = ("eta.x", "eta.depth", "eta.theta")
@@ -142,6 +144,30 @@ def test_export_command(tmp_path, fmu_dir, capsys):
     assert "5 components, 30 connections, 11 parameter values" in capsys.readouterr().out
     assert zipfile.is_zipfile(out)
     assert not list(out.parent.glob("*.partial"))
+
+
+def test_every_parameter_type_and_the_defaults_survive_the_round_trip(toy_fmus, tmp_path):
+    # two instances of one FMU, parameters of the four FMI types, no [output] nor [metrics]
+    text = scenario_text({"a": toy_fmus["Probe"], "b": toy_fmus["Probe"]}, [("a.y", "b.u")],
+                         experiment="stop = 0.5\nwarmup = 0.2",
+                         params={"a": '{ gain = 0.30000000000000004, noise = true, noise_seed = 7, '
+                                      'fail_mode = "step", rate = 1e-300 }'})
+    original = sc.load(write_scenario(tmp_path, text))
+    system = ssp.export(original, tmp_path / "probe.ssp")
+    with zipfile.ZipFile(tmp_path / "probe.ssp") as z:
+        assert sorted(n for n in z.namelist() if n.endswith(".fmu")) == ["resources/Probe.fmu"]
+    back = ssp.load(tmp_path / "probe.ssp", tmp_path)
+    assert back.record is None and back.explicit_roles == () and back.roles == original.roles
+    assert back.experiment == original.experiment
+    a = back.fmus["a"].parameters
+    assert a == system.instances["a"].parameters
+    assert [type(a[k]) for k in ("gain", "noise", "noise_seed", "fail_mode", "rate")] == [float, bool, int, str, float]
+    assert a["gain"] == 0.1 + 0.2 and a["rate"] == 1e-300
+    assert back.fmus["b"].parameters == system.instances["b"].parameters == {"dt": 0.1, "mission_start": 0.2}
+    first = run(original, out_dir=tmp_path / "toml", figures=False)
+    second = run(back, out_dir=tmp_path / "ssp", figures=False)
+    assert first.ok and second.ok
+    assert (tmp_path / "toml" / "timeseries.csv").read_bytes() == (tmp_path / "ssp" / "timeseries.csv").read_bytes()
 
 
 # ---------------------------------------------------------------------------- bad input
