@@ -1,10 +1,11 @@
 """Run an SSP archive in libcosim (libcosimpy) and write some variables at every step as CSV.
 
-    python libcosim_run.py FILE.ssp OUT.csv N_STEPS INSTANCE VARIABLE [VARIABLE ...]
+    python libcosim_run.py FILE.ssp OUT.csv N_STEPS INSTANCE.VARIABLE [INSTANCE.VARIABLE ...]
 
 Uses nothing of this project: libcosim reads the archive, instantiates the FMUs and steps
 them with the fixed-step algorithm and the step the archive's OSP annotation gives. The CSV
-has the columns step, time (s) and the variables, rows for the steps 0 .. N_STEPS.
+has the columns step, time (s) and the variables (``vehicle.eta.x``: instance ``vehicle``,
+variable ``eta.x``), rows for the steps 0 .. N_STEPS.
 """
 import os
 import sys
@@ -16,27 +17,29 @@ def main(argv):
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
     from libcosimpy.CosimObserver import CosimObserver
 
-    ssp, out, n, instance, names = argv[0], argv[1], int(argv[2]), argv[3], argv[4:]
+    ssp, out, n, names = argv[0], argv[1], int(argv[2]), argv[3:]
     log_output_level(CosimLogLevel.WARNING)
     execution = CosimExecution.from_ssp_file(ssp)
-    index = execution.slave_index_from_instance_name(instance)
-    refs = {v.name.decode(): v.reference for v in execution.slave_variables(index)}
-    missing = [n for n in names if n not in refs]
-    if missing:
-        raise SystemExit(f"{instance} has no variables {missing}")
     observer = CosimObserver.create_time_series()
     execution.add_observer(observer)
-    for name in names:
-        observer.start_time_series(index, refs[name], CosimVariableType.REAL)
+    where = {}
+    for full in names:
+        instance, _, variable = full.partition(".")
+        index = execution.slave_index_from_instance_name(instance)
+        refs = {v.name.decode(): v.reference for v in execution.slave_variables(index)}
+        if variable not in refs:
+            raise SystemExit(f"{instance} has no variable {variable!r}")
+        where[full] = (index, refs[variable])
+        observer.start_time_series(index, refs[variable], CosimVariableType.REAL)
     # One step more than wanted: libcosimpy 0.0.6 drops the last sample it is asked for.
     if not execution.step(n + 1):
         raise SystemExit(f"libcosim failed: {execution.status()}")
     columns, times = [], None
-    for name in names:
-        t, steps, values = observer.time_series_real_samples(index, refs[name], 0, n + 2)
+    for full in names:
+        t, steps, values = observer.time_series_real_samples(*where[full], 0, n + 2)
         rows = {k: (tk, v) for tk, k, v in zip(t, steps, values) if k <= n}
         if sorted(rows) != list(range(n + 1)):
-            raise SystemExit(f"libcosim returned the steps {sorted(rows)} for {name}")
+            raise SystemExit(f"libcosim returned the steps {sorted(rows)} for {full}")
         times = [rows[k][0] * 1e-9 for k in range(n + 1)]
         columns.append([rows[k][1] for k in range(n + 1)])
     with open(out, "w") as f:

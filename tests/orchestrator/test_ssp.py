@@ -278,9 +278,10 @@ def outputs_are_set_in_initialization_mode() -> bool:
 def test_libcosim_runs_the_exported_file_as_the_jacobi_master(exported, fmu_dir, tmp_path):
     n = int(round(STOP / 0.1))
     out = tmp_path / "libcosim.csv"
+    pose = [f"vehicle.{p}" for p in POSE]
     # Its own process: libcosim loads its own copies of the FMU libraries.
     proc = subprocess.run([sys.executable, str(Path(__file__).with_name("libcosim_run.py")), str(exported),
-                           str(out), str(n), "vehicle", *POSE], capture_output=True, text=True,
+                           str(out), str(n), *pose, "waves.zeta_buoy.value"], capture_output=True, text=True,
                           timeout=600, env={**os.environ, "PYTHONPATH": ""})
     assert proc.returncode == 0, proc.stderr[-3000:]
     lc = columns(out)
@@ -288,9 +289,15 @@ def test_libcosim_runs_the_exported_file_as_the_jacobi_master(exported, fmu_dir,
     assert ours.ok, ours.result.message
     ja = columns(tmp_path / "jacobi" / "timeseries.csv")
     np.testing.assert_allclose(lc["time"], ja["time"], rtol=0, atol=1e-12)
+    # The sea at the buoy depends on time and the parameter sets only (sea state, wave seed,
+    # depth: a String, an Integer and a Real): libcosim applied them as the master does.
+    assert np.ptp(ja["waves.zeta_buoy.value"]) > 0.1
+    np.testing.assert_allclose(lc["waves.zeta_buoy.value"], ja["waves.zeta_buoy.value"], rtol=0, atol=1e-9)
+    for name in pose:   # the initial pose (a state output; x0.x from the parameter set)
+        assert lc[name][0] == ja[name][0], name
     try:
-        for name in POSE:
-            np.testing.assert_allclose(lc[name], ja[f"vehicle.{name}"], rtol=0, atol=1e-9, err_msg=name)
+        for name in pose:
+            np.testing.assert_allclose(lc[name], ja[name], rtol=0, atol=1e-9, err_msg=name)
     except AssertionError:
         if not outputs_are_set_in_initialization_mode():
             pytest.xfail("the FMUs' outputs read as their start values (zeros) in Initialization "
