@@ -4,8 +4,8 @@
 ``.ssp`` file that other co-simulation tools load (libcosim, OMSimulator, ...); :func:`load`
 reads such a file back into a :class:`orchestrator.scenario.Scenario`, which the master runs
 as it runs a TOML scenario (``python -m orchestrator run FILE.ssp``). The XML is written with
-``pyssp-standard`` and checked against the SSP 1.0 schemas it ships, on writing and on
-reading.
+``pyssp-standard``'s classes (with two fix-ups in lxml, below) and checked against the SSP 1.0
+schemas it ships, on writing and on reading.
 
 What the archive holds
 ----------------------
@@ -26,7 +26,8 @@ scenario, its ``description``):
   declares them. Reals are written with ``repr`` (17 significant digits), so they read back
   bit for bit. One file per instance, not one file with prefixed names, because SSP tools
   (libcosim) apply a component's parameter set by plain variable names;
-* ``ssd:Units`` for every unit a connector uses (the FMUs' base-unit definitions);
+* ``ssd:Units`` for every unit a connector uses (the FMUs' base-unit definitions), placed
+  before ``ssd:DefaultExperiment`` as the schema orders them (pyssp-standard writes it last);
 * ``ssd:DefaultExperiment`` with ``startTime`` and ``stopTime`` and two annotations:
 
   - ``type="com.opensimulationplatform"``: ``osp:Algorithm/osp:FixedStepAlgorithm
@@ -36,7 +37,9 @@ scenario, its ``description``):
     carries and SSP has no place for, ``wpn:Scenario`` with the attributes ``step``,
     ``warmup`` and ``algorithm``, a ``wpn:Record variable="..."`` per ``output.record`` entry
     (none: every output is recorded) and a ``wpn:Metric role="..." variable="..."`` per
-    ``[metrics]`` entry given in the scenario.
+    ``[metrics]`` entry given in the scenario. libcosim has no choice of algorithm: it
+    exchanges values Jacobi style, which the master's ``--algorithm jacobi`` reproduces
+    (:mod:`orchestrator.master`).
 
 Every namespace is declared on the root element: libcosim's XML reader treats a namespace
 declaration on an inner element as an attribute and then misreads the annotation.
@@ -57,14 +60,20 @@ value (the run summary reports the seeds from there), and then bound as in a TOM
 to a parameter of that name an instance declares and its parameter sets leave out (an
 exported archive leaves none out).
 
+A binding's ``prefix`` is honoured (names without it are skipped, the prefix is removed).
 Not supported, and refused with a message naming the element and its line: nested systems,
-components that are not FMUs, sources outside the archive, system-level parameter bindings,
-parameter mappings, connections with a transformation. A parameter-set entry the FMU does not
-declare as a parameter is an error (SSP allows a tool to ignore it; the master refuses it so
-that a typo cannot pass silently, as it does for a TOML scenario).
+components that are not FMUs, sources outside the archive or relative to the component
+(``sourceBase="component"``), system-level parameter bindings, parameter mappings,
+connections with a transformation or to the system's own connectors. A parameter-set entry
+the FMU does not declare as a parameter is an error (SSP allows a tool to ignore it; the
+master refuses it so that a typo cannot pass silently, as it does for a TOML scenario).
 
-Every error is a :class:`SspError` (a :class:`ScenarioError`, so the CLI exits with status 2)
-naming the archive, the member and, where there is one, the line.
+What is wrong with the archive itself raises :class:`SspError` (a :class:`ScenarioError`, so
+the CLI exits with status 2) naming the archive, the member and, where there is one, the
+line. What only the FMUs' model descriptions reveal (a connector the FMU does not have, a
+parameter of the wrong type) is found when the master checks the system
+(:mod:`orchestrator.system`), as for a TOML scenario; the CLI then prefixes the message with
+the archive and ``SystemStructure.ssd`` ("connection 3" is the third ``ssd:Connection``).
 """
 from __future__ import annotations
 
@@ -75,6 +84,8 @@ import tempfile
 import zipfile
 from pathlib import Path, PurePosixPath
 from typing import Any, Callable, Dict, List, Optional, Tuple, Union
+
+from lxml import etree as ET
 
 from . import scenario as scenario_mod
 from .scenario import Scenario, ScenarioError
@@ -114,11 +125,11 @@ def _schema(kind: str):
     return xmlschema.XMLSchema10(str(ModelicaStandard.schemas[kind]))
 
 
-def validate(path, kind: str, where: str = "") -> None:
-    """Check the XML file ``path`` against the SSP 1.0 schema ``kind`` ("ssd" or "ssv");
-    raise :class:`SspError` naming ``where`` (default: the path), the element and the line."""
+def validate(path, kind: str, where: str = ""):
+    """Check the XML file ``path`` against the SSP 1.0 schema ``kind`` ("ssd" or "ssv") and
+    return its lxml tree; raise :class:`SspError` naming ``where`` (default: the path), the
+    element and the line."""
     import xmlschema
-    from lxml import etree as ET
 
     where = where or str(path)
     try:
@@ -127,6 +138,7 @@ def validate(path, kind: str, where: str = "") -> None:
         raise SspError(f"{where}: not well-formed XML: {exc}") from None
     try:
         _schema(kind).validate(tree)
+        return tree
     except xmlschema.XMLSchemaValidationError as exc:
         line = getattr(getattr(exc, "elem", None), "sourceline", None)
         at = f" line {line}" if line else ""
@@ -256,7 +268,6 @@ def _units(system: System):
 
 def _annotations(scenario: Scenario):
     """The OSP algorithm annotation and this project's scenario annotation."""
-    from lxml import etree as ET
     from pyssp_standard import Annotation
 
     exp = scenario.experiment
@@ -274,7 +285,6 @@ def _annotations(scenario: Scenario):
 
 
 def _write_ssd(system: System, sources: Dict[str, str], path: Path) -> None:
-    from lxml import etree as ET
     from pyssp_standard import SSD, Connection
     from pyssp_standard.ssd import Component, DefaultExperiment, ParameterBinding
     from pyssp_standard.ssd import System as SspSystem
@@ -344,16 +354,10 @@ def load(ssp_path, workdir) -> Scenario:
 
 
 def _read(root: Path, label: str, source: Path) -> Scenario:
-    from lxml import etree as ET
 
     ns = _ns()
     where = f"{label}: {SSD_NAME}"
-    ssd_file = root / SSD_NAME
-    try:
-        doc = ET.parse(str(ssd_file)).getroot()
-    except ET.XMLSyntaxError as exc:
-        raise SspError(f"{where}: not well-formed XML: {exc}") from None
-    validate(ssd_file, "ssd", where)
+    doc = validate(root / SSD_NAME, "ssd", where).getroot()
 
     def at(elem) -> str:
         return f"{where} line {elem.sourceline}"
@@ -393,7 +397,8 @@ def _read(root: Path, label: str, source: Path) -> Scenario:
     for conn in (conns if conns is not None else ()):
         if not isinstance(conn.tag, str):
             continue
-        if len(conn.findall(q("ssc", "LinearTransformation"))) or len(conn.findall(q("ssc", "MapTransformation"))):
+        if any(isinstance(c.tag, str) and c.tag.startswith(f"{{{ns['ssc']}}}")
+               and c.tag.endswith("Transformation") for c in conn):
             raise SspError(f"{at(conn)}: connections with a transformation are not supported")
         ends = [conn.get(k) for k in ("startElement", "startConnector", "endElement", "endConnector")]
         if not ends[0] or not ends[2]:
@@ -435,7 +440,6 @@ def _member(root: Path, rel: Optional[str], where: str, suffix: str) -> Path:
 
 def _binding(root: Path, binding, where: str) -> Dict[str, Any]:
     """The parameter values of one ``ssd:ParameterBinding`` (its SSV file or inline set)."""
-    from lxml import etree as ET
 
     ns = _ns()
     btype = binding.get("type", SSV_TYPE)
@@ -443,15 +447,14 @@ def _binding(root: Path, binding, where: str) -> Dict[str, Any]:
         raise SspError(f"{where}: parameter binding of type {btype!r} is not supported ({SSV_TYPE})")
     if binding.find(f"{{{ns['ssd']}}}ParameterMapping") is not None:
         raise SspError(f"{where}: parameter mappings are not supported")
+    if binding.get("sourceBase", "SSD") != "SSD":
+        raise SspError(f"{where}: parameter binding with sourceBase={binding.get('sourceBase')!r} "
+                       f"is not supported (sources relative to the SSD only)")
     prefix = binding.get("prefix", "")
     if binding.get("source"):
         path = _member(root, binding.get("source"), f"{where}: parameter binding source", ".ssv")
         label = f"{where}: {binding.get('source')}"
-        try:
-            pset = ET.parse(str(path)).getroot()
-        except ET.XMLSyntaxError as exc:
-            raise SspError(f"{label}: not well-formed XML: {exc}") from None
-        validate(path, "ssv", label)
+        pset = validate(path, "ssv", label).getroot()
     else:
         label = where
         pset = binding.find(f"{{{ns['ssd']}}}ParameterValues/{{{ns['ssv']}}}ParameterSet")
