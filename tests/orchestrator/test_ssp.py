@@ -249,30 +249,6 @@ def test_a_component_that_is_a_nested_system_is_refused(exported, tmp_path, caps
 
 
 # ---------------------------------------------------------------------------- libcosim
-def outputs_are_set_in_initialization_mode() -> bool:
-    """Whether the Vehicle FMU's state output shows its initial value in Initialization Mode
-    (libcosim reads outputs there to pass initial values on)."""
-    from fmpy import read_model_description
-    from fmpy.fmi2 import FMU2Slave
-
-    from orchestrator.master import shared_library, unzipped
-
-    path = ROOT / "fmus" / "Vehicle.fmu"
-    md = read_model_description(str(path))
-    vr = {v.name: v.valueReference for v in md.modelVariables}
-    folder = unzipped(path)   # as the master loads it: one copy of the library per process
-    slave = FMU2Slave(guid=md.guid, unzipDirectory=folder, modelIdentifier="Vehicle", instanceName="probe",
-                      libraryPath=shared_library(folder, "Vehicle"))
-    slave.instantiate()
-    slave.setupExperiment(startTime=0.0)
-    slave.enterInitializationMode()
-    slave.setReal([vr["x0.x"]], [50.0])
-    x = slave.getReal([vr["eta.x"]])[0]
-    slave.exitInitializationMode()
-    slave.terminate()
-    return x == 50.0
-
-
 @pytest.mark.skipif(importlib.util.find_spec("libcosimpy") is None,
                     reason="libcosimpy is not installed (pip install libcosimpy)")
 def test_libcosim_runs_the_exported_file_as_the_jacobi_master(exported, fmu_dir, tmp_path):
@@ -293,14 +269,8 @@ def test_libcosim_runs_the_exported_file_as_the_jacobi_master(exported, fmu_dir,
     # depth: a String, an Integer and a Real): libcosim applied them as the master does.
     assert np.ptp(ja["waves.zeta_buoy.value"]) > 0.1
     np.testing.assert_allclose(lc["waves.zeta_buoy.value"], ja["waves.zeta_buoy.value"], rtol=0, atol=1e-9)
-    for name in pose:   # the initial pose (a state output; x0.x from the parameter set)
-        assert lc[name][0] == ja[name][0], name
-    try:
-        for name in pose:
-            np.testing.assert_allclose(lc[name], ja[name], rtol=0, atol=1e-9, err_msg=name)
-    except AssertionError:
-        if not outputs_are_set_in_initialization_mode():
-            pytest.xfail("the FMUs' outputs read as their start values (zeros) in Initialization "
-                         "Mode, where libcosim reads them to pass the initial values on, so "
-                         "libcosim's first step gets wrong inputs")
-        raise
+    # The pose from t = 0 on: libcosim initialises by exchanging values in Initialization Mode
+    # and the Jacobi master settles its t_0 exchange the same way (orchestrator.master).
+    for name in pose:
+        np.testing.assert_allclose(lc[name], ja[name], rtol=0, atol=1e-9, err_msg=name)
+    assert np.ptp(ja["vehicle.eta.depth"]) > 1.0   # the vehicle moved: the mission's first leg
