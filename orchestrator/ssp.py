@@ -390,7 +390,9 @@ def _read(root: Path, label: str, source: Path) -> Scenario:
         for binding in (bindings if bindings is not None else ()):
             if isinstance(binding.tag, str):
                 params.update(_binding(root, binding, f"{at(binding)}: component {name!r}"))
-        fmus[name] = {"fmu": str(fmu), "parameters": params}
+        # relative to the extracted archive, the scenario's base folder (the summary shows
+        # the archive's own source)
+        fmus[name] = {"fmu": fmu.relative_to(root).as_posix(), "parameters": params}
 
     connections: List[Dict[str, str]] = []
     conns = system.find(q("ssd", "Connections"))

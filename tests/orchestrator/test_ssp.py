@@ -26,10 +26,11 @@ STOP, WARMUP = 15.0, 5.0
 
 
 def short_cpd() -> sc.Scenario:
-    """scenarios/cpd_W1.toml, 15 s with a 5 s warm-up (the mission's first 10 s)."""
+    """scenarios/cpd_W1.toml, 15 s with a 5 s warm-up: the first 10 s of its 300 s mission."""
     path = ROOT / "scenarios" / "cpd_W1.toml"
     data = tomllib.loads(path.read_text())
     data["experiment"].update(stop=STOP, warmup=WARMUP)
+    data["fmus"]["reference"]["parameters"] = {"mission_duration": 300.0}
     return sc.parse(data, default_name="cpd_short", base_dir=path.parent)
 
 
@@ -107,7 +108,7 @@ def test_the_ssd_read_with_pyssp_has_the_scenarios_system(unpacked):
                                "water_depth": ("Real", "54.0")}
     assert values["vehicle"] == {"noise_seed": ("Integer", "2"), "x0.x": ("Real", "50.0")}
     assert values["reference"]["mission_start"] == ("Real", repr(WARMUP))
-    assert values["reference"]["mission_duration"] == ("Real", repr(STOP - WARMUP))
+    assert values["reference"]["mission_duration"] == ("Real", "300.0")   # the instance's own
     assert values["controller"] == {"dt": ("Real", "0.1")}
 
 
@@ -119,8 +120,10 @@ def test_load_gives_back_the_scenario(exported, tmp_path):
     assert back.roles == original.roles and back.explicit_roles == original.explicit_roles
     assert list(back.fmus) == list(original.fmus)
     assert back.seeds() == original.seeds() == {"sea.seed": 1, "noise.seed": 2}
+    assert back.fmus["waves"].fmu == "resources/WaveField.fmu"
+    assert back.base_dir.is_relative_to(tmp_path)    # the FMUs are extracted there
     for name, spec in back.fmus.items():
-        assert Path(spec.fmu).is_file() and Path(spec.fmu).is_relative_to(tmp_path)
+        assert (back.base_dir / spec.fmu).is_file()
     # port connections come back as their scalar links
     assert len(back.connections) == 30
     assert back.connections[0].source == "vehicle.eta.x" and back.connections[0].target == "waves.eta.x"
@@ -273,4 +276,4 @@ def test_libcosim_runs_the_exported_file_as_the_jacobi_master(exported, fmu_dir,
     # and the Jacobi master settles its t_0 exchange the same way (orchestrator.master).
     for name in pose:
         np.testing.assert_allclose(lc[name], ja[name], rtol=0, atol=1e-9, err_msg=name)
-    assert np.ptp(ja["vehicle.eta.depth"]) > 1.0   # the vehicle moved: the mission's first leg
+    assert ours.summary["metrics"]["loss_of_control"]["lost_control"] is False
