@@ -32,10 +32,10 @@ scenario, its ``description``):
 
   - ``type="com.opensimulationplatform"``: ``osp:Algorithm/osp:FixedStepAlgorithm
     baseStepSize``, the communication step, which libcosim reads (without it libcosim has no
-    algorithm for the file);
+    algorithm for the file) and the master too (the one place the step is written);
   - ``type="org.wave-preview-nmpc.scenario"``, this project's own: what a TOML scenario
-    carries and SSP has no place for, ``wpn:Scenario`` with the attributes ``step``,
-    ``warmup`` and ``algorithm``, a ``wpn:Record variable="..."`` per ``output.record`` entry
+    carries and SSP has no place for, ``wpn:Scenario`` with the attributes ``warmup`` and
+    ``algorithm``, a ``wpn:Record variable="..."`` per ``output.record`` entry
     (none: every output is recorded) and a ``wpn:Metric role="..." variable="..."`` per
     ``[metrics]`` entry given in the scenario. libcosim has no choice of algorithm: it
     exchanges values Jacobi style, which the master's ``--algorithm jacobi`` reproduces
@@ -51,9 +51,9 @@ Reading an archive (:func:`load`)
 The archive is extracted to a folder, the SSD (and each referenced SSV) is checked against
 the schema and read into the scenario structures: instances with the extracted FMU paths and
 their parameter values (later bindings of a component override earlier ones, as SSP says),
-connections, the experiment. Without this project's annotation the defaults apply: the
-step from the OSP annotation or 0.1 s, warm-up = start, Gauss-Seidel, every output recorded,
-the default metrics roles. The scenario-level sections (``[sea]``, ``[noise]``,
+connections, the experiment (the step from the OSP annotation, 0.1 s without one). Without
+this project's annotation (an archive from another tool) the TOML defaults apply: warm-up =
+start, Gauss-Seidel, every output recorded, the default metrics roles. The scenario-level sections (``[sea]``, ``[noise]``,
 ``[geometry]``) are not stored: their values are in the parameter sets. They are read back
 from the parameters they are bound to, when all the instances that set one agree on its
 value (the run summary reports the seeds from there), and then bound as in a TOML scenario:
@@ -275,8 +275,8 @@ def _annotations(scenario: Scenario):
     algorithm = ET.SubElement(osp.root, f"{{{OSP_NS}}}Algorithm")
     ET.SubElement(algorithm, f"{{{OSP_NS}}}FixedStepAlgorithm", baseStepSize=_real(exp.step))
     own = Annotation(OWN_TYPE)
-    elem = ET.SubElement(own.root, f"{{{OWN_NS}}}Scenario", step=_real(exp.step),
-                         warmup=_real(exp.warmup), algorithm=exp.algorithm)
+    elem = ET.SubElement(own.root, f"{{{OWN_NS}}}Scenario", warmup=_real(exp.warmup),
+                         algorithm=exp.algorithm)
     for ref in scenario.record or ():
         ET.SubElement(elem, f"{{{OWN_NS}}}Record", variable=ref)
     for role in scenario.explicit_roles:
@@ -442,7 +442,6 @@ def _member(root: Path, rel: Optional[str], where: str, suffix: str) -> Path:
 
 def _binding(root: Path, binding, where: str) -> Dict[str, Any]:
     """The parameter values of one ``ssd:ParameterBinding`` (its SSV file or inline set)."""
-
     ns = _ns()
     btype = binding.get("type", SSV_TYPE)
     if btype != SSV_TYPE:
@@ -502,18 +501,21 @@ def _experiment(doc, ns: Dict[str, str], where: str) -> Tuple[Dict[str, Any], Op
     for annotation in exp_elem.iterfind(f"{{{ns['ssd']}}}Annotations/{{{ns['ssc']}}}Annotation"):
         if annotation.get("type") == OSP_TYPE:
             fixed = annotation.find(f"{{{OSP_NS}}}Algorithm/{{{OSP_NS}}}FixedStepAlgorithm")
-            if fixed is not None and fixed.get("baseStepSize") and "step" not in experiment:
-                experiment["step"] = float(fixed.get("baseStepSize"))
+            if fixed is not None and fixed.get("baseStepSize") is not None:
+                try:
+                    experiment["step"] = float(fixed.get("baseStepSize"))
+                except ValueError:
+                    raise SspError(f"{where} line {fixed.sourceline}: baseStepSize must be a "
+                                   f"number, got {fixed.get('baseStepSize')!r}") from None
         elif annotation.get("type") == OWN_TYPE:
             own = annotation.find(f"{{{OWN_NS}}}Scenario")
     if own is not None:
-        for key in ("step", "warmup"):
-            if own.get(key) is not None:
-                try:
-                    experiment[key] = float(own.get(key))
-                except ValueError:
-                    raise SspError(f"{where} line {own.sourceline}: {OWN_TYPE} annotation: {key} "
-                                   f"must be a number, got {own.get(key)!r}") from None
+        if own.get("warmup") is not None:
+            try:
+                experiment["warmup"] = float(own.get("warmup"))
+            except ValueError:
+                raise SspError(f"{where} line {own.sourceline}: {OWN_TYPE} annotation: warmup "
+                               f"must be a number, got {own.get('warmup')!r}") from None
         if own.get("algorithm") is not None:
             experiment["algorithm"] = own.get("algorithm")
         records = own.findall(f"{{{OWN_NS}}}Record")
