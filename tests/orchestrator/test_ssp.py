@@ -62,6 +62,17 @@ def columns(path):
     return {n: data[:, i] for i, n in enumerate(header)}
 
 
+def rewrite(src: Path, dest: Path, change) -> Path:
+    """A copy of the archive ``src`` with ``change(name, bytes) -> bytes or None`` applied
+    to each member (None drops it)."""
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dest, "w") as zout:
+        for item in zin.infolist():
+            data = change(item.filename, zin.read(item))
+            if data is not None:
+                zout.writestr(item, data)
+    return dest
+
+
 # ---------------------------------------------------------------------------- the archive
 def test_the_archive_holds_the_ssd_the_fmus_and_one_parameter_set_per_instance(exported):
     with zipfile.ZipFile(exported) as z:
@@ -129,6 +140,22 @@ def test_load_gives_back_the_scenario(exported, tmp_path):
     assert back.connections[0].source == "vehicle.eta.x" and back.connections[0].target == "waves.eta.x"
 
 
+def test_an_archive_without_this_projects_annotation_gets_the_toml_defaults(exported, tmp_path):
+    import re
+
+    def strip(n, d):
+        if not n.endswith(".ssd"):
+            return d
+        return re.sub(rb'<ssc:Annotation type="org.wave-preview-nmpc.scenario">.*?</ssc:Annotation>', b"",
+                      d, flags=re.S)
+
+    back = ssp.load(rewrite(exported, tmp_path / "plain.ssp", strip), tmp_path)
+    e = back.experiment
+    assert (e.start, e.stop, e.step, e.warmup, e.algorithm) == (0.0, STOP, 0.1, 0.0, "gauss-seidel")
+    assert back.record is None and back.explicit_roles == ()
+    assert back.fmus["reference"].parameters["mission_start"] == WARMUP   # the parameter set's
+
+
 # ---------------------------------------------------------------------------- round trip
 def test_toml_to_ssp_to_run_equals_the_toml_run(exported, fmu_dir, tmp_path):
     direct = run(short_cpd(), out_dir=tmp_path / "toml", fmu_dir=fmu_dir, figures=False)
@@ -174,17 +201,6 @@ def test_every_parameter_type_and_the_defaults_survive_the_round_trip(toy_fmus, 
 
 
 # ---------------------------------------------------------------------------- bad input
-def rewrite(src: Path, dest: Path, change) -> Path:
-    """A copy of the archive ``src`` with ``change(name, bytes) -> bytes or None`` applied
-    to each member (None drops it)."""
-    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dest, "w") as zout:
-        for item in zin.infolist():
-            data = change(item.filename, zin.read(item))
-            if data is not None:
-                zout.writestr(item, data)
-    return dest
-
-
 def run_error(path, capsys) -> str:
     assert cli.main(["run", str(path), "--quiet"]) == 2
     err = capsys.readouterr().err
