@@ -85,9 +85,14 @@ def test_the_archive_holds_the_ssd_the_fmus_and_one_parameter_set_per_instance(e
 def test_the_ssd_and_ssvs_validate_against_the_ssp_1_0_schema(unpacked):
     from pyssp_standard import SSD, SSV
 
-    SSD(unpacked / "SystemStructure.ssd", mode="r").__check_compliance__()
+    SSD(unpacked / "SystemStructure.ssd", mode="r").__check_compliance__()   # XSD 1.1 flavour
     for f in sorted((unpacked / "resources").glob("*.ssv")):
         SSV(f, mode="r").__check_compliance__()
+    # and the plain XSD 1.0 schema of SSP 1.0
+    import xmlschema
+    from pyssp_standard.standard import ModelicaStandard
+
+    xmlschema.XMLSchema10(str(ModelicaStandard.schemas["ssd"])).validate(str(unpacked / "SystemStructure.ssd"))
 
 
 def test_the_ssd_read_with_pyssp_has_the_scenarios_system(unpacked):
