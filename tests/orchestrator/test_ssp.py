@@ -26,10 +26,14 @@ STOP, WARMUP = 15.0, 5.0
 
 
 def short_cpd() -> sc.Scenario:
-    """scenarios/cpd_W1.toml, 15 s with a 5 s warm-up: the first 10 s of its 300 s mission."""
+    """scenarios/cpd_W1.toml, 15 s with a 5 s warm-up: the first 10 s of its 300 s mission,
+    in sea state W2 with wave seed 3 and noise seed 5 (values that differ from the FMUs'
+    defaults, so that a tool ignoring the parameter sets gives other numbers)."""
     path = ROOT / "scenarios" / "cpd_W1.toml"
     data = tomllib.loads(path.read_text())
     data["experiment"].update(stop=STOP, warmup=WARMUP)
+    data["sea"] = {"state": "W2", "seed": 3}
+    data["noise"] = {"seed": 5}
     data["fmus"]["reference"]["parameters"] = {"mission_duration": 300.0}
     return sc.parse(data, default_name="cpd_short", base_dir=path.parent)
 
@@ -120,9 +124,9 @@ def test_the_ssd_read_with_pyssp_has_the_scenarios_system(unpacked):
         values[f.stem] = {p["name"]: (p["type_name"], p["type_value"].parameter["value"])
                           for p in SSV(f, mode="r").parameters}
     # every value the scenario sets, seeds included, typed as the FMU declares them
-    assert values["waves"] == {"sea_state": ("String", "W1"), "wave_seed": ("Integer", "1"),
+    assert values["waves"] == {"sea_state": ("String", "W2"), "wave_seed": ("Integer", "3"),
                                "water_depth": ("Real", "54.0")}
-    assert values["vehicle"] == {"noise_seed": ("Integer", "2"), "x0.x": ("Real", "50.0")}
+    assert values["vehicle"] == {"noise_seed": ("Integer", "5"), "x0.x": ("Real", "50.0")}
     assert values["reference"]["mission_start"] == ("Real", repr(WARMUP))
     assert values["reference"]["mission_duration"] == ("Real", "300.0")   # the instance's own
     assert values["controller"] == {"dt": ("Real", "0.1")}
@@ -135,7 +139,7 @@ def test_load_gives_back_the_scenario(exported, tmp_path):
     assert back.record == original.record
     assert back.roles == original.roles and back.explicit_roles == original.explicit_roles
     assert list(back.fmus) == list(original.fmus)
-    assert back.seeds() == original.seeds() == {"sea.seed": 1, "noise.seed": 2}
+    assert back.seeds() == original.seeds() == {"sea.seed": 3, "noise.seed": 5}
     assert back.fmus["waves"].fmu == "resources/WaveField.fmu"
     assert back.base_dir.is_relative_to(tmp_path)    # the FMUs are extracted there
     for name, spec in back.fmus.items():
@@ -273,24 +277,51 @@ def test_a_component_that_is_a_nested_system_is_refused(exported, tmp_path, caps
 
 
 # ---------------------------------------------------------------------------- libcosim
-@pytest.mark.skipif(importlib.util.find_spec("libcosimpy") is None,
-                    reason="libcosimpy is not installed (pip install libcosimpy)")
-def test_libcosim_runs_the_exported_file_as_the_jacobi_master(exported, fmu_dir, tmp_path):
-    n = int(round(STOP / 0.1))
-    out = tmp_path / "libcosim.csv"
-    pose = [f"vehicle.{p}" for p in POSE]
-    # Its own process: libcosim loads its own copies of the FMU libraries.
-    proc = subprocess.run([sys.executable, str(Path(__file__).with_name("libcosim_run.py")), str(exported),
-                           str(out), str(n), *pose, "waves.zeta_buoy.value"], capture_output=True, text=True,
+needs_libcosim = pytest.mark.skipif(importlib.util.find_spec("libcosimpy") is None,
+                                    reason="libcosimpy is not installed (pip install libcosimpy)")
+
+
+def libcosim(ssp_path, out, n, variables):
+    """The columns of ``variables`` (``instance.variable``) of a libcosim run of ``ssp_path``,
+    in its own process (libcosim loads its own copies of the FMU libraries)."""
+    proc = subprocess.run([sys.executable, str(Path(__file__).with_name("libcosim_run.py")), str(ssp_path),
+                           str(out), str(n), *variables], capture_output=True, text=True,
                           timeout=600, env={**os.environ, "PYTHONPATH": ""})
     assert proc.returncode == 0, proc.stderr[-3000:]
-    lc = columns(out)
+    return columns(out)
+
+
+@needs_libcosim
+def test_libcosim_applies_parameters_of_every_type(toy_fmus, tmp_path):
+    # a Boolean (noise on), an Integer (its seed), a Real (the gain), a bound Real (dt)
+    text = scenario_text({"a": toy_fmus["Probe"], "b": toy_fmus["Probe"]}, [("a.y", "b.u")],
+                         experiment="stop = 1.0",
+                         params={"a": '{ noise = true, noise_seed = 7, gain = 0.25, rate = 1.0 }',
+                                 "b": '{ s0 = 2.0 }'},
+                         extra='[output]\nrecord = ["a.n", "a.y", "b.y", "b.echo"]')
+    scenario = sc.load(write_scenario(tmp_path, text))
+    ssp.export(scenario, tmp_path / "probe.ssp")
+    names = ["a.n.v", "a.y.a", "b.y.a", "b.echo.dt"]
+    lc = libcosim(tmp_path / "probe.ssp", tmp_path / "libcosim.csv", 10, names)
+    ours = run(scenario, out_dir=tmp_path / "jacobi", algorithm="jacobi", figures=False)
+    assert ours.ok, ours.result.message
+    ja = columns(tmp_path / "jacobi" / "timeseries.csv")
+    assert np.all(ja["a.n.v"] != 0.0) and np.all(ja["b.echo.dt"] == 0.1)
+    for name in names:
+        np.testing.assert_allclose(lc[name], ja[name], rtol=0, atol=1e-12, err_msg=name)
+
+
+@needs_libcosim
+def test_libcosim_runs_the_exported_file_as_the_jacobi_master(exported, fmu_dir, tmp_path):
+    n = int(round(STOP / 0.1))
+    pose = [f"vehicle.{p}" for p in POSE]
+    lc = libcosim(exported, tmp_path / "libcosim.csv", n, pose + ["waves.zeta_buoy.value"])
     ours = run(short_cpd(), out_dir=tmp_path / "jacobi", fmu_dir=fmu_dir, algorithm="jacobi", figures=False)
     assert ours.ok, ours.result.message
     ja = columns(tmp_path / "jacobi" / "timeseries.csv")
     np.testing.assert_allclose(lc["time"], ja["time"], rtol=0, atol=1e-12)
-    # The sea at the buoy depends on time and the parameter sets only (sea state, wave seed,
-    # depth: a String, an Integer and a Real): libcosim applied them as the master does.
+    # The sea at the buoy depends on time and the parameter sets only (sea state W2 and wave
+    # seed 3, not the defaults: a String and an Integer): libcosim applied them.
     assert np.ptp(ja["waves.zeta_buoy.value"]) > 0.1
     np.testing.assert_allclose(lc["waves.zeta_buoy.value"], ja["waves.zeta_buoy.value"], rtol=0, atol=1e-9)
     # The pose from t = 0 on: libcosim initialises by exchanging values in Initialization Mode
