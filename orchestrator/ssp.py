@@ -338,8 +338,10 @@ def load(ssp_path, workdir) -> Scenario:
     paths point into it)."""
     ssp_path = Path(ssp_path)
     label = str(ssp_path)
-    if not ssp_path.is_file():
+    if not ssp_path.exists():
         raise SspError(f"SSP file {label!r} does not exist")
+    if not ssp_path.is_file():
+        raise SspError(f"SSP file {label!r} is not a file")
     try:
         with zipfile.ZipFile(ssp_path) as z:
             names = set(z.namelist())
@@ -348,8 +350,10 @@ def load(ssp_path, workdir) -> Scenario:
                                f"(members: {sorted(names)[:10]})")
             dest = Path(workdir) / "ssp"
             z.extractall(dest)
-    except zipfile.BadZipFile as exc:
-        raise SspError(f"{label}: not an SSP archive (not a zip file: {exc})") from None
+    except (zipfile.BadZipFile, zipfile.LargeZipFile, EOFError) as exc:
+        raise SspError(f"{label}: not an SSP archive (not a readable zip file: {exc})") from None
+    except OSError as exc:
+        raise SspError(f"{label}: cannot be read or extracted: {exc.strerror or exc}") from None
     return _read(dest, label, ssp_path.resolve())
 
 

@@ -220,7 +220,10 @@ def run_error(path, capsys) -> str:
 def test_a_file_that_is_not_a_zip_archive(tmp_path, capsys):
     bad = tmp_path / "bad.ssp"
     bad.write_text("not a zip")
-    assert "bad.ssp: not an SSP archive (not a zip file" in run_error(bad, capsys)
+    assert "bad.ssp: not an SSP archive (not a readable zip file" in run_error(bad, capsys)
+    assert "x.ssp' does not exist" in run_error(tmp_path / "x.ssp", capsys)
+    (tmp_path / "dir.ssp").mkdir()
+    assert "dir.ssp' is not a file" in run_error(tmp_path / "dir.ssp", capsys)
 
 
 def test_an_archive_without_a_system_structure(exported, tmp_path, capsys):
