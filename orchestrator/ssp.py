@@ -182,13 +182,17 @@ def export(scenario: Union[Scenario, str, Path], ssp_path, fmu_dir=None,
         ssd = root / SSD_NAME
         _write_ssd(system, sources, ssd)
         validate(ssd, "ssd", SSD_NAME)
-        ssp_path.parent.mkdir(parents=True, exist_ok=True)
         partial = ssp_path.with_name(ssp_path.name + ".partial")
-        with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as z:
-            z.write(ssd, SSD_NAME)
-            for f in sorted((root / "resources").iterdir()):
-                z.write(f, f"resources/{f.name}")
-        partial.replace(ssp_path)
+        try:
+            ssp_path.parent.mkdir(parents=True, exist_ok=True)
+            with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as z:
+                z.write(ssd, SSD_NAME)
+                for f in sorted((root / "resources").iterdir()):
+                    z.write(f, f"resources/{f.name}")
+            partial.replace(ssp_path)
+        except OSError as exc:
+            partial.unlink(missing_ok=True)
+            raise SspError(f"cannot write the SSP file {str(ssp_path)!r}: {exc.strerror or exc}") from None
     return system
 
 

@@ -183,6 +183,9 @@ def test_export_command(tmp_path, fmu_dir, capsys):
     assert "5 components, 30 connections, 11 parameter values" in capsys.readouterr().out
     assert zipfile.is_zipfile(out)
     assert not list(out.parent.glob("*.partial"))
+    # a folder in the way of the file: a named error, exit 2
+    assert cli.main(["export", str(path), "--ssp", str(tmp_path), "--quiet"]) == 2
+    assert "cannot write the SSP file" in capsys.readouterr().err
 
 
 def test_every_parameter_type_and_the_defaults_survive_the_round_trip(toy_fmus, tmp_path):
