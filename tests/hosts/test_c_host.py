@@ -1,0 +1,104 @@
+"""The FMUs in a plain C host (``fmi2_host.c``, FMI 2.0 calls only, one library copy per
+FMU): the C-PD loop of ``scenarios/cpd_W1.toml`` (20 s) gives the project's master's time
+series to 1e-9 from t = 0 on, the host reads the t = 0 outputs already in Initialization Mode,
+every run exits with code 0, and an FMU error ends the run with a message and exit code 1.
+
+Needs a C compiler (``cc``, or ``$CC``) and a shared libpython; skipped, saying which is
+missing, without them. ``HOSTS_EXIT_RUNS`` sets how many runs must exit 0 (default 3;
+``benchmarks/exit_soak.py`` runs many more)."""
+import os
+
+import numpy as np
+import pytest
+
+from tests.hosts import wiring as w
+
+STOP = 20.0
+TOL = 1e-9
+EXIT_RUNS = int(os.environ.get("HOSTS_EXIT_RUNS", "3"))
+
+
+@pytest.fixture(scope="module")
+def host(tmp_path_factory):
+    if w.compiler() is None:
+        pytest.skip("no C compiler: neither $CC nor cc is on PATH")
+    try:
+        w.libpython()
+    except FileNotFoundError as exc:
+        pytest.skip(str(exc))
+    return w.compile_host(tmp_path_factory.mktemp("c_host"))
+
+
+@pytest.fixture(scope="module")
+def system():
+    return w.system_of(w.shortened(w.ROOT / "scenarios" / "cpd_W1.toml", STOP))
+
+
+@pytest.fixture(scope="module")
+def wired(system, tmp_path_factory):
+    """algorithm -> the wiring file of the C-PD system."""
+    root = tmp_path_factory.mktemp("wiring")
+    return {alg: w.write_wiring(system, root / alg, alg) for alg in ("gauss-seidel", "jacobi")}
+
+
+def _run(host, wiring, out, init=None):
+    """The CSV of a run that did all its steps (how it exits is test_c_host_exits_cleanly's)."""
+    proc = w.run_host(host, wiring, out, init)
+    assert "steps of" in proc.stderr, f"C host exited with {proc.returncode}; stderr:\n{proc.stderr[-4000:]}"
+    return w.read_csv(out)
+
+
+@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
+def test_c_host_equals_master(host, system, wired, tmp_path, algorithm):
+    times, ref, result = w.master_series(system, algorithm)
+    assert result.status == "ok", result.message
+    header, data = _run(host, wired[algorithm], tmp_path / "out.csv")
+    assert header == ["time"] + [v.full for v in system.record]
+    n = system.scenario.experiment.n_steps
+    assert data.shape == (n + 1, 1 + len(system.record))
+    np.testing.assert_array_equal(data[:, 0], times)          # t_k = start + k h, t_0 included
+    err = np.abs(data[:, 1:] - ref)
+    worst = np.unravel_index(np.argmax(err), err.shape)
+    assert err.max() <= TOL, (f"{header[1 + worst[1]]} at t = {times[worst[0]]:g} s: C host "
+                              f"{data[worst[0], 1 + worst[1]]!r}, master {ref[worst]!r}")
+    assert np.ptp(ref, axis=0).max() > 1.0                     # the loop did move
+
+
+def test_c_host_reads_outputs_in_initialization_mode(host, system, wired, tmp_path):
+    """The outputs the host reads in Initialization Mode (after setting the parameters and
+    exchanging once) are the master's t = 0 values, not start values."""
+    times, ref, _ = w.master_series(system)
+    _run(host, wired["gauss-seidel"], tmp_path / "out.csv", tmp_path / "init.csv")
+    header, init = w.read_csv(tmp_path / "init.csv")
+    assert init.shape == (1, 1 + len(system.record))
+    err = np.abs(init[0, 1:] - ref[0])
+    assert err.max() <= TOL, (f"{header[1 + int(np.argmax(err))]}: in Initialization Mode "
+                              f"{init[0, 1 + int(np.argmax(err))]!r}, master at t = 0 "
+                              f"{ref[0, int(np.argmax(err))]!r}")
+
+
+def test_c_host_exits_cleanly(host, wired, tmp_path):
+    codes, last = [], ""
+    for i in range(EXIT_RUNS):
+        proc = w.run_host(host, wired["gauss-seidel"], tmp_path / f"out{i}.csv")
+        codes.append(proc.returncode)
+        if proc.returncode != 0:
+            last = proc.stderr[-2000:]
+    assert codes == [0] * EXIT_RUNS, f"exit codes {codes}; last failure's stderr:\n{last}"
+
+
+def test_c_host_reports_an_fmu_error(host, system, wired, tmp_path):
+    """A parameter the Reference FMU refuses: fmi2ExitInitializationMode fails, the host names
+    the instance and the function and exits with 1 (not a crash)."""
+    text = wired["gauss-seidel"].read_text()
+    ref = system.instances["reference"]
+    order = list(system.schedule("gauss-seidel").order)
+    vr = ref.variables["mission_duration"].vr
+    line = next(l for l in text.splitlines()
+                if l.startswith(f"parameter {order.index('reference')} real {vr} "))
+    bad = tmp_path / "wiring.txt"
+    bad.write_text(text.replace(line, f"parameter {order.index('reference')} real {vr} 2.5"))
+    proc = w.run_host(host, bad, tmp_path / "out.csv")
+    assert proc.returncode == 1, f"exit code {proc.returncode}; stderr:\n{proc.stderr[-4000:]}"
+    assert "reference (FMU Reference) failed at t = 0 s: fmi2ExitInitializationMode" in proc.stderr
+    assert "mission_duration" in proc.stderr
