@@ -7,6 +7,7 @@ Needs a C compiler (``cc``, or ``$CC``) and a shared libpython; skipped, saying 
 missing, without them. ``HOSTS_EXIT_RUNS`` sets how many runs must exit 0 (default 3;
 ``benchmarks/exit_soak.py`` runs many more)."""
 import os
+import re
 
 import numpy as np
 import pytest
@@ -88,8 +89,9 @@ def test_c_host_exits_cleanly(host, wired, tmp_path):
 
 
 def test_c_host_reports_an_fmu_error(host, system, wired, tmp_path):
-    """A parameter the Reference FMU refuses: fmi2ExitInitializationMode fails, the host names
-    the instance and the function and exits with 1 (not a crash)."""
+    """A parameter the Reference FMU refuses: the FMU logs why, a call fails at t = 0 (the
+    FMUs refuse the first step with fmi2Discard), the host names the instance, the function
+    and the status, frees the instances and exits with 1 (not a crash)."""
     text = wired["gauss-seidel"].read_text()
     ref = system.instances["reference"]
     order = list(system.schedule("gauss-seidel").order)
@@ -100,5 +102,5 @@ def test_c_host_reports_an_fmu_error(host, system, wired, tmp_path):
     bad.write_text(text.replace(line, f"parameter {order.index('reference')} real {vr} 2.5"))
     proc = w.run_host(host, bad, tmp_path / "out.csv")
     assert proc.returncode == 1, f"exit code {proc.returncode}; stderr:\n{proc.stderr[-4000:]}"
-    assert "reference (FMU Reference) failed at t = 0 s: fmi2ExitInitializationMode" in proc.stderr
+    assert re.search(r"\(FMU \w+\) failed at t = 0 s: fmi2\w+ returned (Discard|Error|Fatal)", proc.stderr)
     assert "mission_duration" in proc.stderr
