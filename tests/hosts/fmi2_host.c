@@ -13,8 +13,10 @@
  *
  * Only FMI 2.0 functions are called: per instance dlopen(binaries/linux64/<id>.so),
  * fmi2Instantiate, fmi2SetupExperiment, fmi2EnterInitializationMode, the parameters
- * (fmi2SetReal/Integer/Boolean/String), one exchange (visits and late inputs) in
- * Initialization Mode, fmi2ExitInitializationMode; per communication point phase 1 (visits
+ * (fmi2SetReal/Integer/Boolean/String), one exchange in Initialization Mode (the file's
+ * init_visit/init_late, by default the step's visits and late inputs: with Gauss-Seidel visits
+ * every input then holds its source's initial value), fmi2ExitInitializationMode; per
+ * communication point phase 1 (visits
  * in order: fmi2SetReal of the inputs whose sources were read, fmi2GetReal of the outputs),
  * the record, phase 2 (fmi2SetReal of the remaining inputs), phase 3 (fmi2DoStep of every
  * instance); then fmi2Terminate and fmi2FreeInstance, and main returns. Nothing specific to
@@ -36,6 +38,8 @@
  *     connection SRC_I SRC_VR DST_I DST_VR
  *     visit I N_IN IN_VR... N_OUT OUT_VR...
  *     late I N IN_VR...
+ *     init_visit I N_IN IN_VR... N_OUT OUT_VR...   (optional: the Initialization Mode exchange,
+ *     init_late I N IN_VR...                        if it differs from the step's)
  *     record I VR NAME
  *
  * Build: cc -O2 -I<fmpy>/c-code fmi2_host.c -o fmi2_host -ldl
@@ -80,13 +84,13 @@ typedef struct { int inst; char type; unsigned vr; double real; int integer; cha
 typedef struct { int src, src_vr, dst, dst_vr; } Connection;
 
 /* One block of one instance: inputs to set (value references and the slots of their
- * sources) or outputs to read (value references, written to consecutive slots). */
+ * sources) or outputs to read (value references and the slots they are stored in). */
 typedef struct {
     int inst;
     int n;
     fmi2ValueReference *vr;
-    int *slot;        /* inputs: source slot per input; outputs: slot[0] is the first slot */
-    double *buf;      /* inputs: gathered values */
+    int *slot;        /* inputs: the source's slot per input; outputs: the slot per output */
+    double *buf;
 } Block;
 
 typedef struct { int inst; unsigned vr; char *name; int slot; } Record;
@@ -94,8 +98,11 @@ typedef struct { int inst; unsigned vr; char *name; int slot; } Record;
 static Instance *inst; static int n_inst;
 static Parameter *par; static int n_par;
 static Connection *con; static int n_con;
-static Block *vin, *vout; static int n_visit;     /* per visit: its inputs and outputs */
-static Block *late; static int n_late;
+typedef struct {                                   /* the exchanges of one step */
+    Block *vin, *vout; int n_visit;                /* per visit: its inputs and outputs */
+    Block *late; int n_late;
+} Exchange;
+static Exchange step_x, init_x;                    /* init_x: empty unless the file has one */
 static Record *rec; static int n_rec;
 static double *values; static int n_values;
 static double t_start, t_stop, h; static long n_steps;
@@ -211,16 +218,18 @@ static void read_wiring(void) {
             Connection *c = PUSH(con, n_con);
             c->src = instance_index(); c->src_vr = (int)integer();
             c->dst = instance_index(); c->dst_vr = (int)integer();
-        } else if (!strcmp(buf, "visit")) {
+        } else if (!strcmp(buf, "visit") || !strcmp(buf, "init_visit")) {
+            Exchange *x = buf[0] == 'i' ? &init_x : &step_x;
             int i = instance_index();
-            vin = xrealloc(vin, sizeof *vin * (size_t)(n_visit + 1));
-            vout = xrealloc(vout, sizeof *vout * (size_t)(n_visit + 1));
-            read_vrs(&vin[n_visit], i);
-            read_vrs(&vout[n_visit], i);
-            n_visit++;
-        } else if (!strcmp(buf, "late")) {
+            x->vin = xrealloc(x->vin, sizeof *x->vin * (size_t)(x->n_visit + 1));
+            x->vout = xrealloc(x->vout, sizeof *x->vout * (size_t)(x->n_visit + 1));
+            read_vrs(&x->vin[x->n_visit], i);
+            read_vrs(&x->vout[x->n_visit], i);
+            x->n_visit++;
+        } else if (!strcmp(buf, "late") || !strcmp(buf, "init_late")) {
+            Exchange *x = buf[0] == 'i' ? &init_x : &step_x;
             int i = instance_index();
-            Block *b = PUSH(late, n_late);
+            Block *b = PUSH(x->late, x->n_late);
             read_vrs(b, i);
         } else if (!strcmp(buf, "record")) {
             Record *r = PUSH(rec, n_rec);
@@ -232,12 +241,12 @@ static void read_wiring(void) {
     if (n_inst == 0 || h <= 0.0 || n_steps < 0) bad_wiring("no instances or no experiment");
 }
 
-/* The slot of instance i's output vr among the outputs the visits read, or -1. */
+/* The slot of instance i's output vr among the outputs the step's visits read, or -1. */
 static int output_slot(int i, unsigned vr) {
-    for (int v = 0; v < n_visit; v++)
-        if (vout[v].inst == i)
-            for (int k = 0; k < vout[v].n; k++)
-                if (vout[v].vr[k] == vr) return vout[v].slot[0] + k;
+    for (int v = 0; v < step_x.n_visit; v++)
+        if (step_x.vout[v].inst == i)
+            for (int k = 0; k < step_x.vout[v].n; k++)
+                if (step_x.vout[v].vr[k] == vr) return step_x.vout[v].slot[k];
     return -1;
 }
 
@@ -253,15 +262,23 @@ static int source_slot(int i, unsigned vr) {
     return -1;
 }
 
+static void resolve_inputs(Exchange *x) {
+    for (int v = 0; v < x->n_visit; v++)
+        for (int k = 0; k < x->vin[v].n; k++) x->vin[v].slot[k] = source_slot(x->vin[v].inst, x->vin[v].vr[k]);
+    for (int l = 0; l < x->n_late; l++)
+        for (int k = 0; k < x->late[l].n; k++) x->late[l].slot[k] = source_slot(x->late[l].inst, x->late[l].vr[k]);
+}
+
 static void resolve(void) {
-    for (int v = 0; v < n_visit; v++) {
-        vout[v].slot[0] = n_values;
-        n_values += vout[v].n;
-    }
-    for (int v = 0; v < n_visit; v++)
-        for (int k = 0; k < vin[v].n; k++) vin[v].slot[k] = source_slot(vin[v].inst, vin[v].vr[k]);
-    for (int l = 0; l < n_late; l++)
-        for (int k = 0; k < late[l].n; k++) late[l].slot[k] = source_slot(late[l].inst, late[l].vr[k]);
+    for (int v = 0; v < step_x.n_visit; v++)       /* the step's outputs: consecutive slots */
+        for (int k = 0; k < step_x.vout[v].n; k++) step_x.vout[v].slot[k] = n_values++;
+    for (int v = 0; v < init_x.n_visit; v++)       /* the same outputs, grouped otherwise */
+        for (int k = 0; k < init_x.vout[v].n; k++) {
+            init_x.vout[v].slot[k] = output_slot(init_x.vout[v].inst, init_x.vout[v].vr[k]);
+            if (init_x.vout[v].slot[k] < 0) bad_wiring("an init_visit reads an output no visit reads");
+        }
+    resolve_inputs(&step_x);
+    resolve_inputs(&init_x);
     for (int r = 0; r < n_rec; r++) {
         rec[r].slot = output_slot(rec[r].inst, rec[r].vr);
         if (rec[r].slot < 0) {      /* a recorded input: its source's value, if connected */
@@ -325,20 +342,22 @@ static int set_inputs(Block *b, double t) {
 
 static int get_outputs(Block *b, double t) {
     if (b->n == 0) return 0;
-    return check(b->inst, inst[b->inst].api.getReal(inst[b->inst].c, b->vr, (size_t)b->n, values + b->slot[0]),
-                 "fmi2GetReal", t);
-}
-
-/* Phase 1 and phase 2 of the master's step (the visits in order, then the late inputs). */
-static int phase1(double t) {
-    for (int v = 0; v < n_visit; v++)
-        if (set_inputs(&vin[v], t) || get_outputs(&vout[v], t)) return 1;
+    if (check(b->inst, inst[b->inst].api.getReal(inst[b->inst].c, b->vr, (size_t)b->n, b->buf), "fmi2GetReal", t))
+        return 1;
+    for (int k = 0; k < b->n; k++) values[b->slot[k]] = b->buf[k];
     return 0;
 }
 
-static int phase2(double t) {
-    for (int l = 0; l < n_late; l++)
-        if (set_inputs(&late[l], t)) return 1;
+/* Phase 1 and phase 2 of the master's step (the visits in order, then the late inputs). */
+static int phase1(Exchange *x, double t) {
+    for (int v = 0; v < x->n_visit; v++)
+        if (set_inputs(&x->vin[v], t) || get_outputs(&x->vout[v], t)) return 1;
+    return 0;
+}
+
+static int phase2(Exchange *x, double t) {
+    for (int l = 0; l < x->n_late; l++)
+        if (set_inputs(&x->late[l], t)) return 1;
     return 0;
 }
 
@@ -416,8 +435,10 @@ int main(int argc, char **argv) {
 
     int failed = 0;
     for (int i = 0; i < n_inst && !failed; i++) failed = initialise(i);
-    /* One exchange in Initialization Mode: every output a visit reads, every input set. */
-    if (!failed) failed = phase1(t_start) || phase2(t_start);
+    /* One exchange in Initialization Mode (the file's init_visit/init_late, else the step's):
+     * every output the step reads is read, every connected input set. */
+    Exchange *init_exchange = init_x.n_visit ? &init_x : &step_x;
+    if (!failed) failed = phase1(init_exchange, t_start) || phase2(init_exchange, t_start);
     if (!failed && argc == 4) {
         FILE *init = open_csv(argv[3]);
         failed = write_row(init, t_start);
@@ -429,9 +450,9 @@ int main(int argc, char **argv) {
     long k = 0;
     for (; !failed; k++) {
         double t = t_start + (double)k * h;     /* t_k from the integer k */
-        if ((failed = phase1(t)) || (failed = write_row(out, t))) break;
+        if ((failed = phase1(&step_x, t)) || (failed = write_row(out, t))) break;
         if (k == n_steps) break;
-        if ((failed = phase2(t))) break;
+        if ((failed = phase2(&step_x, t))) break;
         for (int i = 0; i < n_inst && !failed; i++)
             failed = check(i, inst[i].api.doStep(inst[i].c, t, h, fmi2True), "fmi2DoStep", t);
     }

@@ -36,10 +36,9 @@ def system():
 
 
 @pytest.fixture(scope="module")
-def wired(system, tmp_path_factory):
-    """algorithm -> the wiring file of the C-PD system."""
-    root = tmp_path_factory.mktemp("wiring")
-    return {alg: w.write_wiring(system, root / alg, alg) for alg in ("gauss-seidel", "jacobi")}
+def wiring(system, tmp_path_factory):
+    """The C-PD system's wiring file (Gauss-Seidel, the master's default)."""
+    return w.write_wiring(system, tmp_path_factory.mktemp("wiring"))
 
 
 def _run(host, wiring, out, init=None):
@@ -49,11 +48,10 @@ def _run(host, wiring, out, init=None):
     return w.read_csv(out)
 
 
-@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
-def test_c_host_equals_master(host, system, wired, tmp_path, algorithm):
-    times, ref, result = w.master_series(system, algorithm)
+def test_c_host_equals_master(host, system, wiring, tmp_path):
+    times, ref, result = w.master_series(system)
     assert result.status == "ok", result.message
-    header, data = _run(host, wired[algorithm], tmp_path / "out.csv")
+    header, data = _run(host, wiring, tmp_path / "out.csv")
     assert header == ["time"] + [v.full for v in system.record]
     n = system.scenario.experiment.n_steps
     assert data.shape == (n + 1, 1 + len(system.record))
@@ -65,11 +63,11 @@ def test_c_host_equals_master(host, system, wired, tmp_path, algorithm):
     assert np.ptp(ref, axis=0).max() > 1.0                     # the loop did move
 
 
-def test_c_host_reads_outputs_in_initialization_mode(host, system, wired, tmp_path):
+def test_c_host_reads_outputs_in_initialization_mode(host, system, wiring, tmp_path):
     """The outputs the host reads in Initialization Mode (after setting the parameters and
     exchanging once) are the master's t = 0 values, not start values."""
     times, ref, _ = w.master_series(system)
-    _run(host, wired["gauss-seidel"], tmp_path / "out.csv", tmp_path / "init.csv")
+    _run(host, wiring, tmp_path / "out.csv", tmp_path / "init.csv")
     header, init = w.read_csv(tmp_path / "init.csv")
     assert init.shape == (1, 1 + len(system.record))
     err = np.abs(init[0, 1:] - ref[0])
@@ -78,21 +76,21 @@ def test_c_host_reads_outputs_in_initialization_mode(host, system, wired, tmp_pa
                               f"{ref[0, int(np.argmax(err))]!r}")
 
 
-def test_c_host_exits_cleanly(host, wired, tmp_path):
+def test_c_host_exits_cleanly(host, wiring, tmp_path):
     codes, last = [], ""
     for i in range(EXIT_RUNS):
-        proc = w.run_host(host, wired["gauss-seidel"], tmp_path / f"out{i}.csv")
+        proc = w.run_host(host, wiring, tmp_path / f"out{i}.csv")
         codes.append(proc.returncode)
         if proc.returncode != 0:
             last = proc.stderr[-2000:]
     assert codes == [0] * EXIT_RUNS, f"exit codes {codes}; last failure's stderr:\n{last}"
 
 
-def test_c_host_reports_an_fmu_error(host, system, wired, tmp_path):
+def test_c_host_reports_an_fmu_error(host, system, wiring, tmp_path):
     """A parameter the Reference FMU refuses: the FMU logs why, a call fails at t = 0 (the
     FMUs refuse the first step with fmi2Discard), the host names the instance, the function
     and the status, frees the instances and exits with 1 (not a crash)."""
-    text = wired["gauss-seidel"].read_text()
+    text = wiring.read_text()
     ref = system.instances["reference"]
     order = list(system.schedule("gauss-seidel").order)
     vr = ref.variables["mission_duration"].vr

@@ -33,12 +33,18 @@ TYPES = {"Real": "real", "Integer": "integer", "Enumeration": "integer", "Boolea
 
 
 # ---------------------------------------------------------------------------- scenarios
-def shortened(path, stop: float, warmup: Optional[float] = None) -> sc.Scenario:
+def shortened(path, stop: float, warmup: Optional[float] = None,
+              parameters: Optional[Dict[str, Dict[str, object]]] = None) -> sc.Scenario:
     """The scenario file ``path`` with ``experiment.stop = stop`` and the warm-up moved to
     ``warmup`` (default: the file's if it is before ``stop``, else about half the run, so that
-    the mission lasts a whole number of 4 steps as the Reference FMU requires)."""
+    the mission lasts a whole number of 4 steps as the Reference FMU requires);
+    ``parameters`` (instance -> FMI parameter name -> value) added to the instances' own."""
     path = Path(path)
     data = sc.read_toml(path)
+    for name, values in (parameters or {}).items():
+        fmu = dict(data["fmus"][name])
+        fmu["parameters"] = {**fmu.get("parameters", {}), **values}
+        data["fmus"] = {**data["fmus"], name: fmu}
     exp = dict(data.get("experiment", {}))
     exp["stop"] = float(stop)
     if warmup is None:
@@ -85,9 +91,16 @@ def unzip_fmus(system: System, dest) -> Dict[str, Path]:
 
 def wiring_text(system: System, dirs: Dict[str, Path], algorithm: str = "gauss-seidel") -> str:
     """The C host's wiring file (format in ``fmi2_host.c``) for ``system``: the master's
-    schedule for ``algorithm``, the instances in the master's order."""
+    schedule for ``algorithm``, the instances in the master's order.
+
+    The one exchange in Initialization Mode always follows the Gauss-Seidel schedule, so that
+    every input holds its source's initial value when the FMUs leave Initialization Mode, as
+    in libcosim. With ``algorithm="jacobi"`` the host therefore differs from the project's
+    master at t = 0, whose Jacobi reads the t = 0 outputs with the inputs at their start
+    values; it is libcosim's semantics."""
     exp = system.scenario.experiment
     schedule = system.schedule(algorithm)
+    init_schedule = system.schedule("gauss-seidel") if algorithm != "gauss-seidel" else None
     order = list(schedule.order)
     index = {n: i for i, n in enumerate(order)}
     lines = ["fmi2_host_wiring 1",
@@ -122,13 +135,23 @@ def wiring_text(system: System, dirs: Dict[str, Path], algorithm: str = "gauss-s
         late = schedule.late.get(name, ())
         if late:
             lines.append(" ".join([f"late {index[name]}", str(len(late))] + [str(v.vr) for v in late]))
+    if init_schedule is not None:
+        for visit in init_schedule.visits:
+            ins = [str(v.vr) for v in visit.inputs]
+            outs = [str(v.vr) for v in visit.outputs]
+            lines.append(" ".join([f"init_visit {index[visit.instance]}", str(len(ins))] + ins
+                                  + [str(len(outs))] + outs))
+        for name in order:
+            late = init_schedule.late.get(name, ())
+            if late:
+                lines.append(" ".join([f"init_late {index[name]}", str(len(late))] + [str(v.vr) for v in late]))
     for v in system.record:
         lines.append(f"record {index[v.instance]} {v.vr} {_token(v.full)}")
     return "\n".join(lines) + "\n"
 
 
 def write_wiring(system: System, dest, algorithm: str = "gauss-seidel") -> Path:
-    """``dest/wiring.txt`` and the unzipped FMUs under ``dest/fmus/``."""
+    """``dest/wiring.txt`` (:func:`wiring_text`) and the unzipped FMUs under ``dest/fmus/``."""
     dest = Path(dest)
     dest.mkdir(parents=True, exist_ok=True)
     dirs = unzip_fmus(system, dest / "fmus")
