@@ -52,8 +52,11 @@ def build(system: System, observe: Sequence[Variable] = (), buffer_size: Optiona
     (outputs or inputs of the instances)."""
     from libcosimpy.CosimEnums import CosimVariableType
     from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
     from libcosimpy.CosimObserver import CosimObserver
     from libcosimpy.CosimSlave import CosimLocalSlave
+
+    log_output_level(CosimLogLevel.WARNING)   # its default (debug) logs every FMU load
 
     exp = system.scenario.experiment
     if exp.start != 0.0:
@@ -101,10 +104,11 @@ def samples(ex: Execution, v: Variable, n: int) -> Tuple[np.ndarray, np.ndarray]
     """Times (s) and values of ``v`` at steps 0 .. n.
 
     libcosimpy 0.0.6 trims a sample list by counting the zero step numbers, which drops one
-    sample whenever step 0 is among them; so step 0 is read alone (with step 1 beside it)
-    and steps 1 .. n in one call."""
+    sample whenever step 0 is among them; so step 0 is read in a call of its own (asking for
+    two samples, keeping the one of step 0) and steps 1 .. n in another."""
     idx = ex.slaves[v.instance]
     t0, s0, x0 = ex.observer.time_series_real_samples(idx, v.vr, from_step=0, sample_count=2)
+    t0, s0, x0 = t0[:1], s0[:1], x0[:1]
     times, steps, values = ex.observer.time_series_real_samples(idx, v.vr, from_step=1, sample_count=n)
     if list(s0) != [0] or list(steps) != list(range(1, n + 1)):
         raise RuntimeError(f"libcosim: samples of {v.full} at steps {list(s0)} + {list(steps)[:3]}..., "
