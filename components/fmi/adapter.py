@@ -74,6 +74,10 @@ UNITS: Dict[str, Dict[str, float]] = {
     "m2/s4": {"m": 2, "s": -4},
     "rad2": {"rad": 2},
     "rad2/s2": {"rad": 2, "s": -2},
+    "m2/s": {"m": 2, "s": -1},
+    "m2/s3": {"m": 2, "s": -3},
+    "rad2/s": {"rad": 2, "s": -1},
+    "rad2/s3": {"rad": 2, "s": -3},
     "N2": {"kg": 2, "m": 2, "s": -4},
     "W": {"kg": 1, "m": 2, "s": -3},
 }
@@ -428,14 +432,16 @@ class ComponentSlave(Fmi2Slave):
         if self.model is None:
             self._set_outputs_nan()
             return
-        for name, arr in self._inputs.items():
-            if not np.isfinite(arr).all():
-                self._set_outputs_nan()
-                return
+        inputs, bad = self._inputs, [n for n, a in self._inputs.items() if not np.isfinite(a).all()]
+        if bad:   # the outputs that depend on a non-finite input read NaN, the others stay right
+            inputs = dict(inputs)
+            for port in self.INPUTS:
+                if port.name in bad:
+                    inputs[port.name] = np.array(port.start_list(), dtype=float)
         try:
-            out = self.model.output(self._time, self._inputs)
-            for name, arr in self._outputs.items():
-                arr[:] = out[name]
+            out = self.model.output(self._time, inputs)
+            for port in self.OUTPUTS:
+                self._outputs[port.name][:] = np.nan if set(port.depends_on) & set(bad) else out[port.name]
         except Exception as exc:
             self._error(f"output at t = {self._time:g} s failed: {exc}")
             self._set_outputs_nan()
