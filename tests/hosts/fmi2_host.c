@@ -23,9 +23,9 @@
  * one FMU generator is called and no library is unloaded.
  *
  * A call returning fmi2Discard, fmi2Error or fmi2Fatal stops the run with a message naming
- * the instance, the function and the time; the rows written so far stay in OUT.csv, the other
- * instances are terminated and freed, the failed one is freed (FMI 2.0 allows only
- * fmi2FreeInstance after an error), and the exit code is 1. A bad wiring file or a library
+ * the instance, the function and the time; the rows written so far stay in OUT.csv, every
+ * instance is terminated and freed (one that returned Error or Fatal only freed, as FMI 2.0
+ * allows), and the exit code is 1. A bad wiring file or a library
  * that cannot be loaded gives exit code 2.
  *
  * Wiring format: whitespace-separated tokens, one record per line, strings percent-encoded
@@ -77,7 +77,8 @@ typedef struct {
     void *lib;
     Api api;
     fmi2Component c;
-    int failed;
+    int failed;       /* a call returned Discard, Error or Fatal */
+    int broken;       /* Error or Fatal: FMI 2.0 allows only fmi2FreeInstance */
 } Instance;
 
 typedef struct { int inst; char type; unsigned vr; double real; int integer; char *string; } Parameter;
@@ -330,6 +331,7 @@ static int check(int i, fmi2Status s, const char *function, double t) {
     fprintf(stderr, "fmi2_host: %s (FMU %s) failed at t = %.10g s: %s returned %s\n",
             inst[i].name, inst[i].model, t, function, status_name(s));
     inst[i].failed = 1;
+    inst[i].broken = s >= fmi2Error;
     return 1;
 }
 
@@ -461,7 +463,7 @@ int main(int argc, char **argv) {
     for (int i = 0; i < n_inst; i++) {
         Instance *x = &inst[i];
         if (!x->c) continue;
-        if (!x->failed && x->api.terminate(x->c) > fmi2Warning) x->failed = 1;
+        if (!x->broken && x->api.terminate(x->c) > fmi2Warning) x->broken = 1;
         x->api.freeInstance(x->c);
     }
     if (failed) return FAIL_FMI;

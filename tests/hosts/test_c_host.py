@@ -36,6 +36,14 @@ def system():
 
 
 @pytest.fixture(scope="module")
+def reference(system):
+    """The master's run (Gauss-Seidel): times, recorded values."""
+    times, ref, result = w.master_series(system)
+    assert result.status == "ok", result.message
+    return times, ref
+
+
+@pytest.fixture(scope="module")
 def wiring(system, tmp_path_factory):
     """The C-PD system's wiring file (Gauss-Seidel, the master's default)."""
     return w.write_wiring(system, tmp_path_factory.mktemp("wiring"))
@@ -48,9 +56,8 @@ def _run(host, wiring, out, init=None):
     return w.read_csv(out)
 
 
-def test_c_host_equals_master(host, system, wiring, tmp_path):
-    times, ref, result = w.master_series(system)
-    assert result.status == "ok", result.message
+def test_c_host_equals_master(host, system, reference, wiring, tmp_path):
+    times, ref = reference
     header, data = _run(host, wiring, tmp_path / "out.csv")
     assert header == ["time"] + [v.full for v in system.record]
     n = system.scenario.experiment.n_steps
@@ -63,10 +70,10 @@ def test_c_host_equals_master(host, system, wiring, tmp_path):
     assert np.ptp(ref, axis=0).max() > 1.0                     # the loop did move
 
 
-def test_c_host_reads_outputs_in_initialization_mode(host, system, wiring, tmp_path):
+def test_c_host_reads_outputs_in_initialization_mode(host, system, reference, wiring, tmp_path):
     """The outputs the host reads in Initialization Mode (after setting the parameters and
     exchanging once) are the master's t = 0 values, not start values."""
-    times, ref, _ = w.master_series(system)
+    times, ref = reference
     _run(host, wiring, tmp_path / "out.csv", tmp_path / "init.csv")
     header, init = w.read_csv(tmp_path / "init.csv")
     assert init.shape == (1, 1 + len(system.record))
