@@ -35,24 +35,56 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from orchestrator.master import Master  # noqa: E402
+from orchestrator.master import Master, Observer  # noqa: E402
 from tests.hosts import cosim  # noqa: E402
 from tests.hosts import wiring as w  # noqa: E402
 
 RTF_TARGET = 15.0
 
 
-def master_run(system, algorithm):
-    result = Master(system, algorithm).run([])
-    if result.status != "ok":
-        raise RuntimeError(f"master ({algorithm}) failed: {result.message}")
-    return {"loop": result.wall["loop"], "total": result.wall["total"]}
-
-
 def _slave_objects():
-    """The pythonfmu slave objects living in this process (the FMUs libcosim loaded)."""
+    """The pythonfmu slave objects living in this process (the FMUs libcosim or FMPy loaded)."""
     return [o for o in gc.get_objects()
             if any(c.__name__ == "ComponentSlave" for c in type(o).__mro__[1:])]
+
+
+# NMPC solves while counting: calls, seconds, solver iterations (TrackingOcp.solve wrapped).
+SOLVES = {"calls": 0, "seconds": 0.0, "iterations": 0}
+
+
+def count_solves() -> None:
+    """Wrap ``solve`` of every live NMPC model's problem (once; the problems are shared) and
+    reset the counts."""
+    clock = time.perf_counter
+    for obj in _slave_objects():
+        ocp = getattr(getattr(obj, "model", None), "ocp", None)
+        if ocp is None or getattr(ocp.solve, "counted", False):
+            continue
+        real = ocp.solve
+
+        def solve(*args, real=real, **kwargs):
+            c0 = clock()
+            sol = real(*args, **kwargs)
+            SOLVES["seconds"] += clock() - c0
+            SOLVES["calls"] += 1
+            SOLVES["iterations"] += max(int(sol.iterations), 0)
+            return sol
+        solve.counted = True
+        ocp.solve = solve
+    SOLVES.update(calls=0, seconds=0.0, iterations=0)
+
+
+class _CountSolves(Observer):
+    def on_start(self, system, layout):   # after initialisation, before the first step
+        count_solves()
+
+
+def master_run(system, algorithm):
+    result = Master(system, algorithm).run([_CountSolves()])
+    if result.status != "ok":
+        raise RuntimeError(f"master ({algorithm}) failed: {result.message}")
+    return {"loop": result.wall["loop"], "total": result.wall["total"], "steps": result.steps,
+            "solves": dict(SOLVES)}
 
 
 def libcosim_run(system):
@@ -81,13 +113,14 @@ def libcosim_run(system):
                     entry[1] += len(args[0])
                 return out
             setattr(obj, method, timed)
+    count_solves()
     rest = ex.n_steps - 1
     t2 = time.perf_counter()
     if not ex.execution.step(rest):
         raise RuntimeError(f"libcosim: the execution failed: {cosim._last_error()}")
     t_loop = time.perf_counter() - t2
-    return {"build": t_build, "first": t_first, "loop": t_loop, "loop_steps": rest,
-            "total": t_build + t_first + t_loop, "stats": dict(stats)}
+    return {"build": t_build, "first": t_first, "loop": t_loop, "loop_steps": rest, "steps": rest,
+            "total": t_build + t_first + t_loop, "stats": dict(stats), "solves": dict(SOLVES)}
 
 
 def scalar_calls(system, repeats: int = 20):
@@ -143,6 +176,8 @@ def scalar_calls(system, repeats: int = 20):
     for _ in range(n * repeats):
         get_real(comp, pvr, 1, ctypes.byref(one))
     get_single = clock() - c0
+    fmu.terminate()
+    fmu.freeInstance()
     return {"inputs": n, "set_single_us": single / (n * repeats) * 1e6,
             "set_batched_us": batched / repeats * 1e6, "get_single_us": get_single / (n * repeats) * 1e6}
 
@@ -199,6 +234,14 @@ def main(argv=None) -> int:
     verdict = "meets" if lc_loop_rtf >= RTF_TARGET else "misses"
     print(f"target: libcosim >= {RTF_TARGET:g}x real time: {verdict} it ({lc_loop_rtf:.1f}x)")
 
+    print(f"\nNMPC solves in the stepping loop:")
+    print(f"{'host':24s} {'per step':>9s} {'ms/solve':>9s} {'iter/solve':>11s} {'solve ms/step':>14s}")
+    for name, run in (("master, Gauss-Seidel", gs), ("master, Jacobi", jac), ("libcosim (Jacobi)", lc)):
+        sv = run["solves"]
+        calls = max(sv["calls"], 1)
+        print(f"{name:24s} {sv['calls'] / run['steps']:9.2f} {sv['seconds'] / calls * 1e3:9.2f} "
+              f"{sv['iterations'] / calls:11.1f} {sv['seconds'] / run['steps'] * 1e3:14.2f}")
+
     steps = lc["loop_steps"]
     per_step = lc["loop"] / steps * 1e3
     print(f"\nwhere libcosim's {per_step:.2f} ms per step go (the FMUs' Python methods, per step):")
@@ -220,8 +263,7 @@ def main(argv=None) -> int:
           f"{sc['set_single_us'] * sc['inputs'] / 1e3:.3f} ms per step for all inputs")
     print(f"  fmi2SetReal, all in one call:     {sc['set_batched_us']:.2f} us per step")
     print(f"  fmi2GetReal, one value per call:  {sc['get_single_us']:.2f} us per call")
-    sys.stdout.flush()
-    os._exit(0)   # the FMUs stay loaded in this process; skip the finalisers (not what is measured)
+    return 0
 
 
 if __name__ == "__main__":
