@@ -1,7 +1,8 @@
 """The FMUs in a plain C host (``fmi2_host.c``, FMI 2.0 calls only, one library copy per
 FMU): the C-PD loop of ``scenarios/cpd_W1.toml`` (20 s) gives the project's master's time
 series to 1e-9 from t = 0 on, the host reads the t = 0 outputs already in Initialization Mode,
-every run exits with code 0, and an FMU error ends the run with a message and exit code 1.
+every run exits with code 0, and an FMU error ends the run with a message and exit code 1;
+3 s of the NMPC loop (``scenarios/nmpc_W1.toml``) give the master's time series too.
 
 Needs a C compiler (``cc``, or ``$CC``) and a shared libpython; skipped, saying which is
 missing, without them. ``HOSTS_EXIT_RUNS`` sets how many runs must exit 0 (default 3;
@@ -109,3 +110,19 @@ def test_c_host_reports_an_fmu_error(host, system, wiring, tmp_path):
     assert proc.returncode == 1, f"exit code {proc.returncode}; stderr:\n{proc.stderr[-4000:]}"
     assert re.search(r"\(FMU \w+\) failed at t = 0 s: fmi2\w+ returned (Discard|Error|Fatal)", proc.stderr)
     assert "mission_duration" in proc.stderr
+
+
+def test_c_host_runs_the_nmpc_loop(host, tmp_path):
+    """The NMPC loop (3 s of ``scenarios/nmpc_W1.toml``: six FMUs, the NMPC's 313 inputs, the
+    DSWP's horizon): every recorded variable but the solver's wall time equals the master's."""
+    system = w.system_of(w.shortened(w.ROOT / "scenarios" / "nmpc_W1.toml", 3.0))
+    times, ref, result = w.master_series(system)
+    assert result.status == "ok", result.message
+    header, data = _run(host, w.write_wiring(system, tmp_path / "nmpc"), tmp_path / "out.csv")
+    keep = [j for j, v in enumerate(system.record) if v.full != "controller.stats.solve_time"]
+    assert len(keep) == len(system.record) - 1
+    np.testing.assert_array_equal(data[:, 0], times)
+    err = np.abs(data[:, 1:][:, keep] - ref[:, keep])
+    k, j = np.unravel_index(np.argmax(err), err.shape)
+    assert err.max() <= TOL, (f"{header[1 + keep[j]]} at t = {times[k]:g} s: C host "
+                              f"{data[k, 1 + keep[j]]!r}, master {ref[k, keep[j]]!r}")
