@@ -109,7 +109,7 @@ def main(argv=None) -> int:
                                      fmu_dir=args.fmu_dir)
                 wiring = w.write_wiring(system, tmp / "host")
                 ok, _ = soak(f"C host, C-PD loop ({args.stop:g} s, 5 FMUs)",
-                             lambda i: [str(exe), str(wiring), str(tmp / "host" / f"out{i % args.jobs}.csv")],
+                             lambda i: [str(exe), str(wiring), str(tmp / "host" / f"out{i}.csv")],
                              args.host_runs, args.jobs, "steps of 5 instances done", env=w.host_env())
                 failed += args.host_runs - ok
         if args.fmpy_runs:
