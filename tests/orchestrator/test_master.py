@@ -117,7 +117,8 @@ def test_a_failure_at_initialisation_names_the_parameter(tmp_path, probe):
     out = run(write_scenario(tmp_path, text), out_dir=tmp_path / "out", figures=False)
     assert not out.ok
     assert "a (FMU Probe) failed at t = 0 s: it logged an error during initialisation" in out.result.message
-    assert "fail_mode must be raise, nan or step, got 'bogus'" in out.result.message
+    assert "fail_mode must be raise, nan, step, silent or base, got 'bogus'" in out.result.message
+    assert out.result.phase == "initialisation" and out.exit_code == 2   # a bad input: rc 2
     lines = (tmp_path / "out" / "timeseries.csv").read_text().splitlines()
     assert len(lines) == 1 and lines[0].startswith("time,")     # the header only
     assert out.summary["steps_done"] == 0
@@ -222,8 +223,9 @@ def test_an_interrupted_run_writes_what_it_recorded(tmp_path, probe):
 
     s = load(tmp_path, {"a": probe}, params={"a": "{ rate = 1.0 }"}, extra='[output]\nrecord = ["a.r"]')
     recorder = Recorder(tmp_path / "out")
-    with pytest.raises(KeyboardInterrupt, match="interrupted at t = 0.3 s"):
-        Master(build_system(s, log=None)).run([recorder, Interrupt()])
+    result = Master(build_system(s, log=None)).run([recorder, Interrupt()])
+    assert result.status == "interrupted" and result.signal == 2
+    assert result.message == "interrupted by SIGINT at t = 0.3 s"
     c = columns(tmp_path / "out" / "timeseries.csv")
     np.testing.assert_allclose(c["a.r.v"], [0.0, 0.1, 0.2, 0.3], atol=1e-12)
     assert json.loads((tmp_path / "out" / "summary.json").read_text())["status"] == "interrupted"
