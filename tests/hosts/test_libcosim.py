@@ -4,15 +4,11 @@ as initial values, the scalar connections, fixed 0.1 s steps), on the C-PD loop 
 
 libcosim steps Jacobi style, and it initialises consistently: in Initialization Mode it
 reads the outputs and sets the connected inputs, pass after pass, so at t = 0 every input holds
-its source's initial value. The project's master in Jacobi mode reads the t = 0 outputs with
-the inputs still at their start values instead. So:
-
-* with noise-free sensors the start values are the consistent initial values, and libcosim
-  gives the master's Jacobi time series, t = 0 included;
-* with the scenario's sensor noise the t = 0 values differ (the EKF's first measurement is
-  noisy, its input's start value is not): libcosim's t = 0 values are then the master's
-  Gauss-Seidel t = 0 values (read in Initialization Mode), and the whole run is the C host's
-  Jacobi run, whose Initialization Mode exchange follows the Gauss-Seidel order.
+its source's initial value. The project's master in Jacobi mode does the same before t = 0
+(orchestrator/master.py), so libcosim gives the master's Jacobi time series, t = 0 included,
+with noise-free sensors and with the scenario's sensor noise alike; its t = 0 values are the
+master's Gauss-Seidel ones (read in Initialization Mode), and the whole run is the C host's
+Jacobi run, whose Initialization Mode exchange follows the Gauss-Seidel order.
 
 Skipped, saying why, when libcosimpy is not importable (``pip install libcosimpy``)."""
 import numpy as np
@@ -50,12 +46,16 @@ def libcosim_run(system):
     return cosim.run(system, system.record)
 
 
-def test_libcosim_equals_master_jacobi(tmp_path):
-    """Noise-free sensors: the whole run, t = 0 included."""
-    system = w.system_of(_scenario(parameters=NOISE_FREE))
+@pytest.mark.parametrize("noise", ["noise-free sensors", "the scenario's sensor noise"])
+def test_libcosim_equals_master_jacobi(noise, system, libcosim_run):
+    """The whole run, t = 0 included."""
+    if noise == "noise-free sensors":
+        system = w.system_of(_scenario(parameters=NOISE_FREE))
+        t, data, _ = cosim.run(system, system.record)
+    else:
+        t, data, _ = libcosim_run
     times, ref, result = w.master_series(system, "jacobi")
     assert result.status == "ok", result.message
-    t, data, _ = cosim.run(system, system.record)
     n = system.scenario.experiment.n_steps
     assert data.shape == ref.shape == (n + 1, len(system.record))
     np.testing.assert_allclose(t, times, rtol=0, atol=1e-12)
