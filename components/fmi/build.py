@@ -179,6 +179,12 @@ def main(argv: Optional[List[str]] = None) -> int:
     b.add_argument("--out", type=Path, default=None, help="destination folder (default: fmus/)")
     b.add_argument("--force", action="store_true", help="rebuild even if up to date")
     sub.add_parser("list", help="list the FMUs that can be built")
+    sub.add_parser("check", help="check FMUs in child processes (python -m fmus check -h)", add_help=False)
+    import sys
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] == ["check"]:
+        from components.fmi.checker import main as check_main
+        return check_main(argv[1:])
     args = parser.parse_args(argv)
     if args.cmd == "list":
         for name, src in discover().items():

@@ -1,0 +1,642 @@
+"""The checks of ``python -m fmus check``, on the parent's side.
+
+Each check runs its FMU only in child processes (``children.py``, ``probe.py``) and judges
+what they report: a crash, a hang or a bad status is a finding, never the checker's end.
+The parent never loads an FMU's library; it reads the model description and compares.
+"""
+from __future__ import annotations
+
+import json
+import math
+import shutil
+import tempfile
+from collections import Counter
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Dict, List, Optional, Tuple
+
+from . import children
+from .children import Child
+from .probe import nudge
+
+PASS, FAIL, SKIP = "PASS", "FAIL", "SKIP"
+STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
+OK, WARNING, DISCARD, ERROR, FATAL = range(5)
+
+DEFAULT_STOP = 1.0       # s, without a DefaultExperiment stopTime
+DEFAULT_STEP = 0.1       # s, without a DefaultExperiment stepSize
+SHORT_STEPS = 10         # steps of the checks other than "simulate"
+DEFAULT_TOLERANCE = 1e-6
+DEFAULT_TIMEOUT = 600.0  # s per child process
+
+
+@dataclass
+class Result:
+    check: str
+    status: str
+    evidence: str
+    details: Dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class Settings:
+    stop: Optional[float] = None          # --stop
+    inputs: Optional[Path] = None         # --inputs CSV
+    repeat: int = 5                       # --repeat
+    tolerance: float = DEFAULT_TOLERANCE  # --tolerance
+    timeout: float = DEFAULT_TIMEOUT      # --timeout
+
+
+class NotRun(Exception):
+    """A child could not do what a check needs: the check fails with this evidence."""
+
+
+def _float(x) -> Optional[float]:
+    return None if x is None else float(x)
+
+
+def plural(k: int, word: str) -> str:
+    return f"{k} {word}" + ("" if k == 1 else "s")
+
+
+def _fmt(x: float) -> str:
+    return f"{x:.10g}"
+
+
+class Context:
+    """One FMU under check: its model description, the experiment, the children's work dir
+    and the runs already made (a run with the same request is made once)."""
+
+    def __init__(self, fmu: Path, settings: Settings, workdir: Path):
+        from fmpy import extract, read_model_description
+        self.fmu = Path(fmu).resolve()
+        self.settings = settings
+        self.workdir = workdir
+        self.md = read_model_description(str(self.fmu), validate=False)
+        if self.md.fmiVersion != "2.0" or self.md.coSimulation is None:
+            raise ValueError(f"{fmu}: not an FMI 2.0 co-simulation FMU "
+                             f"(fmiVersion {self.md.fmiVersion}, coSimulation {self.md.coSimulation is not None})")
+        self.cs = self.md.coSimulation
+        self.unzipdir = Path(extract(str(self.fmu), unzipdir=str(workdir / "fmu")))
+        self.vars = {v.name: v for v in self.md.modelVariables}
+        self.outputs = [v for v in self.md.modelVariables if v.causality == "output"
+                        and v.type in ("Real", "Integer", "Boolean", "Enumeration")]
+        self.real_inputs = [v for v in self.md.modelVariables if v.causality == "input" and v.type == "Real"]
+        self._experiment()
+        self._runs: Dict[str, Child] = {}
+
+    def _experiment(self) -> None:
+        de = self.md.defaultExperiment
+        notes = []
+        self.t0 = (_float(de.startTime) if de is not None else None) or 0.0
+        stop = _float(de.stopTime) if de is not None else None
+        step = _float(de.stepSize) if de is not None else None
+        if self.settings.stop is not None:
+            stop, stop_src = float(self.settings.stop), "--stop"
+        elif stop is not None:
+            stop_src = "DefaultExperiment"
+        else:
+            stop, stop_src = self.t0 + DEFAULT_STOP, "default"
+        if step is not None and step > 0:
+            step_src = "DefaultExperiment"
+        else:
+            step = min(DEFAULT_STEP, (stop - self.t0) / 10) if stop > self.t0 else DEFAULT_STEP
+            step_src = "default"
+        if de is None:
+            notes.append("no DefaultExperiment")
+        elif stop_src == "default" or step_src == "default":
+            notes.append("DefaultExperiment without " + " and ".join(
+                n for n, s in (("stopTime", stop_src), ("stepSize", step_src)) if s == "default"))
+        self.stop, self.h = stop, step
+        self.n = max(0, int(math.floor((stop - self.t0) / step + 1e-9)))
+        self.n_short = max(2, min(self.n, SHORT_STEPS))
+        self.experiment = (f"t = {_fmt(self.t0)} -> {_fmt(self.t0 + self.n * step)} s ({stop_src}), "
+                           f"{self.n} steps of {_fmt(step)} s ({step_src})")
+        self.experiment_notes = notes
+
+    # -- children
+    def request(self, probe: str, **kw) -> Dict[str, Any]:
+        req = {"probe": probe, "fmu": str(self.fmu), "unzipdir": str(self.unzipdir), "t0": self.t0,
+               "h": self.h, "inputs_csv": str(self.settings.inputs) if self.settings.inputs else None}
+        req.update(kw)
+        return req
+
+    def probe(self, probe: str, **kw) -> Child:
+        return children.run_probe(self.request(probe, **kw), self.workdir, self.settings.timeout)
+
+    def trajectory(self, schedule: List[float], **kw) -> Child:
+        """A run of one instance (made once per distinct request)."""
+        req = self.request("trajectory", schedule=schedule, **kw)
+        key = json.dumps(req, sort_keys=True)
+        if key not in self._runs:
+            self._runs[key] = children.run_probe(req, self.workdir, self.settings.timeout)
+        return self._runs[key]
+
+    def base(self) -> Child:
+        """The short run with start values (or the CSV inputs), shared by several checks."""
+        return self.trajectory([self.h] * self.n_short)
+
+    def rows_of(self, child: Child, what: str) -> List[List[float]]:
+        """The output rows of a run that must work, else NotRun saying why it did not."""
+        a = child.answer
+        if a is None:
+            raise NotRun(f"{what}: {child.died()}")
+        if a.get("failed"):
+            raise NotRun(f"{what}: {self.failure(a)}")
+        return a["rows"]
+
+    def failure(self, answer: Dict[str, Any]) -> str:
+        f = answer["failed"]
+        text = f"{f['call']} returned {STATUS[f['status']]}" if "status" in f else f["call"]
+        if f.get("t") is not None and "t =" not in text:
+            text += f" at t = {_fmt(f['t'])} s"
+        msg = last_error(answer.get("log"))
+        return text + (f" ('{msg}')" if msg else "")
+
+    # -- values
+    def out_names(self) -> List[str]:
+        return [v.name for v in self.outputs]
+
+    def times(self, schedule: List[float]) -> List[float]:
+        ts = [self.t0]
+        for h in schedule:
+            ts.append(ts[-1] + h)
+        return ts
+
+
+def last_error(log: Optional[List[List[Any]]]) -> str:
+    """The last message logged with status Error or above, shortened."""
+    for status, msg in reversed(log or []):
+        if status >= ERROR and msg.strip():
+            line = msg.strip().splitlines()[0]
+            return line if len(line) <= 100 else line[:97] + "..."
+    return ""
+
+
+def start_value(v) -> Any:
+    if v.start is None:
+        return 0.0 if v.type == "Real" else 0
+    if v.type == "Real":
+        return float(v.start)
+    if v.type in ("Integer", "Enumeration"):
+        return int(v.start)
+    if v.type == "Boolean":
+        return v.start in ("true", "1", True)
+    return v.start
+
+
+def other_value(v, frac: float) -> Any:
+    """A value of parameter ``v`` different from its start value."""
+    base = start_value(v)
+    if v.type == "Real":
+        return nudge(v, base, frac)
+    if v.type in ("Integer", "Enumeration"):
+        hi = _float(v.max)
+        return base + 1 if hi is None or base + 1 <= hi else base - 1
+    if v.type == "Boolean":
+        return not base
+    return str(base) + "_"
+
+
+def same_bits(a: List[List[float]], b: List[List[float]]) -> bool:
+    import numpy as np
+    return len(a) == len(b) and np.array(a, dtype=float).tobytes() == np.array(b, dtype=float).tobytes()
+
+
+def first_difference(ctx: Context, a: List[List[float]], b: List[List[float]], times: List[float],
+                     tol: Optional[float] = None) -> Optional[str]:
+    """'name at t = ..: x vs y' of the first differing value (bitwise, or beyond ``tol``)."""
+    names = ctx.out_names()
+    if len(a) != len(b):
+        return f"{len(a)} rows vs {len(b)}"
+    for k, (ra, rb) in enumerate(zip(a, b)):
+        for n, x, y in zip(names, ra, rb):
+            if _differ(x, y, tol):
+                return f"{n} at t = {_fmt(times[k])} s: {x!r} vs {y!r}"
+    return None
+
+
+def _differ(x: float, y: float, tol: Optional[float]) -> bool:
+    if math.isnan(x) or math.isnan(y):
+        return not (math.isnan(x) and math.isnan(y))
+    if tol is None:
+        return repr(x) != repr(y)
+    return abs(x - y) > tol * (1.0 + abs(y))
+
+
+# ============================================================================ the checks
+
+def check_validate(ctx: Context) -> Result:
+    child = ctx.probe("validate")
+    if child.answer is None:
+        return Result("validate", FAIL, f"fmpy validate: {child.died()}")
+    problems = child.answer["problems"]
+    if not problems:
+        return Result("validate", PASS, "fmpy validate: no problems")
+    more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""
+    return Result("validate", FAIL, f"fmpy validate: {problems[0]}{more}", {"problems": problems})
+
+
+def check_simulate(ctx: Context) -> Result:
+    schedule = [ctx.h] * ctx.n
+    child = ctx.trajectory(schedule)
+    notes = "; ".join(ctx.experiment_notes)
+    prefix = (notes + ": " if notes else "") + ctx.experiment
+    try:
+        rows = ctx.rows_of(child, "run")
+    except NotRun as e:
+        return Result("simulate", FAIL, f"{prefix}; {e}")
+    times = ctx.times(schedule)
+    for k, row in enumerate(rows):
+        for name, x in zip(ctx.out_names(), row):
+            if not math.isfinite(x):
+                return Result("simulate", FAIL, f"{prefix}; output {name} is {x!r} at t = {_fmt(times[k])} s")
+    speed = ""
+    if ctx.n and child.answer.get("seconds") is not None:
+        speed = f", {1e3 * child.answer['seconds'] / ctx.n:.2g} ms per step"
+    return Result("simulate", PASS, f"{prefix}; {plural(len(ctx.outputs), 'output')} finite{speed}",
+                  {"seconds": child.answer.get("seconds")})
+
+
+def check_init_outputs(ctx: Context) -> Result:
+    if not ctx.outputs:
+        return Result("init-outputs", SKIP, "no outputs")
+    child = ctx.trajectory([], read_init=True)
+    try:
+        ctx.rows_of(child, "initialisation")
+    except NotRun as e:
+        return Result("init-outputs", FAIL, str(e))
+    a, b = child.answer["init_row"], child.answer["post_init_row"]
+    tol = ctx.settings.tolerance
+    bad = [(n, x, y) for n, x, y in zip(ctx.out_names(), a, b) if _differ(x, y, tol)]
+    if not bad:
+        return Result("init-outputs", PASS, f"{plural(len(a), 'output')} read in Initialization Mode equal those "
+                                            f"right after it (within {tol:g})")
+    n, x, y = bad[0]
+    more = f" (and {len(bad) - 1} more of {len(a)})" if len(bad) > 1 else ""
+    return Result("init-outputs", FAIL, f"{n} is {x!r} in Initialization Mode, {y!r} right after it{more}",
+                  {"differ": [b[0] for b in bad]})
+
+
+def _exit_summary(runs: List[Child], host: str) -> Tuple[str, str, Dict[str, Any]]:
+    bad: Counter = Counter()
+    tails: Dict[str, str] = {}
+    for c in runs:
+        if c.answer is not None and c.answer.get("failed"):
+            f = c.answer["failed"]
+            why = f"failed before terminate: {f['call']}" + (
+                f" returned {STATUS[f['status']]}" if "status" in f else "")
+        elif c.answer is None:
+            why = f"{'timed out' if c.returncode is None else c.exit_text} during '{c.phase}'"
+        elif c.returncode != 0:
+            why = f"{c.exit_text} after free" + ("" if c.phase == "process exit" else f" ('{c.phase}')")
+        else:
+            continue
+        bad[why] += 1
+        if c.stderr_tail and why not in tails:
+            tails[why] = c.stderr_tail
+    n = len(runs)
+    details = {"runs": n, "clean": n - sum(bad.values()), "problems": dict(bad),
+               "exit_codes": [c.returncode for c in runs]}
+    if not bad:
+        return PASS, f"{host}: {n} of {n} runs exited 0 after terminate and free", details
+    parts = []
+    for why, k in bad.most_common():
+        tail = f" '{tails[why]}'" if why in tails else ""
+        parts.append(f"{why} x{k}{tail}")
+    return FAIL, f"{host}: {sum(bad.values())} of {n} runs did not exit 0: " + "; ".join(parts), details
+
+
+def check_exit_python(ctx: Context) -> Result:
+    schedule = [ctx.h] * ctx.n_short
+    runs = [ctx.probe("exit", schedule=schedule) for _ in range(ctx.settings.repeat)]
+    status, evidence, details = _exit_summary(runs, f"FMPy (freeInstance unloads), {ctx.n_short} steps")
+    return Result("exit-python", status, evidence, details)
+
+
+_C_HOST: Dict[str, Tuple[Optional[Path], str]] = {}
+
+
+def check_exit_c(ctx: Context) -> Result:
+    from fmpy import platform, sharedLibraryExtension
+    key = str(ctx.workdir.parent)
+    if key not in _C_HOST:
+        _C_HOST[key] = children.build_c_host(ctx.workdir.parent / "c_host")
+    exe, how = _C_HOST[key]
+    if exe is None:
+        return Result("exit-c", SKIP, how)
+    preload = children.libpython()
+    if preload is None:
+        return Result("exit-c", SKIP, "no shared libpython to preload (a static Python build)")
+    lib = ctx.unzipdir / "binaries" / platform / (ctx.cs.modelIdentifier + sharedLibraryExtension)
+    if not lib.is_file():
+        return Result("exit-c", FAIL, f"no binary binaries/{platform}/{lib.name}")
+    uri = (ctx.unzipdir / "resources").as_uri()
+    runs = [children.run_c_host(exe, lib, ctx.md.guid, uri, ctx.t0, ctx.h, ctx.n_short, ctx.workdir,
+                                ctx.settings.timeout, preload) for _ in range(ctx.settings.repeat)]
+    status, evidence, details = _exit_summary(
+        runs, f"C host ({how}, dlclose), {ctx.n_short} steps, inputs at start")
+    return Result("exit-c", status, evidence, details)
+
+
+def check_state(ctx: Context) -> Result:
+    if not ctx.cs.canGetAndSetFMUstate:
+        return Result("state", SKIP, "canGetAndSetFMUstate is not declared")
+    n1 = ctx.n_short // 2
+    n2 = ctx.n_short - n1
+    serialize = bool(ctx.cs.canSerializeFMUstate)
+    child = ctx.probe("state", n1=n1, n2=n2, serialize=serialize)
+    a = child.answer
+    if a is None:
+        return Result("state", FAIL, child.died())
+    if a.get("failed"):
+        return Result("state", FAIL, ctx.failure(a))
+    times = ctx.times([ctx.h] * (n1 + n2))[n1:]
+    t_save = _fmt(times[0])
+    for key, what in (("restored", "after fmi2SetFMUstate"), ("deserialized", "after de-serialisation")):
+        if key in a and not same_bits(a["first"], a[key]):
+            diff = first_difference(ctx, a["first"], a[key], times)
+            return Result("state", FAIL, f"state saved at t = {t_save} s, {what}: {diff}")
+    how = ("get/set and serialised" + (f" ({a['serialized_bytes']} bytes)" if "serialized_bytes" in a else "")
+           if serialize else "get/set (canSerializeFMUstate not declared)")
+    return Result("state", PASS, f"state saved at t = {t_save} s, {n2} steps after restoring are "
+                                 f"bit-identical: {how}")
+
+
+def check_instances(ctx: Context) -> Result:
+    schedule = [ctx.h] * ctx.n_short
+    times = ctx.times(schedule)
+    try:
+        alone_a = ctx.rows_of(ctx.base(), "instance A alone")
+    except NotRun as e:
+        return Result("instances", FAIL, str(e))
+    params = {v.name: nudge(v, start_value(v), 0.01) for v in ctx.md.modelVariables
+              if v.causality == "parameter" and v.variability in ("fixed", "tunable") and v.type == "Real"
+              and v.start is not None and math.isfinite(float(v.start))}
+    params = {k: x for k, x in params.items() if x != start_value(ctx.vars[k])}
+    overrides = {v.name: nudge(v, start_value(v), 0.01) for v in ctx.real_inputs}
+    variants = []
+    if params and overrides:
+        variants.append(({"params": params, "overrides": overrides},
+                         f"{plural(len(params), 'parameter')} and {plural(len(overrides), 'input')} changed"))
+    if overrides:
+        variants.append(({"params": {}, "overrides": overrides}, f"{plural(len(overrides), 'input')} changed"))
+    if params:
+        variants.append(({"params": params, "overrides": {}}, f"{plural(len(params), 'parameter')} changed"))
+    b_cfg, b_what, alone_b, refused = {"params": {}, "overrides": {}}, "the same values", alone_a, []
+    for cfg, what in variants:
+        child = ctx.trajectory(schedule, params=cfg["params"], overrides=cfg["overrides"])
+        try:
+            alone_b = ctx.rows_of(child, "B alone")
+        except NotRun as e:
+            refused.append(what)
+            continue
+        b_cfg, b_what = cfg, what
+        break
+    if refused and b_what == "the same values":
+        b_what += " (runs with " + ", ".join(refused) + " failed)"
+    visible = not same_bits(alone_a, alone_b)
+    pair = ctx.probe("pair", schedule=schedule, a={"params": {}, "overrides": {}}, b=b_cfg)
+    p = pair.answer
+    setting = f"A (start values) and B ({b_what}{'' if visible or b_cfg == {'params': {}, 'overrides': {}} else '; outputs as A'})"
+    if p is None:
+        return Result("instances", FAIL, f"{setting} in one process: {pair.died()}")
+    if p.get("failed"):
+        return Result("instances", FAIL, f"{setting} in one process: {ctx.failure(p)} (each works alone)")
+    for key, alone, name in (("a", alone_a, "A"), ("b", alone_b, "B")):
+        if not same_bits(p[key], alone):
+            diff = first_difference(ctx, p[key], alone, times)
+            return Result("instances", FAIL, f"{setting} stepped alternately in one process: {name} differs "
+                                             f"from its run alone, {diff}")
+    return Result("instances", PASS, f"{setting} stepped alternately in one process: each bit-identical to "
+                                     f"its run alone")
+
+
+def check_variable_step(ctx: Context) -> Result:
+    h, n = ctx.h, ctx.n_short
+    declared = bool(ctx.cs.canHandleVariableCommunicationStepSize)
+    flag = "declares canHandleVariableCommunicationStepSize" if declared else "declares a fixed step size"
+    try:
+        full = ctx.rows_of(ctx.base(), f"{n} steps of {_fmt(h)} s")
+    except NotRun as e:
+        return Result("variable-step", FAIL, str(e))
+    t_half = ctx.t0 + (n - 1) * h
+    child = ctx.trajectory([h] * (n - 1) + [h / 2, h / 2], apply=[True] * n + [False])
+    a = child.answer
+    if a is None:
+        return Result("variable-step", FAIL, f"{flag}; a step of h/2 = {_fmt(h / 2)} s: {child.died()}")
+    at = f"h/2 = {_fmt(h / 2)} s at t = {_fmt(t_half)} s"
+    if a.get("failed"):
+        f = a["failed"]
+        at_half = f["call"].startswith("fmi2DoStep") and f.get("t") is not None and f["t"] >= t_half - 1e-9 * h
+        if not at_half:
+            return Result("variable-step", FAIL, f"{flag}; before the half step: {ctx.failure(a)}")
+        st = STATUS[f["status"]]
+        if f["status"] == FATAL:
+            return Result("variable-step", FAIL, f"{flag}; {at} refused with Fatal (the instance is lost; "
+                                                 f"a refusal is Discard or Error)")
+        if declared:
+            return Result("variable-step", FAIL, f"{flag} but refused {at} with {st}")
+        return Result("variable-step", PASS, f"{flag} and refused {at} with {st}")
+    rows = a["rows"]
+    tol = ctx.settings.tolerance
+    names = ctx.out_names()
+    worst = max((abs(x - y) / (1.0 + abs(y)) for x, y in zip(rows[-1], full[-1])), default=0.0)
+    diff = [(nm, x, y) for nm, x, y in zip(names, rows[-1], full[-1]) if _differ(x, y, tol)]
+    if not declared:
+        same = "the result equals one step" if not diff else "the result differs from one step"
+        return Result("variable-step", FAIL, f"{flag} but accepted {at} with status OK ({same})")
+    t_end = _fmt(ctx.t0 + n * h)
+    if diff:
+        nm, x, y = diff[0]
+        more = f" (and {len(diff) - 1} more)" if len(diff) > 1 else ""
+        return Result("variable-step", FAIL, f"{flag}; two steps of h/2 from t = {_fmt(t_half)} s differ from "
+                                             f"one of {_fmt(h)} s: {nm} at t = {t_end} s is {x!r} vs {y!r}{more} "
+                                             f"(tolerance {tol:g})")
+    return Result("variable-step", PASS, f"{flag}; two steps of h/2 from t = {_fmt(t_half)} s equal one of "
+                                         f"{_fmt(h)} s within {tol:g} (largest relative difference {worst:.2g})")
+
+
+def _parameters(ctx: Context, variability: str) -> List[Any]:
+    return [v for v in ctx.md.modelVariables if v.causality == "parameter" and v.variability == variability
+            and v.type in ("Real", "Integer", "Boolean", "Enumeration")]
+
+
+def check_fixed_parameter(ctx: Context) -> Result:
+    fixed = _parameters(ctx, "fixed")
+    if not fixed:
+        return Result("fixed-parameter", SKIP, "no fixed parameter")
+    v = fixed[0]
+    value = other_value(v, 0.1)
+    child = ctx.probe("fixed_parameter", parameter=v.name, value=value)
+    a = child.answer
+    what = f"{v.name} = {value!r} set after initialisation"
+    if a is None:
+        return Result("fixed-parameter", FAIL, f"{what}: {child.died()}")
+    if a.get("failed"):
+        return Result("fixed-parameter", FAIL, f"before setting {v.name}: {ctx.failure(a)}")
+    st = a["set_status"]
+    if st >= DISCARD:
+        lost = " (Fatal: the instance is lost)" if st == FATAL else ""
+        return Result("fixed-parameter", PASS, f"{what}: refused with {STATUS[st]}{lost}")
+    if a.get("get_status", OK) > WARNING:
+        return Result("fixed-parameter", FAIL, f"{what}: status {STATUS[st]}, then reading it back returned "
+                                               f"{STATUS[a['get_status']]}")
+    unchanged = a["readback"] == a["before"]
+    err = last_error(a.get("log"))
+    if unchanged and err:
+        return Result("fixed-parameter", PASS, f"{what}: status {STATUS[st]}, value unchanged "
+                                               f"({a['before']!r}), error logged ('{err}')")
+    if unchanged:
+        return Result("fixed-parameter", FAIL, f"{what}: status {STATUS[st]}, value unchanged but no "
+                                               f"error-level message")
+    return Result("fixed-parameter", FAIL, f"{what}: accepted with status {STATUS[st]}, reads back "
+                                           f"{a['readback']!r} (was {a['before']!r})"
+                                           + (f", logged '{err}'" if err else ", nothing logged"))
+
+
+def check_tunable_parameter(ctx: Context) -> Result:
+    tunable = _parameters(ctx, "tunable")
+    if not tunable:
+        return Result("tunable-parameter", SKIP, "no tunable parameter")
+    v = tunable[0]
+    value = other_value(v, 0.1)
+    schedule = [ctx.h] * ctx.n_short
+    times = ctx.times(schedule)
+    k = 1
+    try:
+        ref = ctx.rows_of(ctx.base(), "the run with start values")
+    except NotRun as e:
+        return Result("tunable-parameter", FAIL, str(e))
+    what = f"{v.name} = {value!r} set at t = {_fmt(times[k])} s"
+    late = ctx.trajectory(schedule, late=[[k, v.name, value]])
+    a = late.answer
+    if a is None:
+        return Result("tunable-parameter", FAIL, f"{what}: {late.died()}")
+    if a.get("failed"):
+        if len(a.get("late_status", [])) == 1 and a["late_status"][0] > WARNING:
+            return Result("tunable-parameter", FAIL, f"{what}: refused with {STATUS[a['late_status'][0]]}")
+        return Result("tunable-parameter", FAIL, f"{what}: {ctx.failure(a)}")
+    rows = a["rows"]
+    changed = [nm for j, nm in enumerate(ctx.out_names())
+               if any(_differ(r[j], q[j], None) for r, q in zip(rows[k:], ref[k:]))]
+    if changed:
+        more = f" (and {len(changed) - 1} more)" if len(changed) > 1 else ""
+        return Result("tunable-parameter", PASS, f"{what} after initialisation: applied, {changed[0]}{more} "
+                                                 f"changed")
+    early = ctx.trajectory(schedule, params={v.name: value})
+    try:
+        rows_early = ctx.rows_of(early, f"{v.name} set before initialisation")
+    except NotRun as e:
+        return Result("tunable-parameter", SKIP, f"{what} changed no output; cannot compare: {e}")
+    if same_bits(rows_early, ref):
+        return Result("tunable-parameter", SKIP, f"{what} changed no output, and neither does it set before "
+                                                 f"initialisation: no visible effect in this run")
+    diff = first_difference(ctx, rows_early, ref, times)
+    return Result("tunable-parameter", FAIL, f"{what} after initialisation: accepted (status OK) but no output "
+                                             f"changed; set before initialisation it changes {diff.split(' at ')[0]}")
+
+
+def check_nan_input(ctx: Context) -> Result:
+    if not ctx.real_inputs:
+        return Result("nan-input", SKIP, "no Real input")
+    v = ctx.real_inputs[0]
+    child = ctx.probe("nan_input", input=v.name)
+    a = child.answer
+    what = f"{v.name} = NaN after one step"
+    if a is None:
+        return Result("nan-input", FAIL, f"{what}: {child.died()}")
+    if a.get("failed"):
+        return Result("nan-input", FAIL, f"before the NaN: {ctx.failure(a)}")
+    s1, s2 = a["set_status"], a.get("step_status")
+    seen = f"set {STATUS[s1]}" + (f", next fmi2DoStep {STATUS[s2]}" if s2 is not None else "")
+    if max(s1, s2 or 0) == FATAL:
+        return Result("nan-input", FAIL, f"{what}: {seen} (a refusal must be below Fatal)")
+    if s1 < DISCARD and (s2 is None or s2 < DISCARD):
+        return Result("nan-input", FAIL, f"{what}: accepted ({seen})")
+    g = a.get("get_status")
+    if g is None or g > WARNING:
+        return Result("nan-input", FAIL, f"{what}: refused ({seen}), then fmi2Get returned "
+                                         f"{STATUS[g] if g is not None else 'nothing'}")
+    return Result("nan-input", PASS, f"{what}: refused ({seen}); fmi2Get afterwards {STATUS[g]}")
+
+
+def check_dependencies(ctx: Context) -> Result:
+    if not ctx.real_inputs:
+        return Result("dependencies", SKIP, "no Real input")
+    declared = {u.variable.name: {d.name for d in u.dependencies}
+                for u in ctx.md.outputs if u.dependencies is not None}
+    if not declared:
+        return Result("dependencies", SKIP, "no output declares its dependencies (each may depend on every input)")
+    n = min(2, ctx.n_short)
+    child = ctx.probe("dependencies", n=n, inputs=[v.name for v in ctx.real_inputs])
+    a = child.answer
+    t = _fmt(ctx.t0 + n * ctx.h)
+    if a is None:
+        return Result("dependencies", FAIL, child.died())
+    if a.get("failed"):
+        return Result("dependencies", FAIL, ctx.failure(a))
+    unsteady = set(a["unsteady"])
+    bad = [(out, inp) for inp, moved in a["moved"].items() for out in moved
+           if out in declared and inp not in declared[out] and out not in unsteady]
+    note = (f"; {len(unsteady)} outputs change on a repeated read and were not judged ({sorted(unsteady)[0]}...)"
+            if unsteady else "")
+    if bad:
+        out, inp = bad[0]
+        more = f" (and {len(bad) - 1} more)" if len(bad) > 1 else ""
+        return Result("dependencies", FAIL, f"at t = {t} s, {out} moved when {inp} was perturbed but does not "
+                                            f"declare it{more}{note}", {"undeclared": bad})
+    moved = sorted({o for m in a["moved"].values() for o in m})
+    return Result("dependencies", PASS, f"at t = {t} s, {plural(len(a['moved']), 'input')} perturbed in turn: "
+                                        f"each of the {plural(len(moved), 'output')} that moved declares it{note}")
+
+
+CHECKS: Dict[str, Tuple[Callable[[Context], Result], str]] = {
+    "validate": (check_validate, "fmpy validate (the model description)"),
+    "simulate": (check_simulate, "instantiate, initialise and step to the stop time"),
+    "init-outputs": (check_init_outputs, "outputs in Initialization Mode equal those right after it"),
+    "exit-python": (check_exit_python, "an FMPy process exits 0 after terminate and freeInstance"),
+    "exit-c": (check_exit_c, "a plain C host exits 0 after terminate, free and dlclose"),
+    "state": (check_state, "a run restored from a saved (and serialised) state is bit-identical"),
+    "instances": (check_instances, "two instances in one process are independent"),
+    "variable-step": (check_variable_step, "a half step is accepted (equal to one full step) or refused, as declared"),
+    "fixed-parameter": (check_fixed_parameter, "a fixed parameter set after initialisation is refused"),
+    "tunable-parameter": (check_tunable_parameter, "a tunable parameter set after initialisation is applied"),
+    "nan-input": (check_nan_input, "a NaN input is refused below Fatal and the instance still answers"),
+    "dependencies": (check_dependencies, "perturbing an input moves only the outputs that declare it"),
+}
+
+
+def check_fmu(fmu: Path, settings: Optional[Settings] = None, only: Optional[List[str]] = None,
+              report: Optional[Callable[[Result], None]] = None) -> Tuple[Context, List[Result]]:
+    """Run the checks (all, or ``only``) on one FMU; ``report`` is called with each result."""
+    settings = settings or Settings()
+    tmp = Path(tempfile.mkdtemp(prefix="fmu_check_"))
+    try:
+        ctx = Context(Path(fmu), settings, tmp / "work")
+        results = []
+        for name in (only or list(CHECKS)):
+            fn = CHECKS[name][0]
+            try:
+                r = fn(ctx)
+            except NotRun as e:
+                r = Result(name, FAIL, str(e))
+            results.append(r)
+            if report:
+                report(r)
+        return ctx, results
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def results_json(ctx: Context, results: List[Result]) -> Dict[str, Any]:
+    return {
+        "fmu": str(ctx.fmu),
+        "model": ctx.cs.modelIdentifier,
+        "experiment": {"start": ctx.t0, "stop": ctx.t0 + ctx.n * ctx.h, "step": ctx.h, "steps": ctx.n,
+                       "notes": ctx.experiment_notes},
+        "settings": {"repeat": ctx.settings.repeat, "tolerance": ctx.settings.tolerance,
+                     "inputs": str(ctx.settings.inputs) if ctx.settings.inputs else None},
+        "results": [asdict(r) for r in results],
+        "failures": sum(r.status == FAIL for r in results),
+    }
