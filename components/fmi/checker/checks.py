@@ -84,6 +84,7 @@ class Context:
         self.real_inputs = [v for v in self.md.modelVariables if v.causality == "input" and v.type == "Real"]
         self._experiment()
         self._runs: Dict[str, Child] = {}
+        self._noisy: Optional[List[str]] = None
 
     def _experiment(self) -> None:
         de = self.md.defaultExperiment
@@ -136,6 +137,25 @@ class Context:
         """The short run with start values (or the CSV inputs), shared by several checks."""
         return self.trajectory([self.h] * self.n_short)
 
+    def noisy(self) -> List[str]:
+        """Outputs that differ between two identical runs (a wall-clock timing, say): left
+        out of the comparisons, and named in the evidence."""
+        if self._noisy is None:
+            self._noisy = []
+            a, b = self.base(), self.trajectory([self.h] * self.n_short, name="repeat")
+            if a.answer and b.answer and not a.answer.get("failed") and not b.answer.get("failed"):
+                ra, rb = a.answer["rows"], b.answer["rows"]
+                self._noisy = [n for j, n in enumerate(self.out_names())
+                               if any(_differ(x[j], y[j], None) for x, y in zip(ra, rb))]
+        return self._noisy
+
+    def noisy_note(self) -> str:
+        n = self.noisy()
+        if not n:
+            return ""
+        names = ", ".join(n[:2]) + (f" and {len(n) - 2} more" if len(n) > 2 else "")
+        return f" (not compared: {names}, which differ{'s' if len(n) == 1 else ''} between two identical runs)"
+
     def rows_of(self, child: Child, what: str) -> List[List[float]]:
         """The output rows of a run that must work, else NotRun saying why it did not."""
         a = child.answer
@@ -165,11 +185,13 @@ class Context:
 
 
 def last_error(log: Optional[List[List[Any]]]) -> str:
-    """The last message logged with status Error or above, shortened."""
-    for status, msg in reversed(log or []):
-        if status >= ERROR and msg.strip():
-            line = msg.strip().splitlines()[0]
-            return line if len(line) <= 100 else line[:97] + "..."
+    """The last message logged with status Error or above, shortened; a traceback or
+    pythonfmu's generic "Fatal py exception" line only when there is nothing else."""
+    errors = [msg.strip() for status, msg in (log or []) if status >= ERROR and msg.strip()]
+    plain = [m for m in errors if not m.startswith(("Traceback", "Fatal py exception"))]
+    for msg in reversed(plain or errors):
+        line = msg.splitlines()[0]
+        return line if len(line) <= 100 else line[:97] + "..."
     return ""
 
 
@@ -198,21 +220,23 @@ def other_value(v, frac: float) -> Any:
     return str(base) + "_"
 
 
-def same_bits(a: List[List[float]], b: List[List[float]]) -> bool:
-    import numpy as np
-    return len(a) == len(b) and np.array(a, dtype=float).tobytes() == np.array(b, dtype=float).tobytes()
+def same_rows(ctx: Context, a: List[List[float]], b: List[List[float]]) -> bool:
+    """Bit-identical, but for the outputs that differ between identical runs."""
+    return first_difference(ctx, a, b, None) is None
 
 
-def first_difference(ctx: Context, a: List[List[float]], b: List[List[float]], times: List[float],
-                     tol: Optional[float] = None) -> Optional[str]:
-    """'name at t = ..: x vs y' of the first differing value (bitwise, or beyond ``tol``)."""
+def first_difference(ctx: Context, a: List[List[float]], b: List[List[float]],
+                     times: Optional[List[float]], tol: Optional[float] = None) -> Optional[str]:
+    """'name at t = ..: x vs y' of the first differing value (bitwise, or beyond ``tol``),
+    leaving out ``ctx.noisy()``."""
     names = ctx.out_names()
+    noisy = set(ctx.noisy())
     if len(a) != len(b):
         return f"{len(a)} rows vs {len(b)}"
     for k, (ra, rb) in enumerate(zip(a, b)):
         for n, x, y in zip(names, ra, rb):
-            if _differ(x, y, tol):
-                return f"{n} at t = {_fmt(times[k])} s: {x!r} vs {y!r}"
+            if n not in noisy and _differ(x, y, tol):
+                return f"{n} at t = {_fmt(times[k]) if times else '?'} s: {x!r} vs {y!r}"
     return None
 
 
@@ -268,13 +292,15 @@ def check_init_outputs(ctx: Context) -> Result:
         return Result("init-outputs", FAIL, str(e))
     a, b = child.answer["init_row"], child.answer["post_init_row"]
     tol = ctx.settings.tolerance
-    bad = [(n, x, y) for n, x, y in zip(ctx.out_names(), a, b) if _differ(x, y, tol)]
+    noisy = set(ctx.noisy())
+    bad = [(n, x, y) for n, x, y in zip(ctx.out_names(), a, b) if n not in noisy and _differ(x, y, tol)]
     if not bad:
         return Result("init-outputs", PASS, f"{plural(len(a), 'output')} read in Initialization Mode equal those "
-                                            f"right after it (within {tol:g})")
+                                            f"right after it (within {tol:g}){ctx.noisy_note()}")
     n, x, y = bad[0]
     more = f" (and {len(bad) - 1} more of {len(a)})" if len(bad) > 1 else ""
-    return Result("init-outputs", FAIL, f"{n} is {x!r} in Initialization Mode, {y!r} right after it{more}",
+    return Result("init-outputs", FAIL, f"{n} is {x!r} in Initialization Mode, {y!r} right after it{more}"
+                                        f"{ctx.noisy_note()}",
                   {"differ": [b[0] for b in bad]})
 
 
@@ -354,13 +380,13 @@ def check_state(ctx: Context) -> Result:
     times = ctx.times([ctx.h] * (n1 + n2))[n1:]
     t_save = _fmt(times[0])
     for key, what in (("restored", "after fmi2SetFMUstate"), ("deserialized", "after de-serialisation")):
-        if key in a and not same_bits(a["first"], a[key]):
+        if key in a and not same_rows(ctx, a["first"], a[key]):
             diff = first_difference(ctx, a["first"], a[key], times)
-            return Result("state", FAIL, f"state saved at t = {t_save} s, {what}: {diff}")
+            return Result("state", FAIL, f"state saved at t = {t_save} s, {what}: {diff}{ctx.noisy_note()}")
     how = ("get/set and serialised" + (f" ({a['serialized_bytes']} bytes)" if "serialized_bytes" in a else "")
            if serialize else "get/set (canSerializeFMUstate not declared)")
     return Result("state", PASS, f"state saved at t = {t_save} s, {n2} steps after restoring are "
-                                 f"bit-identical: {how}")
+                                 f"bit-identical: {how}{ctx.noisy_note()}")
 
 
 def check_instances(ctx: Context) -> Result:
@@ -383,33 +409,36 @@ def check_instances(ctx: Context) -> Result:
         variants.append(({"params": {}, "overrides": overrides}, f"{plural(len(overrides), 'input')} changed"))
     if params:
         variants.append(({"params": params, "overrides": {}}, f"{plural(len(params), 'parameter')} changed"))
-    b_cfg, b_what, alone_b, refused = {"params": {}, "overrides": {}}, "the same values", alone_a, []
+    same = {"params": {}, "overrides": {}}
+    b_cfg, b_what, alone_b, refused = same, "the same values", alone_a, []
     for cfg, what in variants:
         child = ctx.trajectory(schedule, params=cfg["params"], overrides=cfg["overrides"])
         try:
             alone_b = ctx.rows_of(child, "B alone")
         except NotRun as e:
-            refused.append(what)
+            refused.append(f"with {what}, B fails alone ({str(e).split(': ', 1)[-1]})")
             continue
         b_cfg, b_what = cfg, what
         break
-    if refused and b_what == "the same values":
-        b_what += " (runs with " + ", ".join(refused) + " failed)"
-    visible = not same_bits(alone_a, alone_b)
-    pair = ctx.probe("pair", schedule=schedule, a={"params": {}, "overrides": {}}, b=b_cfg)
+    if b_cfg is not same and same_rows(ctx, alone_a, alone_b):
+        b_what += ", outputs as A's"
+    setting = f"A (start values) and B ({b_what})"
+    notes = "".join("; " + r for r in refused) + ctx.noisy_note()
+    details = {"b_params": b_cfg["params"], "b_inputs": b_cfg["overrides"], "refused": refused}
+    pair = ctx.probe("pair", schedule=schedule, a=same, b=b_cfg)
     p = pair.answer
-    setting = f"A (start values) and B ({b_what}{'' if visible or b_cfg == {'params': {}, 'overrides': {}} else '; outputs as A'})"
     if p is None:
-        return Result("instances", FAIL, f"{setting} in one process: {pair.died()}")
+        return Result("instances", FAIL, f"{setting} in one process: {pair.died()}{notes}", details)
     if p.get("failed"):
-        return Result("instances", FAIL, f"{setting} in one process: {ctx.failure(p)} (each works alone)")
+        return Result("instances", FAIL, f"{setting} in one process: {ctx.failure(p)} (each works alone){notes}",
+                      details)
     for key, alone, name in (("a", alone_a, "A"), ("b", alone_b, "B")):
-        if not same_bits(p[key], alone):
+        if not same_rows(ctx, p[key], alone):
             diff = first_difference(ctx, p[key], alone, times)
             return Result("instances", FAIL, f"{setting} stepped alternately in one process: {name} differs "
-                                             f"from its run alone, {diff}")
+                                             f"from its run alone, {diff}{notes}", details)
     return Result("instances", PASS, f"{setting} stepped alternately in one process: each bit-identical to "
-                                     f"its run alone")
+                                     f"its run alone{notes}", details)
 
 
 def check_variable_step(ctx: Context) -> Result:
@@ -441,8 +470,10 @@ def check_variable_step(ctx: Context) -> Result:
     rows = a["rows"]
     tol = ctx.settings.tolerance
     names = ctx.out_names()
-    worst = max((abs(x - y) / (1.0 + abs(y)) for x, y in zip(rows[-1], full[-1])), default=0.0)
-    diff = [(nm, x, y) for nm, x, y in zip(names, rows[-1], full[-1]) if _differ(x, y, tol)]
+    noisy = set(ctx.noisy())
+    pairs = [(nm, x, y) for nm, x, y in zip(names, rows[-1], full[-1]) if nm not in noisy]
+    worst = max((abs(x - y) / (1.0 + abs(y)) for _, x, y in pairs), default=0.0)
+    diff = [(nm, x, y) for nm, x, y in pairs if _differ(x, y, tol)]
     if not declared:
         same = "the result equals one step" if not diff else "the result differs from one step"
         return Result("variable-step", FAIL, f"{flag} but accepted {at} with status OK ({same})")
@@ -452,9 +483,9 @@ def check_variable_step(ctx: Context) -> Result:
         more = f" (and {len(diff) - 1} more)" if len(diff) > 1 else ""
         return Result("variable-step", FAIL, f"{flag}; two steps of h/2 from t = {_fmt(t_half)} s differ from "
                                              f"one of {_fmt(h)} s: {nm} at t = {t_end} s is {x!r} vs {y!r}{more} "
-                                             f"(tolerance {tol:g})")
+                                             f"(tolerance {tol:g}){ctx.noisy_note()}")
     return Result("variable-step", PASS, f"{flag}; two steps of h/2 from t = {_fmt(t_half)} s equal one of "
-                                         f"{_fmt(h)} s within {tol:g} (largest relative difference {worst:.2g})")
+                                         f"{_fmt(h)} s within {tol:g} (largest relative difference {worst:.2g}){ctx.noisy_note()}")
 
 
 def _parameters(ctx: Context, variability: str) -> List[Any]:
@@ -518,8 +549,9 @@ def check_tunable_parameter(ctx: Context) -> Result:
             return Result("tunable-parameter", FAIL, f"{what}: refused with {STATUS[a['late_status'][0]]}")
         return Result("tunable-parameter", FAIL, f"{what}: {ctx.failure(a)}")
     rows = a["rows"]
-    changed = [nm for j, nm in enumerate(ctx.out_names())
-               if any(_differ(r[j], q[j], None) for r, q in zip(rows[k:], ref[k:]))]
+    noisy = set(ctx.noisy())
+    changed = [nm for j, nm in enumerate(ctx.out_names()) if nm not in noisy
+               and any(_differ(r[j], q[j], None) for r, q in zip(rows[k:], ref[k:]))]
     if changed:
         more = f" (and {len(changed) - 1} more)" if len(changed) > 1 else ""
         return Result("tunable-parameter", PASS, f"{what} after initialisation: applied, {changed[0]}{more} "
@@ -529,7 +561,7 @@ def check_tunable_parameter(ctx: Context) -> Result:
         rows_early = ctx.rows_of(early, f"{v.name} set before initialisation")
     except NotRun as e:
         return Result("tunable-parameter", SKIP, f"{what} changed no output; cannot compare: {e}")
-    if same_bits(rows_early, ref):
+    if same_rows(ctx, rows_early, ref):
         return Result("tunable-parameter", SKIP, f"{what} changed no output, and neither does it set before "
                                                  f"initialisation: no visible effect in this run")
     diff = first_difference(ctx, rows_early, ref, times)
@@ -579,16 +611,18 @@ def check_dependencies(ctx: Context) -> Result:
     unsteady = set(a["unsteady"])
     bad = [(out, inp) for inp, moved in a["moved"].items() for out in moved
            if out in declared and inp not in declared[out] and out not in unsteady]
-    note = (f"; {len(unsteady)} outputs change on a repeated read and were not judged ({sorted(unsteady)[0]}...)"
-            if unsteady else "")
+    note = (f"; not judged: {', '.join(sorted(unsteady)[:2])}{' and more' if len(unsteady) > 2 else ''}, "
+            f"which change{'s' if len(unsteady) == 1 else ''} on a repeated read" if unsteady else "")
     if bad:
         out, inp = bad[0]
         more = f" (and {len(bad) - 1} more)" if len(bad) > 1 else ""
         return Result("dependencies", FAIL, f"at t = {t} s, {out} moved when {inp} was perturbed but does not "
                                             f"declare it{more}{note}", {"undeclared": bad})
-    moved = sorted({o for m in a["moved"].values() for o in m})
+    moved = sorted({o for m in a["moved"].values() for o in m} - unsteady)
+    said = (f"each of the {plural(len(moved), 'output')} that moved declares it" if moved
+            else "no output moved")
     return Result("dependencies", PASS, f"at t = {t} s, {plural(len(a['moved']), 'input')} perturbed in turn: "
-                                        f"each of the {plural(len(moved), 'output')} that moved declares it{note}")
+                                        f"{said}{note}")
 
 
 CHECKS: Dict[str, Tuple[Callable[[Context], Result], str]] = {

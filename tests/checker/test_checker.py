@@ -1,0 +1,119 @@
+"""``python -m fmus check`` on small pythonfmu FMUs: a correct one passes everything, each
+defective one fails exactly the check of its defect (tests/checker/fmus/checkee.py)."""
+from __future__ import annotations
+
+import json
+import os
+
+import pytest
+
+from components.fmi.checker import CHECKS
+
+from .conftest import ROOT, run_check, statuses
+from .variants import VARIANTS
+
+DEFECTS = [d for d, check in VARIANTS.items() if check]
+
+
+@pytest.mark.parametrize("defect", ["none", "minimal"])
+def test_correct_fmus_pass_every_check(verdict, defect):
+    code, doc, out = verdict(defect)
+    st = statuses(doc)
+    assert list(st) == list(CHECKS)
+    assert [c for c, s in st.items() if s == "FAIL"] == [], out
+    assert code == 0
+    if defect == "minimal":  # declares less: no state, a fixed step, no DefaultExperiment
+        assert st["state"] == "SKIP"
+        ev = {r["check"]: r["evidence"] for r in doc["results"]}
+        assert ev["simulate"].startswith("no DefaultExperiment")
+        assert "refused h/2" in ev["variable-step"]
+        assert doc["experiment"]["notes"] == ["no DefaultExperiment"]
+    else:
+        assert "SKIP" not in st.values(), out
+
+
+@pytest.mark.parametrize("defect", DEFECTS)
+def test_each_defect_fails_exactly_its_check(verdict, defect):
+    code, doc, out = verdict(defect)
+    st = statuses(doc)
+    failed = {c for c, s in st.items() if s == "FAIL"}
+    expected = VARIANTS[defect]
+    if defect == "casadi_exit" and st["exit-c"] == "SKIP":
+        pytest.skip("no C host here: " + next(r["evidence"] for r in doc["results"] if r["check"] == "exit-c"))
+    assert failed == {expected}, out
+    assert code == len(failed) == doc["failures"]
+    # The one line of evidence names what went wrong.
+    evidence = next(r["evidence"] for r in doc["results"] if r["check"] == expected)
+    assert {"exit-c": "did not exit 0", "variable-step": "differ from one of",
+            "tunable-parameter": "no output changed", "instances": "differs from its run alone",
+            "nan-input": "Fatal", "dependencies": "y moved when u"}[expected] in evidence, evidence
+
+
+def test_each_line_says_pass_fail_or_skip(verdict):
+    code, doc, out = verdict("step_lie")
+    lines = [ln.strip() for ln in out.splitlines() if ln.startswith("  ") and ln.strip().split()[0] in
+             ("PASS", "FAIL", "SKIP")]
+    assert [ln.split()[1] for ln in lines] == list(CHECKS)
+    assert all(len(ln.split(maxsplit=2)) == 3 for ln in lines)  # status, check, evidence
+
+
+def test_inputs_from_a_csv_reach_the_fmu(variant_fmu, tmp_path):
+    # u is NaN from t = 0.5 s: the correct FMU refuses the step there (Discard), which the
+    # run reports with the time.
+    csv = tmp_path / "u.csv"
+    csv.write_text("time,u\n0.0,0.0\n0.45,0.0\n0.5,nan\n1.0,nan\n")
+    out = tmp_path / "r.json"
+    proc = run_check(variant_fmu("none"), "--inputs", csv, "--checks", "simulate", "--json", out)
+    assert proc.returncode == 1, proc.stdout
+    ev = json.loads(out.read_text())["results"][0]["evidence"]
+    assert "Discard" in ev and "t = 0.5 s" in ev and "refused" in ev, ev
+
+
+def test_unknown_input_column_is_a_usage_error(variant_fmu, tmp_path):
+    csv = tmp_path / "bad.csv"
+    csv.write_text("time,v\n0.0,1.0\n1.0,1.0\n")
+    proc = run_check(variant_fmu("none"), "--inputs", csv)
+    assert proc.returncode == 2
+    assert "not inputs" in proc.stderr
+
+
+def test_stop_overrides_the_default_experiment(variant_fmu, tmp_path):
+    out = tmp_path / "r.json"
+    proc = run_check(variant_fmu("none"), "--stop", "0.3", "--checks", "simulate", "--json", out)
+    assert proc.returncode == 0, proc.stdout
+    doc = json.loads(out.read_text())
+    assert "(--stop), 3 steps of 0.1 s (DefaultExperiment)" in doc["results"][0]["evidence"]
+    assert doc["experiment"]["steps"] == 3
+
+
+def test_without_a_c_compiler_the_c_host_is_skipped(variant_fmu, tmp_path):
+    env = {k: v for k, v in os.environ.items() if k != "CC"}
+    env["PATH"] = str(tmp_path)  # no cc, gcc or clang
+    out = tmp_path / "r.json"
+    proc = run_check(variant_fmu("none"), "--checks", "exit-c", "--repeat", "1", "--json", out, env=env)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    r = json.loads(out.read_text())["results"][0]
+    assert (r["status"], r["evidence"]) == ("SKIP", "no C compiler found (CC, cc, gcc, clang)")
+
+
+def test_all_checks_every_fmu_of_the_fmu_folder(variant_fmu, tmp_path):
+    folder = tmp_path / "fmus"
+    folder.mkdir()
+    for d in ("none", "undeclared"):
+        (folder / variant_fmu(d).name).write_bytes(variant_fmu(d).read_bytes())
+    out = tmp_path / "all.json"
+    env = dict(os.environ, WAVE_NMPC_FMU_DIR=str(folder))
+    proc = run_check("--all", "--checks", "validate,dependencies", "--json", out, env=env)
+    assert proc.returncode == 1, proc.stdout
+    doc = json.loads(out.read_text())
+    assert [f["model"] for f in doc["fmus"]] == ["ChkGood", "ChkUndeclared"]
+    assert doc["failures"] == 1
+    table = proc.stdout.split("\n\n")[-1].splitlines()
+    assert table[0].split() == ["ChkGood", "ChkUndeclared"]
+    assert table[2].split() == ["dependencies", "PASS", "FAIL"]
+
+
+def test_all_without_built_fmus_says_so(tmp_path):
+    env = dict(os.environ, WAVE_NMPC_FMU_DIR=str(tmp_path))
+    proc = run_check("--all", env=env)
+    assert proc.returncode == 2 and "python -m fmus build" in proc.stderr
