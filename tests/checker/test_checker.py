@@ -117,3 +117,11 @@ def test_all_without_built_fmus_says_so(tmp_path):
     env = dict(os.environ, WAVE_NMPC_FMU_DIR=str(tmp_path))
     proc = run_check("--all", env=env)
     assert proc.returncode == 2 and "python -m fmus build" in proc.stderr
+
+
+def test_a_hung_child_is_killed_and_reported(tmp_path):
+    from components.fmi.checker import children
+    rc, out, err, seconds = children._run(["sleep", "30"], tmp_path, children.child_env(), timeout=0.5)
+    assert rc is None and seconds < 10
+    c = children.Child(None, rc, "fmi2DoStep t = 0.3 h = 0.1", "", seconds)
+    assert c.died() == "the process timed out during 'fmi2DoStep t = 0.3 h = 0.1'"

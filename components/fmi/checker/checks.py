@@ -478,14 +478,17 @@ def check_variable_step(ctx: Context) -> Result:
         same = "the result equals one step" if not diff else "the result differs from one step"
         return Result("variable-step", FAIL, f"{flag} but accepted {at} with status OK ({same})")
     t_end = _fmt(ctx.t0 + n * h)
+    details = {"differ": {nm: [x, y] for nm, x, y in diff}, "largest_relative_difference": worst}
     if diff:
         nm, x, y = diff[0]
-        more = f" (and {len(diff) - 1} more)" if len(diff) > 1 else ""
+        more = f" (and {len(diff) - 1} more: {', '.join(d[0] for d in diff[1:4])}{', ...' if len(diff) > 4 else ''})" \
+            if len(diff) > 1 else ""
         return Result("variable-step", FAIL, f"{flag}; two steps of h/2 from t = {_fmt(t_half)} s differ from "
                                              f"one of {_fmt(h)} s: {nm} at t = {t_end} s is {x!r} vs {y!r}{more} "
-                                             f"(tolerance {tol:g}){ctx.noisy_note()}")
+                                             f"(tolerance {tol:g}){ctx.noisy_note()}", details)
     return Result("variable-step", PASS, f"{flag}; two steps of h/2 from t = {_fmt(t_half)} s equal one of "
-                                         f"{_fmt(h)} s within {tol:g} (largest relative difference {worst:.2g}){ctx.noisy_note()}")
+                                         f"{_fmt(h)} s within {tol:g} (largest relative difference {worst:.2g}){ctx.noisy_note()}",
+                  details)
 
 
 def _parameters(ctx: Context, variability: str) -> List[Any]:
