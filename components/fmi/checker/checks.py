@@ -174,6 +174,10 @@ class Context:
         return text + (f" ('{msg}')" if msg else "")
 
     # -- values
+    def is_pythonfmu(self) -> bool:
+        return ("pythonfmu" in (self.md.generationTool or "").lower()
+                or (self.unzipdir / "resources" / "slavemodule.txt").is_file())
+
     def out_names(self) -> List[str]:
         return [v.name for v in self.outputs]
 
@@ -263,18 +267,18 @@ def check_validate(ctx: Context) -> Result:
 
 def check_simulate(ctx: Context) -> Result:
     schedule = [ctx.h] * ctx.n
-    child = ctx.trajectory(schedule)
+    child = ctx.trajectory(schedule, summary=True)
     notes = "; ".join(ctx.experiment_notes)
     prefix = (notes + ": " if notes else "") + ctx.experiment
     try:
-        rows = ctx.rows_of(child, "run")
+        ctx.rows_of(child, "run")
     except NotRun as e:
         return Result("simulate", FAIL, f"{prefix}; {e}")
-    times = ctx.times(schedule)
-    for k, row in enumerate(rows):
-        for name, x in zip(ctx.out_names(), row):
-            if not math.isfinite(x):
-                return Result("simulate", FAIL, f"{prefix}; output {name} is {x!r} at t = {_fmt(times[k])} s")
+    bad = child.answer.get("non_finite")
+    if bad is not None:
+        k, j = bad
+        return Result("simulate", FAIL, f"{prefix}; output {ctx.out_names()[j]} is not finite at "
+                                        f"t = {_fmt(ctx.times(schedule)[k])} s")
     speed = ""
     if ctx.n and child.answer.get("seconds") is not None:
         speed = f", {1e3 * child.answer['seconds'] / ctx.n:.2g} ms per step"
@@ -351,9 +355,11 @@ def check_exit_c(ctx: Context) -> Result:
     exe, how = _C_HOST[key]
     if exe is None:
         return Result("exit-c", SKIP, how)
-    preload = children.libpython()
-    if preload is None:
-        return Result("exit-c", SKIP, "no shared libpython to preload (a static Python build)")
+    preload = None
+    if ctx.is_pythonfmu():  # its library needs libpython's symbols from the host
+        preload = children.libpython()
+        if preload is None:
+            return Result("exit-c", SKIP, "no shared libpython to preload (a static Python build)")
     lib = ctx.unzipdir / "binaries" / platform / (ctx.cs.modelIdentifier + sharedLibraryExtension)
     if not lib.is_file():
         return Result("exit-c", FAIL, f"no binary binaries/{platform}/{lib.name}")
@@ -361,11 +367,14 @@ def check_exit_c(ctx: Context) -> Result:
     runs = [children.run_c_host(exe, lib, ctx.md.guid, uri, ctx.t0, ctx.h, ctx.n_short, ctx.workdir,
                                 ctx.settings.timeout, preload) for _ in range(ctx.settings.repeat)]
     status, evidence, details = _exit_summary(
-        runs, f"C host ({how}, dlclose), {ctx.n_short} steps, inputs at start")
+        runs, f"C host ({how}, dlclose{', libpython preloaded' if preload else ''}), {ctx.n_short} steps, "
+              f"inputs at start")
     return Result("exit-c", status, evidence, details)
 
 
 def check_state(ctx: Context) -> Result:
+    if not ctx.outputs:
+        return Result("state", SKIP, "no outputs to compare")
     if not ctx.cs.canGetAndSetFMUstate:
         return Result("state", SKIP, "canGetAndSetFMUstate is not declared")
     n1 = ctx.n_short // 2
@@ -390,6 +399,8 @@ def check_state(ctx: Context) -> Result:
 
 
 def check_instances(ctx: Context) -> Result:
+    if not ctx.outputs:
+        return Result("instances", SKIP, "no outputs to compare")
     schedule = [ctx.h] * ctx.n_short
     times = ctx.times(schedule)
     try:
@@ -399,7 +410,10 @@ def check_instances(ctx: Context) -> Result:
     params = {v.name: nudge(v, start_value(v), 0.01) for v in ctx.md.modelVariables
               if v.causality == "parameter" and v.variability in ("fixed", "tunable") and v.type == "Real"
               and v.start is not None and math.isfinite(float(v.start))}
-    params = {k: x for k, x in params.items() if x != start_value(ctx.vars[k])}
+    # Kept as they are: a parameter equal to the step size (likely a sample time the FMU
+    # insists on) and one at 0 (often a switch: a time limit or a noise level that is off).
+    params = {k: x for k, x in params.items()
+              if x != start_value(ctx.vars[k]) and start_value(ctx.vars[k]) not in (0.0, ctx.h)}
     overrides = {v.name: nudge(v, start_value(v), 0.01) for v in ctx.real_inputs}
     variants = []
     if params and overrides:
@@ -442,6 +456,8 @@ def check_instances(ctx: Context) -> Result:
 
 
 def check_variable_step(ctx: Context) -> Result:
+    if not ctx.outputs:
+        return Result("variable-step", SKIP, "no outputs to compare")
     h, n = ctx.h, ctx.n_short
     declared = bool(ctx.cs.canHandleVariableCommunicationStepSize)
     flag = "declares canHandleVariableCommunicationStepSize" if declared else "declares a fixed step size"
@@ -530,6 +546,8 @@ def check_fixed_parameter(ctx: Context) -> Result:
 
 
 def check_tunable_parameter(ctx: Context) -> Result:
+    if not ctx.outputs:
+        return Result("tunable-parameter", SKIP, "no outputs to compare")
     tunable = _parameters(ctx, "tunable")
     if not tunable:
         return Result("tunable-parameter", SKIP, "no tunable parameter")

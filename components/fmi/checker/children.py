@@ -220,8 +220,8 @@ def build_c_host(workdir: Path) -> Tuple[Optional[Path], str]:
 
 
 def run_c_host(exe: Path, library: Path, guid: str, resources_uri: str, t0: float, h: float, n: int,
-               workdir: Path, timeout: float, preload: Path) -> Child:
-    env = child_env({"LD_PRELOAD": str(preload), "PYTHONHOME": sys.base_prefix})
+               workdir: Path, timeout: float, preload: Optional[Path]) -> Child:
+    env = child_env({"LD_PRELOAD": str(preload), "PYTHONHOME": sys.base_prefix} if preload else None)
     rc, out, err, seconds = _run([str(exe), str(library), guid, resources_uri, repr(t0), repr(h), str(n)],
                                  workdir, env, timeout)
     answer, phase = None, "start of the process"

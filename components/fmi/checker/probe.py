@@ -238,6 +238,10 @@ def probe_trajectory(req, md):
                                  late=req.get("late"), apply=req.get("apply"), late_status=late_status)
         res["seconds"] = time.perf_counter() - t0
         res["late_status"] = late_status
+        if req.get("summary"):  # a long run: only its first non-finite output and last row
+            res["non_finite"] = next(([k, j] for k, row in enumerate(rows) for j, x in enumerate(row)
+                                      if not math.isfinite(x)), None)
+            res["rows"] = rows[-1:]
     except Stop as e:
         res["failed"] = e.info
         res["late_status"] = late_status
