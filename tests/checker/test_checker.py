@@ -125,3 +125,8 @@ def test_a_hung_child_is_killed_and_reported(tmp_path):
     assert rc is None and seconds < 10
     c = children.Child(None, rc, "fmi2DoStep t = 0.3 h = 0.1", "", seconds)
     assert c.died() == "the process timed out during 'fmi2DoStep t = 0.3 h = 0.1'"
+
+
+def test_an_unknown_check_is_a_usage_error(variant_fmu):
+    proc = run_check(variant_fmu("none"), "--checks", "validate,speed")
+    assert proc.returncode == 2 and "unknown check(s) ['speed']" in proc.stderr

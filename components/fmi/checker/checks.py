@@ -344,15 +344,21 @@ def check_exit_python(ctx: Context) -> Result:
     return Result("exit-python", status, evidence, details)
 
 
-_C_HOST: Dict[str, Tuple[Optional[Path], str]] = {}
+_C_HOST: List[Tuple[Optional[Path], str]] = []  # compiled once per checker process
+
+
+def _c_host() -> Tuple[Optional[Path], str]:
+    if not _C_HOST:
+        import atexit
+        folder = Path(tempfile.mkdtemp(prefix="fmu_check_host_"))
+        atexit.register(shutil.rmtree, folder, True)
+        _C_HOST.append(children.build_c_host(folder))
+    return _C_HOST[0]
 
 
 def check_exit_c(ctx: Context) -> Result:
     from fmpy import platform, sharedLibraryExtension
-    key = str(ctx.workdir.parent)
-    if key not in _C_HOST:
-        _C_HOST[key] = children.build_c_host(ctx.workdir.parent / "c_host")
-    exe, how = _C_HOST[key]
+    exe, how = _c_host()
     if exe is None:
         return Result("exit-c", SKIP, how)
     preload = None
