@@ -299,7 +299,8 @@ def check_init_outputs(ctx: Context) -> Result:
     noisy = set(ctx.noisy())
     bad = [(n, x, y) for n, x, y in zip(ctx.out_names(), a, b) if n not in noisy and _differ(x, y, tol)]
     if not bad:
-        return Result("init-outputs", PASS, f"{plural(len(a), 'output')} read in Initialization Mode equal those "
+        return Result("init-outputs", PASS, f"{plural(len(a), 'output')} read in Initialization Mode "
+                                            f"{'equals its value' if len(a) == 1 else 'equal their values'} "
                                             f"right after it (within {tol:g}){ctx.noisy_note()}")
     n, x, y = bad[0]
     more = f" (and {len(bad) - 1} more of {len(a)})" if len(bad) > 1 else ""
