@@ -675,7 +675,12 @@ def check_fmu(fmu: Path, settings: Optional[Settings] = None, only: Optional[Lis
     settings = settings or Settings()
     tmp = Path(tempfile.mkdtemp(prefix="fmu_check_"))
     try:
-        ctx = Context(Path(fmu), settings, tmp / "work")
+        try:
+            ctx = Context(Path(fmu), settings, tmp / "work")
+        except ValueError:
+            raise
+        except Exception as e:  # a missing file, a bad zip, a model description FMPy cannot read
+            raise ValueError(f"{type(e).__name__}: {e}") from e
         results = []
         for name in (only or list(CHECKS)):
             fn = CHECKS[name][0]

@@ -85,7 +85,7 @@ def main(argv: Optional[List[str]] = None) -> int:
         print(f"  {n_fail} of {len(results)} checks failed ({ctx.experiment})", flush=True)
         reports.append(results_json(ctx, results))
         table[ctx.cs.modelIdentifier] = {r.check: r.status for r in results}
-    if len(paths) > 1:
+    if len(paths) > 1 and table:
         print()
         print(summary_table(table))
     if args.json:
