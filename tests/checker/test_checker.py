@@ -9,7 +9,7 @@ import pytest
 
 from components.fmi.checker import CHECKS
 
-from .conftest import ROOT, run_check, statuses
+from .conftest import run_check, statuses
 from .variants import VARIANTS
 
 DEFECTS = [d for d, check in VARIANTS.items() if check]
@@ -130,3 +130,23 @@ def test_a_hung_child_is_killed_and_reported(tmp_path):
 def test_an_unknown_check_is_a_usage_error(variant_fmu):
     proc = run_check(variant_fmu("none"), "--checks", "validate,speed")
     assert proc.returncode == 2 and "unknown check(s) ['speed']" in proc.stderr
+
+
+def test_an_fmu_in_c_passes_every_check(variant_dir, tmp_path):
+    # Not a pythonfmu FMU: no Python in the FMU, none preloaded in the C host.
+    import sys
+
+    from components.fmi.checker.children import c_compiler, fmi_headers
+
+    from .variants import build_c_fmu
+    if not sys.platform.startswith("linux") or c_compiler() is None or fmi_headers() is None:
+        pytest.skip("needs Linux, a C compiler and FMPy's FMI headers")
+    fmu = build_c_fmu(variant_dir)
+    out = tmp_path / "c.json"
+    proc = run_check(fmu, "--repeat", "2", "--json", out)
+    doc = json.loads(out.read_text())
+    assert set(statuses(doc).values()) == {"PASS"}, proc.stdout
+    assert proc.returncode == 0
+    ev = {r["check"]: r["evidence"] for r in doc["results"]}
+    assert "libpython" not in ev["exit-c"]
+    assert ev["fixed-parameter"].endswith("refused with Error")

@@ -39,3 +39,21 @@ def build_variant(defect: str, dest: Path) -> Path:
         canGetAndSetFMUstate=not fixed_step, canSerializeFMUstate=not fixed_step,
         canHandleVariableCommunicationStepSize=not fixed_step)
     return Path(out)
+
+
+def build_c_fmu(dest: Path) -> Path:
+    """``fmus/cfmu.c`` compiled with the C compiler into an FMU (Linux only): an FMU without
+    Python for the checker."""
+    import subprocess
+    import zipfile
+
+    from components.fmi.checker.children import c_compiler, fmi_headers
+    here = TEMPLATE.parent
+    so = Path(dest) / "CFmu.so"
+    subprocess.run([c_compiler(), "-shared", "-fPIC", "-O1", "-o", str(so), str(here / "cfmu.c"),
+                    f"-I{fmi_headers()}", "-lm"], check=True, capture_output=True)
+    out = Path(dest) / "CFmu.fmu"
+    with zipfile.ZipFile(out, "w") as z:
+        z.write(here / "cfmu.xml", "modelDescription.xml")
+        z.write(so, "binaries/linux64/CFmu.so")
+    return out
