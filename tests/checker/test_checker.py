@@ -46,7 +46,8 @@ def test_each_defect_fails_exactly_its_check(verdict, defect):
     evidence = next(r["evidence"] for r in doc["results"] if r["check"] == expected)
     assert {"exit-c": "did not exit 0", "variable-step": "differ from one of",
             "tunable-parameter": "no output changed", "instances": "differs from its run alone",
-            "nan-input": "Fatal", "dependencies": "y moved when u"}[expected] in evidence, evidence
+            "nan-input": "Fatal", "dependencies": "y moved when u",
+            "fixed-parameter": "accepted with status OK, reads back 0.6"}[expected] in evidence, evidence
 
 
 def test_each_line_says_pass_fail_or_skip(verdict):
@@ -150,3 +151,16 @@ def test_an_fmu_in_c_passes_every_check(variant_dir, tmp_path):
     ev = {r["check"]: r["evidence"] for r in doc["results"]}
     assert "libpython" not in ev["exit-c"]
     assert ev["fixed-parameter"].endswith("refused with Error")
+
+
+def test_a_crash_is_a_finding_not_the_end(variant_fmu, tmp_path):
+    # The FMU aborts its process in the step from t = 0.5 s: each check that gets there fails
+    # naming the signal and the call, and the checker carries on to the next check.
+    out = tmp_path / "r.json"
+    proc = run_check(variant_fmu("abort_late"), "--checks", "simulate,state,validate", "--json", out)
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    ev = {r["check"]: (r["status"], r["evidence"]) for r in json.loads(out.read_text())["results"]}
+    assert ev["simulate"][0] == ev["state"][0] == "FAIL"
+    assert "the process died (SIGABRT) during 'fmi2DoStep t = 0.5 h = 0.1'" in ev["simulate"][1]
+    assert "SIGABRT" in ev["state"][1]
+    assert ev["validate"][0] == "PASS"

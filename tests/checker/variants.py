@@ -18,6 +18,7 @@ VARIANTS: Dict[str, str] = {
     "shared_global": "instances",
     "nan_raise": "nan-input",
     "undeclared": "dependencies",
+    "fixed_accepted": "fixed-parameter",
 }
 
 

@@ -24,6 +24,8 @@ Defects (one per variant):
 ``shared_global``  keeps its state in a module global, shared by all instances
 ``nan_raise``      raises on a non-finite input (pythonfmu makes that fmi2Fatal)
 ``undeclared``     y reads u but ModelStructure declares no dependency
+``fixed_accepted`` takes a fixed parameter set after initialisation, silently
+``abort_late``     aborts the process in the step from t = 0.5 s (a crash the checker reports)
 """
 import math
 
@@ -120,6 +122,9 @@ class Checkee(Fmi2Slave):
 
     # -- setters
     def _set_x0(self, value):
+        if self._initialised and DEFECT == "fixed_accepted":
+            self.x0 = self.state = float(value)
+            return
         if self._initialised:
             self.log("x0 is a fixed parameter: not changed after initialisation", Fmi2Status.error)
             return
@@ -152,6 +157,9 @@ class Checkee(Fmi2Slave):
         if DEFECT == "minimal" and abs(step_size - FIXED_STEP) > 1e-12:
             self.log(f"step size {step_size} refused: only {FIXED_STEP} s", Fmi2Status.error)
             return False
+        if DEFECT == "abort_late" and current_time >= 0.5 - 1e-9:
+            import os
+            os.abort()
         h = FIXED_STEP if DEFECT == "step_lie" else step_size
         self.state = self.state + h * (1.0 + self.u)
         return True
