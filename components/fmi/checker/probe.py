@@ -54,9 +54,10 @@ def _status_of(fn, *args) -> int:
 class Stop(Exception):
     """An FMI call returned a status above Warning: the instance is no longer driven."""
 
-    def __init__(self, call: str, status: int, t: Optional[float]):
+    def __init__(self, call: str, status: int, t: Optional[float], log: Optional[List] = None):
         super().__init__(f"{call} returned {STATUS[status]}")
         self.info = {"call": call, "status": status, "t": t}
+        self.log = log if log is not None else []
 
 
 class Instance:
@@ -81,7 +82,7 @@ class Instance:
         try:
             self.fmu.instantiate(callbacks=self._cb, loggingOn=True)
         except Exception as e:  # FMPy raises when fmi2Instantiate returns NULL
-            raise Stop(f"fmi2Instantiate ({e})", FATAL, None)
+            raise Stop(f"fmi2Instantiate ({e})", FATAL, None, self.log)
         self.c = self.fmu.component
         self.inputs = None
         if req.get("inputs_csv"):
@@ -92,7 +93,7 @@ class Instance:
     # -- calls that raise Stop above Warning
     def check(self, call: str, status: int, t: Optional[float] = None) -> int:
         if status > WARNING:
-            raise Stop(call, status, t)
+            raise Stop(call, status, t, self.log)
         return status
 
     def setup(self, t0: float) -> None:
@@ -164,7 +165,7 @@ class Instance:
             try:
                 self.inputs.apply(t)
             except FMICallException as e:
-                raise Stop(f"{e.function} (inputs from the CSV at t = {t:g} s)", int(e.status), t)
+                raise Stop(f"{e.function} (inputs from the CSV at t = {t:g} s)", int(e.status), t, self.log)
         for name, value in overrides.items():
             self.set(name, value, t)
 
@@ -244,6 +245,7 @@ def probe_trajectory(req, md):
             res["rows"] = rows[-1:]
     except Stop as e:
         res["failed"] = e.info
+        res.setdefault("log", e.log)
         res["late_status"] = late_status
     return res
 
@@ -261,7 +263,7 @@ def probe_state(req, md):
         try:
             state = inst.fmu.getFMUstate()
         except FMICallException as e:
-            raise Stop("fmi2GetFMUstate", int(e.status), t)
+            raise Stop("fmi2GetFMUstate", int(e.status), t, inst.log)
         first: List = []
         run_steps(inst, req, [h] * n2, t, first)
         res["first"] = first
@@ -278,7 +280,7 @@ def probe_state(req, md):
                 progress("fmi2DeSerializeFMUstate")
                 state2 = inst.fmu.deSerializeFMUstate(blob)
             except FMICallException as e:
-                raise Stop(e.function, int(e.status), t)
+                raise Stop(e.function, int(e.status), t, inst.log)
             inst.check("fmi2SetFMUstate (deserialised)",
                        _status_of(inst.fmu.fmi2SetFMUstate, inst.c, state2), t)
             third: List = []
@@ -286,6 +288,7 @@ def probe_state(req, md):
             res["deserialized"] = third
     except Stop as e:
         res["failed"] = e.info
+        res.setdefault("log", e.log)
     return res
 
 
@@ -318,6 +321,7 @@ def probe_pair(req, md):
                 t += h
     except Stop as e:
         res["failed"] = e.info
+        res.setdefault("log", e.log)
     return res
 
 
@@ -343,6 +347,7 @@ def probe_fixed_parameter(req, md):
         res["log"] = inst.log[n_log:]
     except Stop as e:
         res["failed"] = e.info
+        res.setdefault("log", e.log)
     return res
 
 
@@ -356,6 +361,7 @@ def probe_nan_input(req, md):
         t = run_steps(inst, req, [h], req["t0"], [])
     except Stop as e:
         res["failed"] = e.info
+        res.setdefault("log", e.log)
         return res
     n_log = len(inst.log)
     progress(f"set {name} = NaN")
@@ -399,6 +405,7 @@ def probe_dependencies(req, md):
                 res["unsteady"] = sorted(set(res["unsteady"]) | set(restored))
     except Stop as e:
         res["failed"] = e.info
+        res.setdefault("log", e.log)
     return res
 
 
@@ -435,6 +442,7 @@ def probe_exit(req, md):
         res["freed"] = True
     except Stop as e:
         res["failed"] = e.info
+        res.setdefault("log", e.log)
     return res
 
 
