@@ -552,21 +552,37 @@ def check_fixed_parameter(ctx: Context) -> Result:
                                            + (f", logged '{err}'" if err else ", nothing logged"))
 
 
+TUNABLES_TRIED = 3  # tunable parameters tried in turn until one has a visible effect
+
+
 def check_tunable_parameter(ctx: Context) -> Result:
     if not ctx.outputs:
         return Result("tunable-parameter", SKIP, "no outputs to compare")
     tunable = _parameters(ctx, "tunable")
     if not tunable:
         return Result("tunable-parameter", SKIP, "no tunable parameter")
-    v = tunable[0]
-    value = other_value(v, 0.1)
-    schedule = [ctx.h] * ctx.n_short
-    times = ctx.times(schedule)
-    k = 1
     try:
         ref = ctx.rows_of(ctx.base(), "the run with start values")
     except NotRun as e:
         return Result("tunable-parameter", FAIL, str(e))
+    invisible = []
+    for v in tunable[:TUNABLES_TRIED]:
+        r = _tunable(ctx, v, ref)
+        if r is not None:
+            if invisible:
+                r.evidence += f" ({', '.join(invisible)}: no visible effect)"
+            return r
+        invisible.append(v.name)
+    return Result("tunable-parameter", SKIP, f"{', '.join(invisible)}: no output changed, set before or after "
+                                             f"initialisation (no visible effect in this run)")
+
+
+def _tunable(ctx: Context, v, ref) -> Optional[Result]:
+    """The verdict on one tunable parameter, or None when it has no visible effect."""
+    value = other_value(v, 0.1)
+    schedule = [ctx.h] * ctx.n_short
+    times = ctx.times(schedule)
+    k = 1
     what = f"{v.name} = {value!r} set at t = {_fmt(times[k])} s"
     late = ctx.trajectory(schedule, late=[[k, v.name, value]])
     a = late.answer
@@ -587,11 +603,10 @@ def check_tunable_parameter(ctx: Context) -> Result:
     early = ctx.trajectory(schedule, params={v.name: value})
     try:
         rows_early = ctx.rows_of(early, f"{v.name} set before initialisation")
-    except NotRun as e:
-        return Result("tunable-parameter", SKIP, f"{what} changed no output; cannot compare: {e}")
+    except NotRun:
+        return None
     if same_rows(ctx, rows_early, ref):
-        return Result("tunable-parameter", SKIP, f"{what} changed no output, and neither does it set before "
-                                                 f"initialisation: no visible effect in this run")
+        return None
     diff = first_difference(ctx, rows_early, ref, times)
     return Result("tunable-parameter", FAIL, f"{what} after initialisation: accepted (status OK) but no output "
                                              f"changed; set before initialisation it changes {diff.split(' at ')[0]}")
