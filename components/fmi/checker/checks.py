@@ -387,7 +387,8 @@ def check_state(ctx: Context) -> Result:
     n1 = ctx.n_short // 2
     n2 = ctx.n_short - n1
     serialize = bool(ctx.cs.canSerializeFMUstate)
-    child = ctx.probe("state", n1=n1, n2=n2, serialize=serialize)
+    second = serialize and not ctx.cs.canBeInstantiatedOnlyOncePerProcess
+    child = ctx.probe("state", n1=n1, n2=n2, serialize=serialize, second_instance=second)
     a = child.answer
     if a is None:
         return Result("state", FAIL, child.died())
@@ -395,11 +396,13 @@ def check_state(ctx: Context) -> Result:
         return Result("state", FAIL, ctx.failure(a))
     times = ctx.times([ctx.h] * (n1 + n2))[n1:]
     t_save = _fmt(times[0])
-    for key, what in (("restored", "after fmi2SetFMUstate"), ("deserialized", "after de-serialisation")):
+    for key, what in (("restored", "after fmi2SetFMUstate"), ("deserialized", "after de-serialisation"),
+                      ("second_instance", "de-serialised into a second instance")):
         if key in a and not same_rows(ctx, a["first"], a[key]):
             diff = first_difference(ctx, a["first"], a[key], times)
             return Result("state", FAIL, f"state saved at t = {t_save} s, {what}: {diff}{ctx.noisy_note()}")
     how = ("get/set and serialised" + (f" ({a['serialized_bytes']} bytes)" if "serialized_bytes" in a else "")
+           + (", also into a second instance" if "second_instance" in a else "")
            if serialize else "get/set (canSerializeFMUstate not declared)")
     return Result("state", PASS, f"state saved at t = {t_save} s, {n2} steps after restoring are "
                                  f"bit-identical: {how}{ctx.noisy_note()}")

@@ -286,6 +286,20 @@ def probe_state(req, md):
             third: List = []
             run_steps(inst, req, [h] * n2, t, third)
             res["deserialized"] = third
+            if req.get("second_instance"):
+                # The serialised state restored into another, freshly initialised instance
+                # (a checkpoint taken up by a new process or a new instance).
+                other = start(req, md, "state_2", {})["inst"]
+                progress("fmi2DeSerializeFMUstate into a second instance")
+                try:
+                    state3 = other.fmu.deSerializeFMUstate(blob)
+                except FMICallException as e:
+                    raise Stop(f"{e.function} (second instance)", int(e.status), t, other.log)
+                other.check("fmi2SetFMUstate (second instance)",
+                            _status_of(other.fmu.fmi2SetFMUstate, other.c, state3), t)
+                fourth: List = []
+                run_steps(other, req, [h] * n2, t, fourth)
+                res["second_instance"] = fourth
     except Stop as e:
         res["failed"] = e.info
         res.setdefault("log", e.log)
