@@ -306,7 +306,7 @@ def check_init_outputs(ctx: Context) -> Result:
     more = f" (and {len(bad) - 1} more of {len(a)})" if len(bad) > 1 else ""
     return Result("init-outputs", FAIL, f"{n} is {x!r} in Initialization Mode, {y!r} right after it{more}"
                                         f"{ctx.noisy_note()}",
-                  {"differ": [b[0] for b in bad]})
+                  {"differ": [d[0] for d in bad]})
 
 
 def _exit_summary(runs: List[Child], host: str) -> Tuple[str, str, Dict[str, Any]]:
