@@ -39,6 +39,15 @@ refuses a value without going Fatal, :meth:`_Slave.check_log`). The observers th
 ``on_end`` with status "failed", so that what was recorded up to then is written. An instance
 that returned Error or Fatal gets no further call but ``fmi2FreeInstance`` (none at all for a
 pythonfmu FMU, see :meth:`_Slave.close`); one that discarded a step is terminated and freed.
+An observer that cannot record (a full disk) raises :class:`OutputError`: the run fails the
+same way, with no instance to blame.
+
+Interruption: :meth:`Master.run` installs handlers of SIGINT and SIGTERM (main thread only,
+the previous ones restored after the run) that only set a flag; the loop reads it once per
+communication point, after the observers have seen t_k. So a signal never interrupts an FMU
+inside a call (a KeyboardInterrupt raised in an FMU's Python used to fail that FMU); the run
+ends with status "interrupted", ``RunResult.signal`` set and what was recorded written, and
+``run`` returns normally (the CLI exits 128 + the signal). docs/reliability.md has the rest.
 
 Timing: ``RunResult.wall`` holds the whole run, the initialisation, the stepping loop (also
 in process CPU time), the time inside each instance's FMI calls while stepping, and the
@@ -50,7 +59,9 @@ import ctypes
 import hashlib
 import itertools
 import os
+import signal
 import tempfile
+import threading
 import time
 from dataclasses import dataclass, field
 from typing import Any, Dict, List, Optional, Sequence
@@ -72,6 +83,11 @@ from .system import Instance, Schedule, System, Variable
 
 STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
 _WARNING = 1
+
+
+class OutputError(RuntimeError):
+    """Writing the run's results failed while it ran (a full disk, a file-size limit): an
+    observer raises it from ``on_step`` and the run stops with status "failed"."""
 
 
 class FmuCallError(RuntimeError):
@@ -133,6 +149,8 @@ class RunResult:
     logs: Dict[str, List[Dict[str, Any]]] = field(default_factory=dict)
     algorithm: str = "gauss-seidel"
     order: List[str] = field(default_factory=list)
+    signal: Optional[int] = None         # the signal that interrupted the run (SIGINT, SIGTERM)
+    phase: str = ""                      # where it failed: instantiation, initialisation, stepping
 
 
 class Layout:
@@ -186,6 +204,38 @@ _UNZIP_ROOT: Optional[tempfile.TemporaryDirectory] = None
 _LIBRARIES: Dict[str, str] = {}   # content hash -> the first path it was loaded from
 
 
+_UNZIP_PREFIX = "wave_nmpc_fmus_"
+
+
+def remove_stale_extractions() -> List[str]:
+    """Remove the extraction folders of processes of this user that no longer exist (a run
+    killed with SIGKILL cannot remove its own); return their paths."""
+    import shutil
+
+    removed = []
+    root = tempfile.gettempdir()
+    try:
+        entries = os.listdir(root)
+    except OSError:
+        return removed
+    for entry in entries:
+        if not entry.startswith(_UNZIP_PREFIX):
+            continue
+        pid = entry[len(_UNZIP_PREFIX):].split("_", 1)[0]
+        path = os.path.join(root, entry)
+        try:
+            if not pid.isdigit() or os.stat(path).st_uid != os.getuid():
+                continue
+            os.kill(int(pid), 0)
+            continue                      # alive (or another process now has the pid)
+        except ProcessLookupError:
+            shutil.rmtree(path, ignore_errors=True)
+            removed.append(path)
+        except OSError:
+            continue
+    return removed
+
+
 def unzipped(path) -> str:
     """The folder an FMU file is extracted to: once per file and content per process (its
     shared library stays loaded, see :meth:`_Slave.close`), removed at exit."""
@@ -194,7 +244,8 @@ def unzipped(path) -> str:
     key = (str(path), st.st_mtime_ns, st.st_size)
     if key not in _UNZIPPED:
         if _UNZIP_ROOT is None:
-            _UNZIP_ROOT = tempfile.TemporaryDirectory(prefix="wave_nmpc_fmus_")
+            remove_stale_extractions()
+            _UNZIP_ROOT = tempfile.TemporaryDirectory(prefix=f"{_UNZIP_PREFIX}{os.getpid()}_")
         _UNZIPPED[key] = extract(str(path), unzipdir=os.path.join(_UNZIP_ROOT.name, str(len(_UNZIPPED))))
     return _UNZIPPED[key]
 
@@ -210,6 +261,15 @@ def shared_library(unzip_dir: str, model_identifier: str) -> Optional[str]:
     with open(path, "rb") as f:
         digest = hashlib.sha256(f.read()).hexdigest()
     return _LIBRARIES.setdefault(digest, path)
+
+
+def _explain(message: str) -> str:
+    """pythonfmu reports a Python exception it cannot read (one raised without a value, as C
+    code raises KeyboardInterrupt) as "unknown error": say what that means."""
+    if message.endswith("unknown error") and "Fatal py exception" in message:
+        return (message + " (pythonfmu could not read the exception: one raised without a value, "
+                "e.g. KeyboardInterrupt or SystemExit from C code)")
+    return message
 
 
 class _Slave:
@@ -252,7 +312,7 @@ class _Slave:
         self.component = self.fmu.component
 
     def log_text(self) -> str:
-        lines = [f"[{m.status}] {m.message.strip()}" for m in self.messages if m.category != "logAll"]
+        lines = [f"[{m.status}] {_explain(m.message.strip())}" for m in self.messages if m.category != "logAll"]
         return ("; log: " + " | ".join(lines)) if lines else ""
 
     def error(self, function: str, status: int, t: float, context: str = "") -> FmuCallError:
@@ -325,6 +385,46 @@ class _Slave:
                 del _BY_NAME[self.inst.name]
 
 
+_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+class deferred_signals:
+    """``with deferred_signals() as caught:`` SIGINT and SIGTERM during the block only set
+    ``caught[0]`` (the run's figures are written whole; the caller acts on the signal)."""
+
+    def __enter__(self):
+        self.caught: List[Optional[int]] = [None]
+        self.previous = _install_handlers(self.caught)
+        return self.caught
+
+    def __exit__(self, *exc):
+        _restore_handlers(self.previous)
+        return False
+
+
+def _install_handlers(stop_flag: List[Optional[int]]):
+    """Handlers of SIGINT and SIGTERM that only record the signal (Master.run); the
+    previous handlers, to restore. Outside the main thread Python allows no handler: none."""
+    if threading.current_thread() is not threading.main_thread():
+        return None
+
+    def handler(signum, frame):
+        if stop_flag[0] is None:
+            stop_flag[0] = signum
+
+    previous = {}
+    for sig in _SIGNALS:
+        previous[sig] = signal.getsignal(sig)
+        signal.signal(sig, handler)
+    return previous
+
+
+def _restore_handlers(previous) -> None:
+    if previous:
+        for sig, old in previous.items():
+            signal.signal(sig, old if old is not None else signal.SIG_DFL)
+
+
 class _Exchange:
     """Preallocated buffers and value references of one FMU's input or output block."""
 
@@ -353,6 +453,20 @@ class Master:
         self.order = list(self.schedule.order)
 
     def run(self, observers: Sequence[Observer] = ()) -> RunResult:
+        """Run to the stop time, or until an FMU fails, an observer cannot record
+        (:class:`OutputError`) or SIGINT / SIGTERM arrives. The signals are caught by handlers
+        installed for the run (main thread only; the previous ones are restored after it):
+        they set a flag the loop reads once per communication point, so an FMU is never
+        interrupted inside a call, and the run ends with status "interrupted" and
+        ``signal`` set, after the observers have written what was recorded."""
+        stop_flag: List[Optional[int]] = [None]
+        previous = _install_handlers(stop_flag)
+        try:
+            return self._run(observers, stop_flag)
+        finally:
+            _restore_handlers(previous)
+
+    def _run(self, observers, stop_flag) -> RunResult:
         system, exp = self.system, self.system.scenario.experiment
         result = RunResult("ok", algorithm=self.algorithm, order=list(self.order))
         layout = Layout(system, self.schedule)
@@ -362,27 +476,36 @@ class Master:
         wall0 = time.perf_counter()
         t_init = cpu0 = 0.0
         started = False
+        phase = ["instantiation"]
         try:
             for name in self.order:
                 inst = system.instances[name]
                 slaves[name] = _Slave(inst, unzipped(inst.path))
+            phase[0] = "initialisation"
             for name in self.order:
                 slaves[name].initialise(exp.start, exp.stop)
+            phase[0] = "stepping"
             t_init = time.perf_counter() - wall0
             cpu0 = time.process_time()
             started = True
             for ob in observers:
                 ob.on_start(system, layout)
-            self._loop(slaves, layout, values, observers, result)
+            if stop_flag[0] is None:
+                self._loop(slaves, layout, values, observers, result, stop_flag)
         except FmuCallError as exc:
             result.status = "failed"
+            result.phase = phase[0]
             result.message = str(exc)
             result.failed_instance = exc.instance
             if result.failed_time is None:
                 result.failed_time = exp.time(result.steps) if started else exp.start
-        except KeyboardInterrupt:
-            result.status = "interrupted"
-            result.message = f"interrupted at t = {exp.time(result.steps):.10g} s"
+        except OutputError as exc:
+            result.status = "failed"
+            result.phase = "stepping"
+            result.message = str(exc)
+            result.failed_time = exp.time(result.steps)
+        except KeyboardInterrupt:   # raised by other code (no handler of ours in this thread)
+            stop_flag[0] = stop_flag[0] or signal.SIGINT
         finally:
             wall = time.perf_counter() - wall0
             cpu = time.process_time() - cpu0 if started else 0.0
@@ -395,17 +518,23 @@ class Master:
             loop = wall - t_init
             result.wall = {"total": wall, "initialisation": t_init, "loop": loop, "fmus": fmus,
                            "master": loop - sum(fmus.values()), "loop_cpu": cpu}
+        if stop_flag[0] is not None:
+            result.signal = int(stop_flag[0])
+            if result.status == "ok" and result.steps < exp.n_steps:
+                result.status = "interrupted"
+                result.message = (f"interrupted by {signal.Signals(stop_flag[0]).name} at "
+                                  f"t = {exp.time(result.steps):.10g} s")
+            # (a signal after the last step leaves a complete run "ok", with its signal noted)
         if not started:  # failed before the observers started: let them start on an empty run
             for ob in observers:
                 ob.on_start(system, layout)
         for ob in observers:
             ob.on_end(result)
-        if result.status == "interrupted":   # what was recorded is written; now stop
-            raise KeyboardInterrupt(result.message)
         return result
 
     # ------------------------------------------------------------------ stepping
-    def _loop(self, slaves, layout: Layout, values: np.ndarray, observers, result: RunResult):
+    def _loop(self, slaves, layout: Layout, values: np.ndarray, observers, result: RunResult,
+              stop_flag: List[Optional[int]]):
         exp = self.system.scenario.experiment
         sources = self.system.source_of()
         order = [slaves[n] for n in self.order]
@@ -459,7 +588,7 @@ class Master:
                 result.samples = k + 1
                 for f in on_step:
                     f(k, t, values)
-                if k == n:
+                if k == n or stop_flag[0] is not None:
                     break
                 # Phase 2: the remaining inputs, now that every source holds its t_k value.
                 for j, set_real, comp, ivr, i_n, iptr, ibuf, isrc in phase2:
