@@ -43,6 +43,8 @@ from pythonfmu.builder import FmuBuilder
 PACKAGE_DIR = Path(components.__file__).resolve().parent
 REQUIREMENTS = ("numpy", "scipy", "casadi")
 DISTRIBUTION = "wave-preview-nmpc"
+# Tools that build and check FMUs, not needed inside one: left out of the bundle and its hash.
+BUILD_ONLY = ("checker",)
 # The model options every FMU declares; canHandleVariableCommunicationStepSize comes from the
 # slave class (ComponentSlave.FIXED_STEP).
 MODEL_OPTIONS = dict(canGetAndSetFMUstate=True, canSerializeFMUstate=True, needsExecutionTool=True)
@@ -98,7 +100,8 @@ def source_hash() -> str:
 
 def _bundled_files() -> Iterable[Path]:
     for f in PACKAGE_DIR.rglob("*"):
-        if f.is_file() and "__pycache__" not in f.parts and f.suffix in (".py", ".csv", ".txt", ".json"):
+        if (f.is_file() and "__pycache__" not in f.parts and not set(BUILD_ONLY) & set(f.parts)
+                and f.suffix in (".py", ".csv", ".txt", ".json")):
             yield f
 
 
@@ -148,7 +151,7 @@ def rewrite_imports(source: str, package: str) -> str:
 def _bundle_package(dest: Path, package: str) -> Path:
     """Copy the package to ``dest/package`` with its imports rewritten."""
     pkg = dest / package
-    shutil.copytree(PACKAGE_DIR, pkg, ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+    shutil.copytree(PACKAGE_DIR, pkg, ignore=shutil.ignore_patterns("__pycache__", "*.pyc", *BUILD_ONLY))
     for f in pkg.rglob("*.py"):
         f.write_text(rewrite_imports(f.read_text(), package))
     return pkg
@@ -191,8 +194,11 @@ def build(name: str, dest: Optional[Path] = None, sources: Optional[Dict[str, Fm
         # never sees a half-written zip.
         out = dest / f"{name}.fmu"
         part = dest / f".{name}.fmu.{os.getpid()}.part"
-        _deflate(Path(staged), part)
-        os.replace(part, out)
+        try:
+            _deflate(Path(staged), part)
+            os.replace(part, out)
+        finally:
+            part.unlink(missing_ok=True)
     return out
 
 
@@ -289,6 +295,12 @@ def main(argv: Optional[List[str]] = None) -> int:
     b.add_argument("--out", type=Path, default=None, help="destination folder (default: fmus/)")
     b.add_argument("--force", action="store_true", help="rebuild even if up to date")
     sub.add_parser("list", help="list the FMUs that can be built")
+    sub.add_parser("check", help="check FMUs in child processes (python -m fmus check -h)", add_help=False)
+    import sys
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] == ["check"]:
+        from components.fmi.checker import main as check_main
+        return check_main(argv[1:])
     args = parser.parse_args(argv)
     if args.cmd == "list":
         for name, src in discover().items():
