@@ -15,7 +15,11 @@ class EKF(ComponentSlave):
     (paper, Section "Nonlinear Model Predictive Control with Preview")."""
 
     description = "Extended Kalman filter of the vehicle state from the noisy measurements and the applied control"
+    # A discrete-time filter: one measurement update per communication point, so a step of
+    # another size would change the estimate, not just its accuracy.
+    FIXED_STEP = "dt"
     PARAMETERS = (
+        Param("dt", 0.1, "s", "sample time: one measurement update per step, the FMU steps only with it"),
         Param("x0", tuple(ekf.X0_DEFAULT), STATE_UNITS, "initial estimate", STATE_LABELS),
         Param("P0", tuple(ekf.P0_DEFAULT), VARIANCE_UNITS, "initial covariance (diagonal)", STATE_LABELS),
         Param("Q", tuple(ekf.Q_DEFAULT), INTENSITY_UNITS,

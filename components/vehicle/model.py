@@ -46,12 +46,12 @@ class Vehicle(Component):
     """BlueROV2 Heavy in surge, heave and pitch with thrusters and noisy sensors."""
 
     def __init__(self, *, x0=X0_DEFAULT, n_substeps: int = 10, noise_seed: int = 0,
-                 sigma=SIGMA_DEFAULT, params: BlueROV2 = TABLE_II):
+                 sigma=SIGMA_DEFAULT, sample_time: float = 0.1, params: BlueROV2 = TABLE_II):
         if not isinstance(params, BlueROV2):
             raise ValueError(f"params must be a BlueROV2, got {params!r}")
         self.params = params
         self.n_substeps = checks.integer("n_substeps", n_substeps, minimum=1)
-        self.sensors = Sensors(sigma, noise_seed)
+        self.sensors = Sensors(sigma, noise_seed, sample_time)
         self._tau_max = thrusters.tau_max(params)
         self._step = numeric_transition(params, self.n_substeps)
         self._x = checks.finite("x0", x0, shape=(6,)).copy()
@@ -61,7 +61,7 @@ class Vehicle(Component):
     def output(self, t, inputs=None):
         x = self._x
         return {"eta": x[:3].copy(), "nu": x[3:].copy(),
-                "y": x + self.sensors.noise(self._k)}
+                "y": x + self.sensors.noise(self.sensors.sample_index(t))}
 
     def advance(self, t, h, inputs=None):
         inputs = {} if inputs is None else inputs

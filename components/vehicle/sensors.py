@@ -21,9 +21,12 @@ q           0.01 rad/s MEMS rate gyro including vibration (white noise of a cons
                        ~0.003 rad/s at 10 Hz; rounded up).
 ==========  =========  ========================================================================
 
-Noise is counter-based: the draw of step k is ``np.random.default_rng([seed, k])``, so it
+Noise is counter-based: the draw of sample k is ``np.random.default_rng([seed, k])``, so it
 depends on (seed, k) only, never on the history, and restoring a component needs no RNG
-state.
+state. The sensors sample every ``sample_time`` (0.1 s) from t = 0, and a measurement at a time
+between two samples carries the noise of the last one (:meth:`Sensors.sample_index`): the noise
+is a function of time, so a master that steps in other sizes sees the same measurement at the
+same instant.
 """
 from __future__ import annotations
 
@@ -48,9 +51,16 @@ def validate_sigma(sigma, name: str = "sigma") -> np.ndarray:
 class Sensors:
     """Noisy measurement of the vehicle state, y_k = x_k + sigma * n_k, n_k ~ N(0, I)."""
 
-    def __init__(self, sigma=None, seed: int = 0):
+    def __init__(self, sigma=None, seed: int = 0, sample_time: float = 0.1):
         self.sigma = validate_sigma(SIGMA_DEFAULT if sigma is None else sigma)
         self.seed = checks.integer("noise_seed", seed, minimum=0)
+        self.sample_time = checks.positive("sample_time", sample_time)
+
+    def sample_index(self, t: float) -> int:
+        """The noise sample a measurement at time t carries: floor(t / sample_time), with a
+        tolerance for the rounding of t_k = k h."""
+        t = checks.finite("t", t, shape=())
+        return max(0, int(math.floor(float(t) / self.sample_time + 1e-6)))
 
     def noise(self, k: int) -> np.ndarray:
         """The noise of step k: a function of (seed, k) only."""

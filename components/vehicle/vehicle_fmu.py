@@ -16,6 +16,7 @@ class Vehicle(ComponentSlave):
         Param("n_substeps", 10, description="RK4 sub-steps per communication step", kind=int),
         Param("noise_seed", 2, description="seed of the sensor noise", kind=int),
         Param("sigma", tuple(SIGMA_DEFAULT), STATE_UNITS, "sensor noise standard deviation", STATE_LABELS),
+        Param("sample_time", 0.1, "s", "interval of the sensors' noise samples (held between samples)"),
     ) + rov_params()
     INPUTS = (
         Port("mu", DOF_LABELS, "1", "generalised control in [-1, 1] (saturated)"),
@@ -30,4 +31,4 @@ class Vehicle(ComponentSlave):
     @staticmethod
     def build(p):
         return model.Vehicle(x0=p["x0"], n_substeps=p["n_substeps"], noise_seed=p["noise_seed"],
-                             sigma=p["sigma"], params=rov_from(p))
+                             sigma=p["sigma"], sample_time=p["sample_time"], params=rov_from(p))
