@@ -4,9 +4,10 @@ Jacobi stepping.
 
 The loop has no EKF and no waves: the vehicle's noise-free measurement y (a state output)
 feeds the NMPC directly, so under Jacobi the estimate reaches the controller on time and only
-the command is one step late: ``lag_steps = 1``. The vehicle starts at the mission's start
-point, where every input's start value is (what a Jacobi master's first read sees), and the
-reference is a 1 m square in 20 s whose ramp starts at 2 s. The compensated Jacobi run then
+the command is one step late: ``lag_steps = 1``. The vehicle starts at rest at the mission's
+start point (where the inputs' start values are too, so the first Jacobi read agrees with
+Gauss-Seidel's however the master initialises), and the reference is a 1 m square in 20 s
+whose ramp starts at 2 s. The compensated Jacobi run then
 reproduces the Gauss-Seidel run of the uncompensated NMPC exactly; the uncompensated Jacobi
 run does not.
 """
