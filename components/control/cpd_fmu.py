@@ -13,6 +13,11 @@ GAINS = (
     Param("derivative", cpd.DERIVATIVE_DEFAULT, description="difference: e_k - e_{k-1}; rate: (e_k - e_{k-1}) / dt", kind=str),
     Param("dt", 0.1, "s", "controller sample time"),
 )
+# Compensation of a known exchange lag (components.control.lag), shared by the three controllers.
+LAG = Param("lag_steps", 0, description="0: off; L >= 1: compensate an estimate L steps old when the command acts "
+            "(L - 1 steps late at the input, the command applied one step late; a Jacobi master: 2) by predicting it "
+            "L steps with the vehicle model and the commands sent, the reference one step ahead; mu is then "
+            "computed at the step before and held", kind=int)
 ESTIMATE = Port("x_hat", STATE_LABELS, STATE_UNITS, "state estimate", (50.0, 8.0, 0.0, 0.0, 0.0, 0.0))
 REFERENCE = Port("x_ref", POSE_LABELS, POSE_UNITS, "reference pose at t_k", (50.0, 8.0, 0.0))
 
@@ -23,7 +28,7 @@ class CPD(ComponentSlave):
     FIXED_STEP = "dt"   # a discrete-time model: it steps only with its sample time
 
     description = "Cascaded PD controller (C-PD): mu from the estimate and the reference"
-    PARAMETERS = GAINS + rov_params()
+    PARAMETERS = GAINS + rov_params() + (LAG,)
     INPUTS = (ESTIMATE, REFERENCE)
     OUTPUTS = (
         Port("mu", DOF_LABELS, "1", "generalised control in [-1, 1]", depends_on=("x_hat", "x_ref")),
@@ -32,4 +37,4 @@ class CPD(ComponentSlave):
     @staticmethod
     def build(p):
         return cpd.CascadedPD(Kp=p["Kp"], Kd=p["Kd"], Kv=p["Kv"], derivative=p["derivative"], dt=p["dt"],
-                              params=rov_from(p))
+                              params=rov_from(p), lag_steps=p["lag_steps"])

@@ -1,6 +1,6 @@
 """FMU adapter of the feed-forward controller (:class:`components.control.ff.FeedForward`)."""
 from components.control import ff
-from components.control.cpd_fmu import ESTIMATE, GAINS, REFERENCE
+from components.control.cpd_fmu import ESTIMATE, GAINS, LAG, REFERENCE
 from components.fmi.adapter import DOF_LABELS, LOAD_LABELS, LOAD_UNITS, ComponentSlave, Port
 from components.fmi.table_ii import rov_from, rov_params
 
@@ -13,7 +13,7 @@ class FF(ComponentSlave):
     FIXED_STEP = "dt"   # a discrete-time model: it steps only with its sample time
 
     description = "C-PD with feed-forward of the predicted wave load: mu from the estimate, the reference and the preview"
-    PARAMETERS = GAINS + rov_params()
+    PARAMETERS = GAINS + rov_params() + (LAG,)
     INPUTS = (
         ESTIMATE,
         REFERENCE,
@@ -29,4 +29,4 @@ class FF(ComponentSlave):
     @staticmethod
     def build(p):
         return ff.FeedForward(Kp=p["Kp"], Kd=p["Kd"], Kv=p["Kv"], derivative=p["derivative"], dt=p["dt"],
-                              params=rov_from(p))
+                              params=rov_from(p), lag_steps=p["lag_steps"])
