@@ -180,8 +180,10 @@ def test_export_command(tmp_path, fmu_dir, capsys):
     path.write_text((ROOT / "scenarios" / "cpd_W1.toml").read_text())
     out = tmp_path / "sub" / "cpd.ssp"
     assert cli.main(["export", str(path), "--ssp", str(out), "--quiet"]) == 0
-    assert "5 components, 30 connections, 11 parameter values" in capsys.readouterr().out
-    assert zipfile.is_zipfile(out)
+    printed = capsys.readouterr().out
+    with zipfile.ZipFile(out) as z:   # the parameter values the archive's SSV files hold
+        n = sum(z.read(m).count(b"<ssv:Parameter ") for m in z.namelist() if m.endswith(".ssv"))
+    assert n >= 11 and f"5 components, 30 connections, {n} parameter values" in printed
     assert not list(out.parent.glob("*.partial"))
     # a folder in the way of the file: a named error, exit 2
     assert cli.main(["export", str(path), "--ssp", str(tmp_path), "--quiet"]) == 2
