@@ -95,9 +95,7 @@ def wiring_text(system: System, dirs: Dict[str, Path], algorithm: str = "gauss-s
 
     The one exchange in Initialization Mode always follows the Gauss-Seidel schedule, so that
     every input holds its source's initial value when the FMUs leave Initialization Mode, as
-    in libcosim. With ``algorithm="jacobi"`` the host therefore differs from the project's
-    master at t = 0, whose Jacobi reads the t = 0 outputs with the inputs at their start
-    values; it is libcosim's semantics."""
+    libcosim and the project's master (in both modes) start."""
     exp = system.scenario.experiment
     schedule = system.schedule(algorithm)
     init_schedule = system.schedule("gauss-seidel") if algorithm != "gauss-seidel" else None
