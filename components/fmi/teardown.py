@@ -101,16 +101,29 @@ def _dlclose(lib: ctypes.CDLL) -> None:
         pass
 
 
+_REGISTERED_AT: Dict[str, int] = {}     # path -> how many other libraries were loaded then
+
+
 def protect_exit() -> int:
     """Register every loaded pythonfmu library's ``finalizePythonInterpreter`` to run at
-    ``exit()`` ahead of the C++ static destructors (module docstring); return how many."""
+    ``exit()`` ahead of the C++ static destructors (module docstring); return how many
+    registrations were made.
+
+    A library is registered when it is first seen, and again only when other shared
+    libraries (CasADi's plugins, a compiled NLP) were loaded since its last registration:
+    ``exit()`` runs handlers last-registered-first, so the registration must come after
+    theirs. New FMU libraries alone add nothing for the others, so a long-lived process that
+    loads many FMU copies makes a bounded number of registrations."""
     libc = _libc()
     if libc is None:
         return 0
     n = 0
-    for lib in pythonfmu_libraries().values():
+    for path, lib in pythonfmu_libraries().items():
+        if _REGISTERED_AT.get(path, -1) >= len(_NOT_PYTHONFMU):
+            continue
         address = ctypes.cast(lib.finalizePythonInterpreter, ctypes.c_void_p).value
         if address and libc.__cxa_atexit(address, None, None) == 0:
+            _REGISTERED_AT[path] = len(_NOT_PYTHONFMU)
             n += 1
     return n
 
