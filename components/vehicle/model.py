@@ -11,7 +11,8 @@ Ports (a contract with the FMU adapter; element order as listed)
 
 The outputs at t_k come from the state at t_k only (no feedthrough). ``advance`` integrates
 [t_k, t_k + h] by RK4 (``n_substeps`` sub-steps) with mu and tau_E held. Hidden state: the
-state vector and the step counter k that indexes the sensor noise. A missing input port
+state vector and the step counter k. The sensor noise is a function of time (one draw per
+``sample_time`` sample, components.vehicle.sensors), so any step size measures alike. A missing input port
 reads as zeros (the FMI start value).
 """
 from __future__ import annotations

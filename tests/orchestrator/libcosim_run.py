@@ -7,7 +7,6 @@ them with the fixed-step algorithm and the step the archive's OSP annotation giv
 has the columns step, time (s) and the variables (``vehicle.eta.x``: instance ``vehicle``,
 variable ``eta.x``), rows for the steps 0 .. N_STEPS.
 """
-import os
 import sys
 
 
@@ -49,7 +48,6 @@ def main(argv):
 
 
 if __name__ == "__main__":
+    # A normal exit: the FMUs' teardown makes it safe in libcosim too (docs/known-issues.md),
+    # and the test checks the exit code.
     main(sys.argv[1:])
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(0)   # pythonfmu FMUs can abort at interpreter teardown (docs/known-issues.md)

@@ -2,6 +2,7 @@
 import numpy as np
 import pytest
 
+from components.vehicle.model import Vehicle
 from components.vehicle.sensors import SIGMA_DEFAULT, Sensors
 
 
@@ -47,3 +48,20 @@ def test_measure_adds_noise_and_zero_sigma_is_exact():
 def test_bad_parameters(kwargs, name):
     with pytest.raises(ValueError, match=name):
         Sensors(**kwargs)
+
+
+def test_the_noise_is_a_function_of_time_on_the_sample_grid():
+    """The measurement at an instant does not depend on how the master stepped there: sample
+    k holds from k T to (k + 1) T, with t_k = k h rounding tolerated."""
+    s = Sensors(seed=3, sample_time=0.1)
+    assert [s.sample_index(t) for t in (0.0, 0.05, 0.1 - 1e-12, 0.1, 0.15, 0.3)] == [0, 0, 1, 1, 1, 3]
+    assert s.sample_index(sum([0.1] * 7)) == 7          # 0.7000000000000001
+    assert s.sample_index(0.1 * 3) == 3                # 0.30000000000000004
+    two_halves = Vehicle(noise_seed=3)
+    one_step = Vehicle(noise_seed=3)
+    two_halves.advance(0.0, 0.05)
+    two_halves.advance(0.05, 0.05)
+    one_step.advance(0.0, 0.1)
+    a, b = two_halves.output(0.1)["y"], one_step.output(0.1)["y"]
+    np.testing.assert_allclose(a, b, rtol=0, atol=1e-9)   # same draw; RK4 differences only
+    assert not np.array_equal(one_step.output(0.1)["y"], Vehicle(noise_seed=3).output(0.0)["y"])
