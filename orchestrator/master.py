@@ -56,8 +56,9 @@ ends with status "interrupted", ``RunResult.signal`` set and what was recorded w
 ``run`` returns normally (the CLI exits 128 + the signal). docs/reliability.md has the rest.
 
 Timing: ``RunResult.wall`` holds the whole run, the initialisation, the stepping loop (also
-in process CPU time), the time inside each instance's FMI calls while stepping, and the
-rest of the loop ("master": exchange, observers).
+in process CPU time), the time inside each instance's FMI calls while stepping ("fmus"; split
+by call in "fmu_calls": set_real, get_real, do_step), and the rest of the loop ("master":
+exchange, observers).
 """
 from __future__ import annotations
 
@@ -292,6 +293,8 @@ class _Slave:
         self.fatal = False                   # an Error or Fatal status: only fmi2FreeInstance is allowed
         self.instantiated = False
         self.seconds = 0.0
+        # The same time split by FMI call: fmi2SetReal, fmi2GetReal, fmi2DoStep.
+        self.phase_seconds = {"set_real": 0.0, "get_real": 0.0, "do_step": 0.0}
         self.pythonfmu = (inst.model_description.generationTool or "").startswith("PythonFMU")
         cb = fmi2CallbackFunctions()
         cb.logger = _LOGGER
@@ -519,11 +522,12 @@ class Master:
                 s.close()
             result.logs = {n: [m.as_dict() for m in s.messages] for n, s in slaves.items()}
             fmus = {n: s.seconds for n, s in slaves.items()}
+            phases = {n: dict(s.phase_seconds) for n, s in slaves.items()}
             if not started:
                 t_init = wall
             loop = wall - t_init
             result.wall = {"total": wall, "initialisation": t_init, "loop": loop, "fmus": fmus,
-                           "master": loop - sum(fmus.values()), "loop_cpu": cpu}
+                           "master": loop - sum(fmus.values()), "loop_cpu": cpu, "fmu_calls": phases}
         if stop_flag[0] is not None:
             result.signal = int(stop_flag[0])
             if result.status == "ok" and result.steps < exp.n_steps:
@@ -563,7 +567,8 @@ class Master:
                 sl, i = slaves[name], inputs(late)
                 phase2.append((index[name], sl.set_real, sl.component, i.vr, i.n, i.ptr, i.buffer, i.sources))
         phase3 = [(index[n], slaves[n].do_step, slaves[n].component) for n in self.order]
-        spent = [0.0] * len(order)
+        # Seconds inside each FMU's calls, one list per FMI function (benchmarks/profile.py).
+        spent_set, spent_get, spent_step = ([0.0] * len(order) for _ in range(3))
 
         h = exp.step
         n = exp.n_steps
@@ -573,7 +578,7 @@ class Master:
         on_step = [ob.on_step for ob in observers]
         try:
             if self.algorithm == "jacobi":
-                self._settle(phase1, phase2, values, take, spent, order, start)
+                self._settle(phase1, phase2, values, take, spent_set, spent_get, order, start)
             for k in range(n + 1):
                 t = start + k * h
                 # Phase 1: each visit's inputs (sources already read), then its outputs.
@@ -582,13 +587,13 @@ class Master:
                         take(values, isrc, out=ibuf)
                         c0 = clock()
                         s = set_real(comp, ivr, i_n, iptr)
-                        spent[j] += clock() - c0
+                        spent_set[j] += clock() - c0
                         if s > _WARNING:
                             raise order[j].error("fmi2SetReal", s, t)
                     if o_n:
                         c0 = clock()
                         s = get_real(comp, ovr, o_n, optr)
-                        spent[j] += clock() - c0
+                        spent_get[j] += clock() - c0
                         if s > _WARNING:
                             raise order[j].error("fmi2GetReal", s, t)
                     if len(order[j].messages) != order[j].seen:
@@ -603,7 +608,7 @@ class Master:
                     take(values, isrc, out=ibuf)
                     c0 = clock()
                     s = set_real(comp, ivr, i_n, iptr)
-                    spent[j] += clock() - c0
+                    spent_set[j] += clock() - c0
                     if s > _WARNING:
                         raise order[j].error("fmi2SetReal", s, t)
                     if len(order[j].messages) != order[j].seen:
@@ -612,7 +617,7 @@ class Master:
                 for j, do_step, comp in phase3:
                     c0 = clock()
                     s = do_step(comp, t, h, 1)
-                    spent[j] += clock() - c0
+                    spent_step[j] += clock() - c0
                     if s > _WARNING:
                         result.failed_time = t
                         raise order[j].error("fmi2DoStep", s, t, f" (step to t = {exp.time(k + 1):.10g} s)")
@@ -621,11 +626,14 @@ class Master:
                         order[j].check_log(t)
                 result.steps = k + 1
         finally:
-            for sl, sec in zip(order, spent):
-                sl.seconds += sec
+            for sl, s_set, s_get, s_step in zip(order, spent_set, spent_get, spent_step):
+                sl.phase_seconds["set_real"] += s_set
+                sl.phase_seconds["get_real"] += s_get
+                sl.phase_seconds["do_step"] += s_step
+                sl.seconds += s_set + s_get + s_step
 
     @staticmethod
-    def _settle(phase1, phase2, values, take, spent, order, t):
+    def _settle(phase1, phase2, values, take, spent_set, spent_get, order, t):
         """Jacobi at t_0: read every output and set every input, once per FMU, so that the
         feedthrough outputs at t_0 follow from the connected values rather than from the
         inputs' start values (module docstring)."""
@@ -635,7 +643,7 @@ class Master:
                 if o_n:
                     c0 = clock()
                     s = get_real(comp, ovr, o_n, optr)
-                    spent[j] += clock() - c0
+                    spent_get[j] += clock() - c0
                     if s > _WARNING:
                         raise order[j].error("fmi2GetReal", s, t)
                     if len(order[j].messages) != order[j].seen:
@@ -644,7 +652,7 @@ class Master:
                 take(values, isrc, out=ibuf)
                 c0 = clock()
                 s = set_real(comp, ivr, i_n, iptr)
-                spent[j] += clock() - c0
+                spent_set[j] += clock() - c0
                 if s > _WARNING:
                     raise order[j].error("fmi2SetReal", s, t)
                 if len(order[j].messages) != order[j].seen:
