@@ -40,6 +40,10 @@ from pythonfmu.enums import Fmi2Initial, Fmi2Status
 from ..component import Component
 from . import teardown
 
+def _all_finite(x: np.ndarray) -> bool:
+    return bool(np.logical_and.reduce(np.isfinite(x), axis=None))
+
+
 # Every live instance in this process (weakly): the package's shared caches are released when
 # the last one goes (components.fmi.teardown).
 _LIVE: "weakref.WeakSet" = weakref.WeakSet()
@@ -210,9 +214,18 @@ class ComponentSlave(Fmi2Slave):
         self._time = 0.0
         self._mode = "instantiated"      # -> "initialization" -> "step" -> "terminated"
         self._params: Dict[str, List[Any]] = {p.name: p.starts() for p in self.PARAMETERS}
-        self._inputs: Dict[str, np.ndarray] = {p.name: np.array(p.start_list(), dtype=float) for p in self.INPUTS}
-        self._outputs: Dict[str, np.ndarray] = {p.name: np.array(p.start_list(), dtype=float) for p in self.OUTPUTS}
+        # All inputs in one array and all outputs in another, each port a view of its block:
+        # a master's fmi2SetReal/fmi2GetReal of a whole block is then one slice (_plan).
+        self._input_block, self._inputs, self._offsets = self._blocks(self.INPUTS)
+        self._output_block, self._outputs, out_offsets = self._blocks(self.OUTPUTS)
+        self._offsets.update(out_offsets)
         self._dirty = True
+        # False only while every input is known to be finite: a non-finite value can arrive
+        # only through _set_input or a restored state, which set it (so that the per-step
+        # checks of _refusal and _refresh_outputs scan the inputs only then).
+        self._maybe_nonfinite = True
+        self._output_arrays = [(port.name, self._outputs[port.name], frozenset(port.depends_on))
+                               for port in self.OUTPUTS]
         self._model_key: Optional[tuple] = None      # the parameter values the model was built from
         self._build_error: Optional[tuple] = None    # (parameter values, message) of a failed build
         self._state_error: Optional[str] = None      # a failed fmi2SetFMUstate
@@ -234,6 +247,16 @@ class ComponentSlave(Fmi2Slave):
             self._register_port(port, Fmi2Causality.output, me)
         self.default_experiment = DefaultExperiment(0.0, self.DEFAULT_STOP, self._default_step())
         _LIVE.add(self)
+
+    @staticmethod
+    def _blocks(ports):
+        """(block, {port: view of its elements}, {port: offset in the block})."""
+        block = np.array([v for p in ports for v in p.start_list()], dtype=float)
+        views, offsets, o = {}, {}, 0
+        for p in ports:
+            views[p.name], offsets[p.name] = block[o:o + p.size()], o
+            o += p.size()
+        return block, views, offsets
 
     @classmethod
     def _default_step(cls) -> float:
@@ -263,7 +286,7 @@ class ComponentSlave(Fmi2Slave):
         for i, name in enumerate(port.fmi_names()):
             if causality == Fmi2Causality.input:
                 arr = self._inputs[port.name]
-                entry = (arr, i, "input", name)
+                entry = (self._input_block, self._offsets[port.name] + i, "input", name)
 
                 def getter(a=arr, i=i):
                     return a[i]
@@ -286,7 +309,8 @@ class ComponentSlave(Fmi2Slave):
             if causality == Fmi2Causality.input:
                 self._reals[var.value_reference] = entry
             else:
-                self._reals[var.value_reference] = (self._outputs[port.name], i, "output", name)
+                self._reals[var.value_reference] = (self._output_block, self._offsets[port.name] + i,
+                                                    "output", name)
 
     # ------------------------------------------------------------------ the model
     @classmethod
@@ -387,11 +411,13 @@ class ComponentSlave(Fmi2Slave):
             return self._state_error
         if self.model is None:
             return self._build_error[1] if self._build_error else "the model is not built"
-        for name, arr in self._inputs.items():
-            if not np.isfinite(arr).all():
-                port = next(p for p in self.INPUTS if p.name == name)
-                bad = port.fmi_names()[int(np.flatnonzero(~np.isfinite(arr))[0])]
-                return f"input {bad} is {arr[port.fmi_names().index(bad)]!r}"
+        if self._maybe_nonfinite:
+            for name, arr in self._inputs.items():
+                if not np.isfinite(arr).all():
+                    port = next(p for p in self.INPUTS if p.name == name)
+                    bad = port.fmi_names()[int(np.flatnonzero(~np.isfinite(arr))[0])]
+                    return f"input {bad} is {arr[port.fmi_names().index(bad)]!r}"
+            self._maybe_nonfinite = False
         if not abs(t - self._time) <= 1e-9 * max(1.0, abs(t)):
             return (f"time jump: the last step ended at t = {self._time:.12g} s, this one starts at "
                     f"{t:.12g} s (steps must be contiguous)")
@@ -438,7 +464,9 @@ class ComponentSlave(Fmi2Slave):
         if self.model is None:
             self._set_outputs_nan()
             return
-        inputs, bad = self._inputs, [n for n, a in self._inputs.items() if not np.isfinite(a).all()]
+        inputs, bad = self._inputs, ()
+        if self._maybe_nonfinite:
+            bad = frozenset(n for n, a in self._inputs.items() if not np.isfinite(a).all())
         if bad:   # the outputs that depend on a non-finite input read NaN, the others stay right
             inputs = dict(inputs)
             for port in self.INPUTS:
@@ -446,8 +474,8 @@ class ComponentSlave(Fmi2Slave):
                     inputs[port.name] = np.array(port.start_list(), dtype=float)
         try:
             out = self.model.output(self._time, inputs)
-            for port in self.OUTPUTS:
-                self._outputs[port.name][:] = np.nan if set(port.depends_on) & set(bad) else out[port.name]
+            for name, arr, depends_on in self._output_arrays:
+                arr[:] = np.nan if bad and depends_on & bad else out[name]
         except Exception as exc:
             self._error(f"output at t = {self._time:g} s failed: {_describe(exc)}")
             self._set_outputs_nan()
@@ -510,17 +538,20 @@ class ComponentSlave(Fmi2Slave):
                 plan = self._set_plans[key] = self._input_plan(key)
             if not plan:                       # parameters, or not settable: value by value
                 return self._set_real_each(vrs, values)
-            x = np.asarray(values, dtype=float)
+            values = list(values)
             o = 0
             for c, a, b in plan:
-                v = x[o:o + b - a]
+                v = values[o:o + b - a]
                 o += b - a
-                if np.array_equal(c[a:b], v):  # re-sent inputs keep the outputs (_set_input)
+                # Re-sent inputs keep the outputs (_set_input). Python floats compared as a
+                # list: a NaN is never equal to a fresh float, so it reaches the check below.
+                if c[a:b].tolist() == v:
                     continue
-                if not np.isfinite(v).all():
+                x = np.array(v, dtype=float)
+                if not _all_finite(x):
                     self._set_real_each(vrs, values)   # names each bad value
                     return
-                c[a:b] = v
+                c[a:b] = x
                 self._dirty = True
         except Exception as exc:
             self._error(f"fmi2SetReal failed: {_describe(exc)}")
@@ -550,6 +581,7 @@ class ComponentSlave(Fmi2Slave):
             return
         x = float(x)
         if not math.isfinite(x):
+            self._maybe_nonfinite = True
             self._error(f"input {name} received the non-finite value {x!r} at t = {self._time:g} s; "
                         f"the next step is refused until it is finite")
         c[i] = x
@@ -594,6 +626,7 @@ class ComponentSlave(Fmi2Slave):
                 self._params[k][:] = v
             for k, v in state["inputs"].items():
                 self._inputs[k][:] = v
+            self._maybe_nonfinite = True
             self._mode = state.get("mode", "step")
             if state["model"] is not None:
                 if not self._ensure_model():
