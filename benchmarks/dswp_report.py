@@ -8,8 +8,8 @@ the truth (``WaveField``: the elevation above the vehicle and the wave load tau_
 pose). Reported: the RMS error normalised by the standard deviation of the true quantity,
 against look-ahead time; the predictable window (eq. `dswp_time_period`); the same for the
 paper's plain FFT, a Hann-tapered FFT, other record lengths, thresholds, ridge and buoy
-noise; the mean time per step for N = 20; with ``--closed-loop`` the C-PD and FF scenarios
-(scenarios/cpd_W*.toml, ff_W*.toml) through the co-simulation master.
+noise; the median time per step for N = 20 (wall and CPU); with ``--closed-loop`` the C-PD
+and FF scenarios (scenarios/cpd_W*.toml, ff_W*.toml) through the co-simulation master.
 
     python benchmarks/dswp_report.py [--closed-loop] [--quick]
 
@@ -101,23 +101,25 @@ HEADER = ("| case / predictor             | zeta at 0 1 2 5 10 s          | X_E 
           "| Z_E at 0 1 2 s    | M_E at 0 1 2 s    | window s  |")
 
 
-def timing(field: WaveField, **kw) -> float:
-    """Mean wall time [ms] of output() + advance() per step, N = 20, record full."""
+def timing(field: WaveField, n_steps: int = 1000, **kw) -> tuple:
+    """(median wall, median thread CPU) time [ms] of output() + advance() per step over
+    ``n_steps`` steps, N = 20, record full. The median per step is robust to the other
+    work of a shared machine; the CPU time is not inflated by waiting for a core."""
     p = DSWP(N=20, **kw)
     x_hat = np.array([X_V, DEPTH_V, 0.0, 0.0, 0.0, 0.0])
-    n = p.n_samples + 1000
+    n = p.n_samples + n_steps
     zb = field.waves.elevation(0.0, np.arange(n) * DT)
     for k in range(p.n_samples):
         p.advance(k * DT, DT, {"zeta_buoy": zb[k:k + 1], "x_hat": x_hat})
-    best = np.inf
-    for rep in range(5):
-        t0 = time.perf_counter()
-        for k in range(p.n_samples + 200 * rep, p.n_samples + 200 * (rep + 1)):
-            inp = {"zeta_buoy": zb[k:k + 1], "x_hat": x_hat}
-            p.output(k * DT, inp)
-            p.advance(k * DT, DT, inp)
-        best = min(best, (time.perf_counter() - t0) / 200 * 1e3)
-    return best
+    wall, cpu = [], []
+    for k in range(p.n_samples, n):
+        inp = {"zeta_buoy": zb[k:k + 1], "x_hat": x_hat}
+        t0, c0 = time.perf_counter(), time.thread_time()
+        p.output(k * DT, inp)
+        p.advance(k * DT, DT, inp)
+        cpu.append(time.thread_time() - c0)
+        wall.append(time.perf_counter() - t0)
+    return 1e3 * float(np.median(wall)), 1e3 * float(np.median(cpu))
 
 
 def figures(fields, results):
@@ -249,11 +251,12 @@ def main():
         ]
         for label, kw in variants:
             print(row(label, *evaluate(W1, **kw)[:4]), flush=True)
-    print("\nMean time per step, output() + advance(), N = 20 (best of 5 x 200 steps):")
+    print("\nTime per step, output() + advance(), N = 20 (median of 1000 steps; wall, thread CPU):")
     for label, kw in (("ls, T_M = 60 s (default)", {}), ("fft, T_M = 60 s", {"estimator": "fft"}),
                       ("ls, T_M = 120 s", {"record_length": 120.0}),
                       ("fft, T_M = 300 s", {"estimator": "fft", "record_length": 300.0})):
-        print(f"  {label:<28} {timing(fields['W1'], **kw):.3f} ms")
+        wall, cpu = timing(fields["W1"], **kw)
+        print(f"  {label:<28} {wall:.3f} ms wall, {cpu:.3f} ms CPU")
     print("\nFigures:")
     for path in figures(fields, results):
         print(f"  {path}")

@@ -109,6 +109,7 @@ class LeastSquares:
         G[np.diag_indices_from(G)] += self.ridge * 0.5 * J
         try:
             self._factor = linalg.cho_factor(G, lower=False, check_finite=False)
+            (self._potrs,) = linalg.get_lapack_funcs(("potrs",), (self._factor[0], G))
         except linalg.LinAlgError:
             raise ValueError(f"the least-squares fit is singular for ridge={ridge!r}; use a "
                              f"ridge > 0 or oversampling 1") from None
@@ -120,7 +121,10 @@ class LeastSquares:
             raise ValueError(f"record must have shape ({self.n_samples},), got {y.shape}")
         R = np.fft.rfft(y, n=self.oversampling * self.n_samples)[self.bins]
         rhs = np.concatenate([R.real, -R.imag])      # A^T y: sum y cos, sum y sin
-        x = linalg.cho_solve(self._factor, rhs, check_finite=False)
+        # linalg.cho_solve's own LAPACK call (potrs), without its per-call wrapper
+        x, info = self._potrs(self._factor[0], rhs, lower=False)
+        if info != 0:   # pragma: no cover - the factor is valid by construction
+            raise ValueError(f"the least-squares solve failed (LAPACK potrs info {info})")
         c, s = x[:self.omega.size], x[self.omega.size:]
         # c cos(w tau) + s sin(w tau) = a cos(w tau - phi), tau = t - t_start
         return np.hypot(c, s), self.omega.copy(), self.omega * t_start + np.arctan2(s, c)

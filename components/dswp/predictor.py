@@ -259,10 +259,13 @@ class DSWP(Component):
             # k from the dispersion relation chosen ("finite" or "deep"), computed once; the
             # phases are those at the buoy, moved to x = 0 so that the sea is evaluated at
             # the vehicle's own x: a cos(k (x - x_buoy) - omega t + eps)
+            # The grid and the parameters were checked once, in the constructor, and the
+            # estimators' amplitudes are >= 0: no per-step validation (set_state checks its
+            # own amplitudes and phases before coming here).
             k = self._k[keep]
-            waves = WaveComponents(a[keep], self.omega[keep], k, phase[keep] - k * self.buoy_x,
-                                   self.water_depth, second_order=self.second_order,
-                                   g=self.params.g)
+            waves = WaveComponents._prevalidated(a[keep], self.omega[keep], k,
+                                                 phase[keep] - k * self.buoy_x, self.water_depth,
+                                                 self.second_order, self.params.g)
         for arr in (a, phase, keep):
             arr.setflags(write=False)
         return Estimate(a, self.omega, phase, keep, waves)
@@ -300,9 +303,11 @@ class DSWP(Component):
         tau = loads.wave_loads(waves, x, depth, theta, times, self.params, self.n_strips,
                                self.relative_velocity, x_hat[3:] if self.relative_velocity else None)
         out["tau_pred"][:tau.size] = tau.ravel()
-        out["zeta_pred"][:times.size] = waves.elevation(x, times)
-        u, w = waves.velocity(x, frames.depth_to_z(depth), t)
-        out["v_p_pred"][:] = (float(u), float(w))
+        # The kernels of WaveComponents.elevation / .velocity on points already checked (the
+        # load model above refuses a pose outside the water column).
+        out["zeta_pred"][:times.size] = waves._elevation(np.full(times.size, x), times)
+        u, w, _, _ = waves._kinematics(np.array([x]), np.array([frames.depth_to_z(depth)]), np.array([t]))
+        out["v_p_pred"][:] = (float(u[0]), float(w[0]))
         start, end = self.window(est, x)
         out["window_start"][0], out["window_end"][0] = start, end
         out["preview_valid"][0] = float(start <= 0.0 and end >= self._lead[-1])

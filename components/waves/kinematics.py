@@ -101,7 +101,25 @@ class WaveComponents:
         for name, value in (("amplitude", a), ("omega", omega), ("k", k), ("phase", eps),
                             ("depth", d), ("g", g), ("second_order", bool(self.second_order))):
             object.__setattr__(self, name, value)
+        self._set_constants()
 
+    @classmethod
+    def _prevalidated(cls, amplitude, omega, k, phase, depth, second_order, g):
+        """Components from arrays a caller has already validated (the DSWP predictor's per-step
+        estimate on its fixed grid: amplitudes >= 0 and finite, omega and k > 0, phases
+        finite, depth and g from its own checked parameters). No copies, no checks; the
+        arrays are made read-only. The same constants as the checked constructor."""
+        self = object.__new__(cls)
+        for name, value in (("amplitude", amplitude), ("omega", omega), ("k", k), ("phase", phase)):
+            value.setflags(write=False)
+            object.__setattr__(self, name, value)
+        for name, value in (("depth", float(depth)), ("g", float(g)), ("second_order", bool(second_order))):
+            object.__setattr__(self, name, value)
+        self._set_constants()
+        return self
+
+    def _set_constants(self):
+        a, omega, k, d, g, n = self.amplitude, self.omega, self.k, self.depth, self.g, self.amplitude.size
         deep = math.isinf(d)
         q = np.zeros(n) if deep else np.exp(-2.0 * k * d)  # e^{-2kd}
         # g H / (2c), times the 1 / (1 + e^{-2kd}) of the depth profiles

@@ -157,3 +157,30 @@ def test_bad_inputs_and_state_raise_naming_them():
     t = fill(p, s, 0.0, p.n_samples - 1)
     with pytest.raises(ValueError, match="depth"):
         p.output(t, inputs(s, t, x_hat(depth=-1.0)))
+
+
+@pytest.mark.parametrize("kw", [{}, {"second_order": True}, {"estimator": "fft"}])
+def test_fast_paths_equal_the_checked_public_ones(kw):
+    # The predictor builds its per-step sea without re-validating it and calls the kinematics
+    # kernels directly: the same numbers, bit for bit, as the checked constructor and the
+    # public elevation / velocity at the vehicle.
+    from components.waves import WaveComponents
+
+    p, s = small(**kw), sea()
+    fill(p, s, 0.0, p.n_samples + 3)
+    t = (p.n_samples + 3) * DT
+    inp = inputs(s, t)
+    est = p.estimate(t, inp)
+    w = est.waves
+    checked = WaveComponents(w.amplitude, w.omega, w.k, w.phase, w.depth, w.second_order, w.g)
+    assert checked._c.keys() == w._c.keys()
+    for name, value in checked._c.items():
+        np.testing.assert_array_equal(np.asarray(w._c[name], dtype=object if value is None else float),
+                                      np.asarray(value, dtype=object if value is None else float), err_msg=name)
+    x, depth = inp["x_hat"][0], inp["x_hat"][1]
+    out = p.output(t, inp)
+    times = t + np.arange(p.N + 1) * DT
+    np.testing.assert_array_equal(out["zeta_pred"][:p.N + 1], checked.elevation(x, times))
+    u, v = checked.velocity(x, -depth, t)
+    np.testing.assert_array_equal(out["v_p_pred"], [u, v])
+    assert not w.amplitude.flags.writeable and not w.phase.flags.writeable
