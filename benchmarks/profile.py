@@ -20,7 +20,7 @@ The first run of a configuration compiles the NMPC's problem (a disk cache): run
 before measuring. One run each, so the figures carry the machine's load of the moment.
 
     python benchmarks/profile.py [SCENARIO ...] [--param INSTANCE.NAME=VALUE ...]
-                                 [--inprocess] [--cprofile N] [--fmu-dir DIR]
+                                 [--inprocess] [--cprofile N] [--fmu-dir DIR] [--out DIR]
 
 Default: ``scenarios/nmpc_W1.toml`` and ``scenarios/cpd_W1.toml``.
 """
@@ -129,12 +129,14 @@ def main(argv=None) -> int:
     p.add_argument("--inprocess", action="store_true", help="also the plain in-process loop (C-PD)")
     p.add_argument("--cprofile", type=int, default=0, metavar="N")
     p.add_argument("--fmu-dir", type=Path, default=None)
+    p.add_argument("--out", type=Path, default=None,
+                   help="keep each run's results in OUT/<scenario name> (default: a temporary folder)")
     args = p.parse_args(argv)
 
     for path in args.scenarios:
         scenario = with_parameters(sc.load(path), args.param)
         with tempfile.TemporaryDirectory(prefix="profile_") as tmp:
-            out_dir = Path(tmp) / scenario.name
+            out_dir = (args.out or Path(tmp)) / scenario.name
             prof = cProfile.Profile() if args.cprofile else None
             if prof:
                 prof.enable()

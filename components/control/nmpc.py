@@ -179,7 +179,7 @@ class Decision:
     """What the controller does at t_k for given inputs and hidden state (one solve)."""
 
     __slots__ = ("mu", "eta_end", "preview_used", "solution", "status", "fallback",
-                 "overrun", "solve_time", "iterations")
+                 "overrun", "solve_time", "iterations", "x_hat", "ref_now")
 
     def outputs(self, fallbacks: int, overruns: int) -> Dict[str, np.ndarray]:
         failed = self.fallback != FALLBACK_NONE
@@ -359,6 +359,7 @@ class NMPC(Component):
                              self._lam_x, self._lam_g)
         d = Decision()
         d.solution, d.preview_used = sol, use
+        d.x_hat, d.ref_now = x_hat, ref[0]        # what _commit steps the C-PD with
         d.solve_time = sol.solve_time if self.timing else 0.0
         d.iterations = sol.iterations
         d.overrun = self.time_limit > 0.0 and sol.solve_time > self.time_limit
@@ -423,7 +424,7 @@ class NMPC(Component):
     def _commit(self, t: float, h: float, inputs) -> None:
         """Apply the decision on ``inputs``: warm start, plan, counters, the C-PD's memory."""
         d = self._decide(inputs)
-        x_hat, ref, _, _ = self._read(inputs)
+        x_hat, ref_now = d.x_hat, d.ref_now        # the inputs the decision was made on
         lay = self.layout
         if d.fallback == FALLBACK_NONE:
             sol = d.solution
@@ -442,7 +443,7 @@ class NMPC(Component):
             self._lam_g = np.zeros(self.config.n_g)
         self._overruns += int(d.overrun)
         self._mu_prev = d.mu.copy()
-        self.cpd.advance(t, h, {"x_hat": x_hat, "x_ref": ref[0]})
+        self.cpd.advance(t, h, {"x_hat": x_hat, "x_ref": ref_now})
         self._generation += 1
         self._cache = None
 
