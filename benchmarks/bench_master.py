@@ -11,7 +11,8 @@ co-simulation (:mod:`orchestrator.run`) and as the same models in the plain in-p
   and the same ratio in process CPU time (which other load on the machine disturbs less);
 * the time per FMU (inside its FMI calls) against the time of the same model in-process.
 
-Targets on the reference machine: overhead below 1.3, at least 100x faster than real time.
+Targets on the reference machine: overhead at most 1.15 on CPU time (issue 14), at least 100x
+faster than real time.
 
     python benchmarks/bench_master.py [SCENARIO] [--repeats 5] [--fmu-dir DIR]
 """
@@ -31,7 +32,7 @@ from orchestrator import scenario as sc  # noqa: E402
 from orchestrator.inprocess import InProcessLoop  # noqa: E402
 from orchestrator.run import run  # noqa: E402
 
-OVERHEAD_TARGET = 1.3
+OVERHEAD_TARGET = 1.15   # issue 14, on CPU time
 RTF_TARGET = 100.0
 
 
@@ -77,7 +78,7 @@ def main(argv=None) -> int:
           f"real-time factor {simulated / med(in_loop):6.1f}x (loop)")
     ratio_loop = med(co_loop) / med(in_loop)
     ratio_total = med(co_total) / med(in_total)
-    print(f"  master overhead: {ratio_loop:.3f} (loop), {ratio_total:.3f} (whole run)   target < {OVERHEAD_TARGET}")
+    print(f"  master overhead: {ratio_loop:.3f} (loop), {ratio_total:.3f} (whole run)   target <= {OVERHEAD_TARGET} (CPU)")
     print(f"  same in process CPU time (less sensitive to other load on the machine): "
           f"{med(co_cpu) / med(in_cpu):.3f} (loop: {med(co_cpu):.3f} s / {med(in_cpu):.3f} s)")
     print(f"  per-step cost: co-simulation {1e3 * med(co_loop) / scenario.experiment.n_steps:.3f} ms, "
@@ -94,8 +95,8 @@ def main(argv=None) -> int:
           f"(fastest repeat), x{rtf_cpu:.0f} (CPU time)")
     ratio_cpu = med(co_cpu) / med(in_cpu)
     verdict = lambda ok: "met" if ok else "NOT met"  # noqa: E731
-    print(f"  overhead target (< {OVERHEAD_TARGET}): {verdict(ratio_loop < OVERHEAD_TARGET)} on wall time "
-          f"({ratio_loop:.2f}), {verdict(ratio_cpu < OVERHEAD_TARGET)} on CPU time ({ratio_cpu:.2f})")
+    print(f"  overhead target (<= {OVERHEAD_TARGET}): {verdict(ratio_loop <= OVERHEAD_TARGET)} on wall time "
+          f"({ratio_loop:.2f}), {verdict(ratio_cpu <= OVERHEAD_TARGET)} on CPU time ({ratio_cpu:.2f})")
     print(f"  real-time target (x{RTF_TARGET:.0f}): {verdict(rtf >= RTF_TARGET)} on the median wall time, "
           f"{verdict(rtf_cpu >= RTF_TARGET)} on CPU time")
     return 0

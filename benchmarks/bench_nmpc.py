@@ -21,8 +21,9 @@ solves, not the compiler.
 vehicle, the W2 sea and its own load as preview, no FMI) with both the wall clock and the
 thread CPU time per solve, which tells a slow solver from a busy machine.
 
-Targets on the reference machine: IPOPT median <= 5 ms, the fast option median <= 2 ms, a
-full 600 s NMPC run at least 20x faster than real time.
+Targets on the reference machine: IPOPT median <= 5 ms, the fast option median <= 2 ms; a
+full 600 s NMPC run at least 35x faster than real time with IPOPT, 60x with the SQP method
+(issue 14).
 
     python benchmarks/bench_nmpc.py [SCENARIO] [--solvers ipopt sqpmethod] [--codegen on off]
                                     [--inprocess] [--fmu-dir DIR]
@@ -45,7 +46,7 @@ from orchestrator import scenario as sc  # noqa: E402
 from orchestrator.run import run  # noqa: E402
 
 TARGET_MEDIAN_MS = {"ipopt": 5.0, "sqpmethod": 2.0}
-RTF_TARGET = 20.0
+RTF_TARGET = {"ipopt": 35.0, "sqpmethod": 60.0}   # issue 14, whole 600 s run
 STATS = ("solve_time", "iterations", "status", "fallback", "fallbacks")
 
 
@@ -137,7 +138,7 @@ def cosimulation(scenario, solvers, backends, fmu_dir) -> None:
                       f"{dict(zip(*np.unique(st['status'], return_counts=True)))})")
                 print(f"  run: loop {wall['loop']:.1f} s wall, {wall.get('loop_cpu', float('nan')):.1f} s CPU; "
                       f"whole run {whole:.1f} s; real-time factor {simulated / wall['loop']:.1f}x (loop), "
-                      f"{simulated / whole:.1f}x (whole run), target >= {RTF_TARGET:g}x")
+                      f"{simulated / whole:.1f}x (whole run), target >= {RTF_TARGET.get(solver, float('nan')):g}x")
                 print(f"  NMPC FMU {wall['fmus'][instance]:.1f} s of the loop "
                       f"({100 * wall['fmus'][instance] / wall['loop']:.0f} %); solves {ms.sum() / 1e3:.1f} s; "
                       "other FMUs " + ", ".join(f"{n} {v:.1f} s" for n, v in wall["fmus"].items() if n != instance)
