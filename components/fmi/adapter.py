@@ -6,6 +6,9 @@ function that turns parameter values into the model object. Everything else is g
 lives here, so no adapter holds physics:
 
 * every array element of a port becomes one FMI scalar (``eta.x``, ``x_ref[3].depth``);
+* all inputs live in one array and all outputs in another (each port a view of its block),
+  so a master's ``fmi2SetReal`` / ``fmi2GetReal`` of a whole block is one slice; re-sent
+  equal inputs keep the computed outputs;
 * every variable carries a unit (declared in ``UnitDefinitions``) and a description;
 * outputs are ``initial="calculated"``, right from Initialization Mode on (the model is built
   from the parameters set so far when a master first reads them), and ``ModelStructure``
