@@ -24,6 +24,11 @@ Format
     buoy_distance = 50.0
     water_depth = 54.0
 
+    [physics]                       # optional: the wave-load physics of every model
+    preset = "paper"                # "paper" (default) or "consistent" (components.waves.physics)
+    munk = "relative"               # per-term overrides of the preset: munk, drag
+                                    # ("absolute" | "relative"), wave_inertia ("paper" | "full")
+
     [fmus.waves]                    # instance name -> FMU (scenario order matters: it breaks
     fmu = "WaveField"               # ties of the Gauss-Seidel order)
     parameters = { n_strips = 8 }   # FMI parameter name -> float, int, bool or string
@@ -68,7 +73,15 @@ scenario value                          FMU parameter(s)
 ``experiment.warmup``                   ``mission_start``
 ``experiment.stop - experiment.warmup`` ``mission_duration``
 ``experiment.step``                     ``dt``
+``physics`` (preset and overrides)      ``munk``, ``drag``, ``wave_inertia``
 ======================================  =============================================
+
+The physics options are resolved from ``[physics]`` (absent: the "paper" preset) and applied
+to every FMU that declares them (WaveField, DSWP), always, so that the true load and the
+predicted load (hence the FF and the NMPC) use one physics. An instance's own
+``parameters`` may repeat the resolved value but not contradict it: a contradiction is an
+error naming both (a half-applied physics is then a deliberate edit of ``[physics]``, never
+an accident of one FMU's parameters).
 
 The experiment values are checked here (step > 0, stop > start, stop - start a whole number
 of steps, warmup in [start, stop]); everything that needs the FMUs' model descriptions
@@ -106,6 +119,7 @@ _SECTIONS: Dict[str, Tuple[str, ...]] = {
     "geometry": ("buoy_distance", "water_depth"),
     "output": ("record",),
     "metrics": ("pose", "reference", "control", "solver"),
+    "physics": ("preset", "munk", "drag", "wave_inertia"),
 }
 _TOP = ("name", "description", "fmus", "connections") + tuple(_SECTIONS)
 
@@ -187,6 +201,21 @@ class Scenario:
                         self.explicit_roles, self.base_dir, self.source, data)
 
 
+def physics_of(data: Mapping[str, Any]):
+    """The :class:`components.waves.physics.Physics` of a parsed scenario's ``[physics]``
+    table (absent: the "paper" preset); a bad value raises :class:`ScenarioError`."""
+    from components.waves import physics
+    table = dict(data.get("physics", {}))
+    preset = table.pop("preset", "paper")
+    for key, value in table.items():
+        if not isinstance(value, str):
+            raise ScenarioError(f"physics.{key} must be a string, got {value!r}")
+    try:
+        return physics.resolve(preset, **table)
+    except ValueError as exc:
+        raise ScenarioError(f"physics: {exc}") from None
+
+
 # ---------------------------------------------------------------------------- bindings
 @dataclass(frozen=True)
 class Binding:
@@ -208,7 +237,12 @@ BINDINGS: Tuple[Binding, ...] = (
     Binding("experiment.stop - experiment.warmup", ("mission_duration",),
             lambda s: s.experiment.stop - s.experiment.warmup),
     Binding("experiment.step", ("dt",), lambda s: s.experiment.step),
+    Binding("physics.munk", ("munk",), lambda s: physics_of(s.data).munk),
+    Binding("physics.drag", ("drag",), lambda s: physics_of(s.data).drag),
+    Binding("physics.wave_inertia", ("wave_inertia",), lambda s: physics_of(s.data).wave_inertia),
 )
+# Bindings an instance's own parameters may not contradict (module docstring).
+_STRICT = {"munk", "drag", "wave_inertia"}
 
 
 def coerce_parameter(where: str, name: str, fmi_type: str, value: Any) -> Any:
@@ -258,6 +292,10 @@ def resolve_parameters(scenario: Scenario, instance: str, declared: Mapping[str,
             if target in declared and target not in values:
                 values[target] = coerce_parameter(
                     f"{binding.source} bound to instance {instance}", target, declared[target], value)
+            elif target in _STRICT and target in values and values[target] != value:
+                raise ScenarioError(
+                    f"{where}.{target} = {values[target]!r} contradicts {binding.source} = {value!r} "
+                    f"(from [physics]): set it in [physics] so that every model uses it")
     return values
 
 
@@ -321,6 +359,7 @@ def parse(data: Mapping[str, Any], default_name: str = "scenario", base_dir=None
             _only(data[section], keys, section)
 
     name, description = name_and_description(data, default_name)
+    physics_of(data)   # checked here, applied by resolve_parameters
 
     experiment = _experiment(data.get("experiment"))
     sea = dict(data.get("sea", {}))

@@ -535,12 +535,13 @@ def _experiment(doc, ns: Dict[str, str], where: str) -> Tuple[Dict[str, Any], Op
 
 
 def _scenario_values(fmus: Dict[str, Dict[str, Any]]) -> Dict[str, Dict[str, Any]]:
-    """[sea], [noise], [geometry] read back from the parameters they are bound to (for the
-    summary): a value every instance that has one of its parameters agrees on."""
+    """[sea], [noise], [geometry], [physics] read back from the parameters they are bound to
+    (for the summary; [physics] also so that the instances' physics parameters agree with
+    it): a value every instance that has one of its parameters agrees on."""
     out: Dict[str, Dict[str, Any]] = {}
     for binding in scenario_mod.BINDINGS:
         section, _, key = binding.source.partition(".")
-        if section not in ("sea", "noise", "geometry"):
+        if section not in ("sea", "noise", "geometry", "physics"):
             continue
         found = {repr(spec["parameters"][t]): spec["parameters"][t] for spec in fmus.values()
                  for t in binding.targets if t in spec["parameters"]}

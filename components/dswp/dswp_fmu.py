@@ -2,7 +2,7 @@
 from components.dswp import predictor
 from components.fmi.adapter import (HORIZON_MAX, LOAD_LABELS, LOAD_UNITS, STATE_LABELS, STATE_UNITS,
                                     ComponentSlave, Param, Port, horizon_port)
-from components.fmi.table_ii import rov_from, rov_params
+from components.fmi.table_ii import physics_from, physics_params, rov_from, rov_params
 
 FEEDTHROUGH = ("zeta_buoy", "x_hat")
 
@@ -35,8 +35,7 @@ class DSWP(ComponentSlave):
         Param("noise_seed", 0, description="seed of the buoy measurement noise", kind=int),
         Param("second_order", False, description="add the second-order terms to the reconstructed sea", kind=bool),
         Param("n_strips", 8, description="hull strips for the pitch moment M_E", kind=int),
-        Param("relative_velocity", False, description="drag on the relative velocity nu - nu_p (as in WaveField)", kind=bool),
-    ) + rov_params()
+    ) + physics_params() + rov_params()
     INPUTS = (
         Port("zeta_buoy", ("value",), "m", "surface elevation at the buoy at t_k"),
         Port("x_hat", STATE_LABELS, STATE_UNITS, "state estimate", (50.0, 8.0, 0.0, 0.0, 0.0, 0.0)),
@@ -66,4 +65,4 @@ class DSWP(ComponentSlave):
             dispersion=p["dispersion"], window_velocity=p["window_velocity"], N=p["N"],
             max_horizon=HORIZON_MAX, buoy_x=p["buoy_x"], water_depth=p["water_depth"],
             noise_std=p["noise_std"], noise_seed=p["noise_seed"], second_order=p["second_order"],
-            n_strips=p["n_strips"], relative_velocity=p["relative_velocity"], params=rov_from(p))
+            n_strips=p["n_strips"], params=rov_from(p), **physics_from(p))

@@ -92,7 +92,7 @@ from .. import checks, frames
 from ..component import Component
 from ..parameters import TABLE_II, BlueROV2
 from ..waves import dispersion as waves_dispersion
-from ..waves import loads
+from ..waves import loads, physics
 from ..waves.kinematics import WaveComponents
 from . import estimators, window
 
@@ -139,7 +139,9 @@ class DSWP(Component):
                  water_depth: float = 54.0, noise_std: float = 0.0, noise_seed: int = 0,
                  estimator: str = "ls", oversampling: int = 2, ridge: float = 1e-3,
                  second_order: bool = False, n_strips: int = loads.DEFAULT_N_STRIPS,
-                 relative_velocity: bool = False, params: BlueROV2 = TABLE_II):
+                 relative_velocity: Optional[bool] = None, munk: str = "absolute",
+                 drag: str = "absolute", wave_inertia: str = "paper",
+                 params: BlueROV2 = TABLE_II):
         self.dt = checks.positive("dt", dt)
         self.record_length = checks.positive("record_length", record_length)
         J = int(round(self.record_length / self.dt))
@@ -172,7 +174,9 @@ class DSWP(Component):
             raise ValueError(f"estimator must be one of {ESTIMATORS}, got {estimator!r}")
         self.estimator = estimator
         self.second_order = _flag("second_order", second_order)
-        self.relative_velocity = _flag("relative_velocity", relative_velocity)
+        # The same load model as the true sea (components.waves.physics).
+        self.physics = physics.from_flags(
+            physics.Physics(munk=munk, drag=drag, wave_inertia=wave_inertia), relative_velocity)
         self.n_strips = checks.integer("n_strips", n_strips, minimum=1)
         if not isinstance(params, BlueROV2):
             raise ValueError(f"params must be a BlueROV2, got {type(params).__name__}")
@@ -298,7 +302,8 @@ class DSWP(Component):
         x, depth, theta = x_hat[0], x_hat[1], x_hat[2]
         times = t + self._lead
         tau = loads.wave_loads(waves, x, depth, theta, times, self.params, self.n_strips,
-                               self.relative_velocity, x_hat[3:] if self.relative_velocity else None)
+                               nu=x_hat[3:] if self.physics.needs_velocity else None,
+                               physics=self.physics)
         out["tau_pred"][:tau.size] = tau.ravel()
         out["zeta_pred"][:times.size] = waves.elevation(x, times)
         u, w = waves.velocity(x, frames.depth_to_z(depth), t)

@@ -34,3 +34,26 @@ def rov_params() -> Tuple[Param, ...]:
 def rov_from(values: Dict[str, Any]) -> BlueROV2:
     """The :class:`BlueROV2` described by the ``rov.*`` entries of a parameter-value dict."""
     return BlueROV2(**{f.name: float(values[f"rov.{f.name}"]) for f in fields(BlueROV2)})
+
+
+def physics_params() -> Tuple[Param, ...]:
+    """The physics options of the wave load (``components.waves.physics``) as FMU
+    parameters, on every FMU that computes a wave load (WaveField and DSWP); a scenario
+    sets them together through ``[physics]`` (``orchestrator.scenario``)."""
+    from ..waves import physics
+    what = {"munk": "added-mass Coriolis C_A on the absolute velocity nu (the paper) or on "
+                    "nu_r = nu - nu_p (Fossen 2011 ch. 10)",
+            "drag": "wave drag on the absolute particle velocity nu_p (the paper) or the drag "
+                    "on nu_r = nu - nu_p",
+            "wave_inertia": "wave inertia: the paper's X_udot, Z_wdot terms, or full M_A "
+                            "nudot_p plus Froude-Krylov (B/g) nudot_p"}
+    default = physics.PRESETS["paper"]
+    return tuple(Param(name, getattr(default, name),
+                       description=f"{what[name]}: {' or '.join(allowed)}", kind=str)
+                 for name, allowed in physics.TERMS.items())
+
+
+def physics_from(values: Dict[str, Any]) -> Dict[str, str]:
+    """The physics keyword arguments from a parameter-value dict."""
+    from ..waves import physics
+    return {name: values[name] for name in physics.TERMS}

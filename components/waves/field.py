@@ -8,8 +8,8 @@ vehicle, eqs. `ParticleVelocityX/Z` at the vehicle, and eq. `wave_forces` at the
 
 Ports (a contract with the FMU adapter; element order matters):
   inputs : "eta" = [x, depth, theta] true pose (depth positive down, theta nose-up),
-           "nu"  = [u, w, q] true body velocity (used with relative_velocity; validated
-           whenever given)
+           "nu"  = [u, w, q] true body velocity (used by the relative terms of ``physics``;
+           validated whenever given)
   outputs: "zeta_buoy" = [zeta(buoy_x, t)], "tau_E" = [X_E, Z_E, M_E],
            "zeta_vehicle" = [zeta(x, t)], "v_p" = [u_p, w_p] wave-frame particle velocity
            at the vehicle centre (w_p positive up)
@@ -27,6 +27,7 @@ from ..component import Component
 from ..parameters import TABLE_II, BlueROV2
 from . import loads, spectrum
 from .kinematics import WaveComponents
+from .physics import Physics, from_flags, resolve
 
 SEA_STATES = spectrum.BUOY_CASES + ("JONSWAP",)
 
@@ -44,15 +45,18 @@ class WaveField(Component):
     wave_seed: seed of the random phases. water_depth [m] > 0. n_components: 0 = the
     measured bins as they are (JONSWAP: JONSWAP_N_DEFAULT frequencies), > 1 = resampled onto
     that many uniform frequencies. second_order: the second-order terms of eqs.
-    `WaveEquation`, `ParticleVelocityX/Z`. n_strips, relative_velocity: see ``loads``.
+    `WaveEquation`, `ParticleVelocityX/Z`. n_strips: see ``loads``. munk, drag, wave_inertia:
+    the physics options (``components.waves.physics``; relative_velocity=True is the older
+    spelling of drag="relative").
     buoy_x [m]: where zeta_buoy is measured. params: the vehicle (Table II).
     """
 
     def __init__(self, *, sea_state: str = "W1", wave_seed: int = 0,
                  water_depth: float = 54.0, n_components: int = 0,
                  second_order: bool = True, n_strips: int = loads.DEFAULT_N_STRIPS,
-                 relative_velocity: bool = False, buoy_x: float = 0.0,
+                 relative_velocity: bool | None = None, buoy_x: float = 0.0,
                  Hs: float | None = None, Tp: float | None = None, gamma: float = 3.3,
+                 munk: str = "absolute", drag: str = "absolute", wave_inertia: str = "paper",
                  params: BlueROV2 = TABLE_II):
         if sea_state not in SEA_STATES:
             raise ValueError(f"unknown sea_state {sea_state!r}; valid: {list(SEA_STATES)}")
@@ -62,12 +66,11 @@ class WaveField(Component):
         self.n_components = checks.integer("n_components", n_components, minimum=0)
         if self.n_components == 1:
             raise ValueError("n_components must be 0 (measured bins) or >= 2, got 1")
-        for name, flag in (("second_order", second_order),
-                           ("relative_velocity", relative_velocity)):
-            if not isinstance(flag, (bool, np.bool_)):
-                raise ValueError(f"{name} must be True or False, got {flag!r}")
+        if not isinstance(second_order, (bool, np.bool_)):
+            raise ValueError(f"second_order must be True or False, got {second_order!r}")
         self.second_order = bool(second_order)
-        self.relative_velocity = bool(relative_velocity)
+        self.physics = from_flags(Physics(munk=munk, drag=drag, wave_inertia=wave_inertia),
+                                  relative_velocity)
         self.n_strips = checks.integer("n_strips", n_strips, minimum=1)
         self.buoy_x = float(checks.finite("buoy_x", buoy_x, shape=()))
         if not isinstance(params, BlueROV2):
@@ -103,8 +106,8 @@ class WaveField(Component):
         nu = inputs.get("nu")
         if nu is not None:
             nu = checks.finite("nu", nu, shape=(3,))
-        elif self.relative_velocity:
-            raise ValueError("input port 'nu' = [u, w, q] is needed with relative_velocity")
+        elif self.physics.needs_velocity:
+            raise ValueError(f"input port 'nu' = [u, w, q] is needed with {self.physics}")
         if not 0.0 <= eta[1] <= self.water_depth:
             where = "above the still-water surface" if eta[1] < 0.0 else "below the seabed"
             raise ValueError(f"eta[1] (depth) = {float(eta[1])!r} m is {where} "
@@ -116,7 +119,7 @@ class WaveField(Component):
         eta, nu = self._pose(inputs)
         tau, u_c, w_c = loads._evaluate(
             self.waves, eta[0:1], eta[1:2], eta[2:3], t, self.params, self.n_strips,
-            self.relative_velocity, None if nu is None else nu[None, :])
+            self.physics, None if nu is None else nu[None, :])
         zeta = self.waves._elevation(np.array([self.buoy_x, eta[0]]), np.repeat(t, 2))
         return {
             "zeta_buoy": zeta[0:1],

@@ -33,7 +33,7 @@ Conventions (this docstring is the one place they are written down):
   the body frame, q x nu_p (small: q nu_p).
 * Drag, default (the paper's form): on the ABSOLUTE particle velocity nu_p; the vehicle's
   own damping D(nu) nu acts separately in the vehicle model.
-* Drag, ``relative_velocity=True``: in surge (at the centre) and heave (at the centre and
+* Drag, ``physics.drag = "relative"`` (older spelling ``relative_velocity=True``): in surge (at the centre) and heave (at the centre and
   at each strip, hence also in M_E)
       tau_E,drag = D(nu) nu - D(nu - nu_p)(nu - nu_p),   D(v) v = (lin + quad |v|) v,
   with nu = [u, w, q] the vehicle's body velocity, so that the vehicle's own damping
@@ -43,6 +43,13 @@ Conventions (this docstring is the one place they are written down):
   -q x' because the vehicle model's pitch damping (M_q, M_qq) already is the drag of the
   hull rotating in the fluid; adding it here would count it twice. With no waves
   (nu_p = 0) both forms give tau_E = 0; for a vehicle at rest they agree.
+* Munk, ``physics.munk = "relative"`` (Fossen 2011, ch. 10): tau_E also carries
+  C_A(nu) nu - C_A(nu_r) nu_r (:func:`munk_load`), nu_r = nu - nu_p with nu_p the body-frame
+  particle velocity at the centre, so that the vehicle model's C_A(nu) nu becomes
+  C_A(nu_r) nu_r.
+* Inertia, ``physics.wave_inertia = "full"``: the inertia coefficients become X_udot + B/g
+  and Z_wdot + B/g (Froude-Krylov, rho V = B / g) and M_E gains M_udot nudot_p,x (the
+  off-diagonal entry of M_A nudot_p). ``components.waves.physics`` states every option.
 * Validity: the vehicle centre must lie in the water column (0 <= depth <= d) and no hull
   point below the seabed. A hull point above z = 0 (a vehicle within L/2 of the surface)
   gets the kinematics of the series continued upwards (no stretching).
@@ -56,6 +63,7 @@ import numpy as np
 from .. import checks, frames
 from ..parameters import TABLE_II, BlueROV2
 from .kinematics import WaveComponents
+from .physics import Physics, from_flags
 
 DEFAULT_N_STRIPS = 8
 
@@ -88,8 +96,24 @@ def _drag(v, linear: float, quadratic: float):
     return (linear + quadratic * np.abs(v)) * v
 
 
+def munk_load(nu, nu_px, nu_pz, params: BlueROV2):
+    """C_A(nu) nu - C_A(nu_r) nu_r, nu_r = nu - [nu_px, nu_pz, 0]: what the relative Munk
+    option adds to tau_E (``physics``), per row of nu (n, 3) with nu_p (n,) at the centre.
+
+    C_A(v) v = [A_33 w q, -(A_11 u + A_15 q) q, (A_11 - A_33) u w + A_15 q w] for
+    v = [u, w, q] (the added-mass part of ``dynamics.coriolis``)."""
+    p = params
+
+    def c_a(u, w, q):
+        return np.stack([p.Z_wdot * w * q, -(p.X_udot * u + p.X_qdot * q) * q,
+                         (p.X_udot - p.Z_wdot) * u * w + p.X_qdot * q * w], axis=-1)
+
+    u, w, q = nu[:, 0], nu[:, 1], nu[:, 2]
+    return c_a(u, w, q) - c_a(u - nu_px, w - nu_pz, q)
+
+
 def _evaluate(waves: WaveComponents, x, depth, theta, t, params: BlueROV2, n_strips: int,
-              relative_velocity: bool, nu, held: bool = False):
+              physics: Physics, nu, held: bool = False):
     """tau_E (n, 3) and the wave-frame (u_p, w_p) at the centre (each (n,)).
 
     Inputs already validated: x, depth, theta, t finite 1-D arrays of one length n; nu None
@@ -121,30 +145,39 @@ def _evaluate(waves: WaveComponents, x, depth, theta, t, params: BlueROV2, n_str
     nudot_px, nudot_pz = frames.wave_velocity_to_body(du, dw, th)
 
     p = params
-    if relative_velocity:
+    if physics.drag == "relative":
         uu, ww = nu[:, 0], nu[:, 1:2]
         drag_x = _drag(uu, p.X_u, p.X_uu) - _drag(uu - nu_px[:, 0], p.X_u, p.X_uu)
         drag_z = _drag(ww, p.Z_w, p.Z_ww) - _drag(ww - nu_pz, p.Z_w, p.Z_ww)
     else:
         drag_x = _drag(nu_px[:, 0], p.X_u, p.X_uu)
         drag_z = _drag(nu_pz, p.Z_w, p.Z_ww)
-    Z = p.Z_wdot * nudot_pz + drag_z
+    full = physics.wave_inertia == "full"
+    # Froude-Krylov: the displaced mass rho V = B / g accelerated with the fluid.
+    m_fk = p.B / p.g if full else 0.0
+    Z = (p.Z_wdot + m_fk) * nudot_pz + drag_z
     tau = np.empty((n, 3))
-    tau[:, 0] = p.X_udot * nudot_px[:, 0] + drag_x
+    tau[:, 0] = (p.X_udot + m_fk) * nudot_px[:, 0] + drag_x
     tau[:, 1] = Z[:, 0]
     tau[:, 2] = (Z[:, 1:] @ offsets[1:]) * (-1.0 / (m - 1))  # -(1/L) int x' Z dx'
+    if full:
+        tau[:, 2] += p.M_udot * nudot_px[:, 0]   # M_A nudot_p, pitch row (qdot_p = 0)
+    if physics.munk == "relative":
+        tau += munk_load(nu, nu_px[:, 0], nu_pz[:, 0], p)
     return tau, u[:, 0], w[:, 0]
 
 
 def wave_loads(waves: WaveComponents, x, depth, theta, t, params: BlueROV2 = TABLE_II,
-               n_strips: int = DEFAULT_N_STRIPS, relative_velocity: bool = False,
-               nu=None) -> np.ndarray:
+               n_strips: int = DEFAULT_N_STRIPS, relative_velocity: bool | None = None,
+               nu=None, physics: Physics | str | None = None) -> np.ndarray:
     """tau_E = [X_E, Z_E, M_E] [N, N, N m] on the vehicle, eq. `wave_forces`.
 
     x [m], depth [m, positive down], theta [rad, nose-up], t [s]: scalars, or 1-D arrays of
     one length n (scalars are broadcast), e.g. a predicted pose over a horizon. Returns
     shape (3,) for scalar inputs, (n, 3) otherwise. ``nu`` = [u, w, q] (shape (3,) or
-    (n, 3)) is needed with ``relative_velocity``. Conventions: the module docstring.
+    (n, 3)) is needed when ``physics`` has a relative term. ``physics``: a
+    ``physics.Physics`` or a preset name (default "paper"); ``relative_velocity=True`` is the
+    older spelling of drag "relative". Conventions: the module docstring.
     """
     if not isinstance(waves, WaveComponents):
         raise ValueError(f"waves must be a WaveComponents, got {type(waves).__name__}")
@@ -160,9 +193,11 @@ def wave_loads(waves: WaveComponents, x, depth, theta, t, params: BlueROV2 = TAB
         raise ValueError("x, depth, theta and t must be scalars or arrays of one length, got "
                          f"shapes {[a.shape for a in arrays]}") from None
     n = x.size
-    if relative_velocity:
+    physics = from_flags(physics, relative_velocity)
+    if physics.needs_velocity:
         if nu is None:
-            raise ValueError("nu = [u, w, q] is needed when relative_velocity is True, got None")
+            raise ValueError(f"nu = [u, w, q] is needed with the relative terms of {physics}, "
+                             f"got None")
         nu = checks.finite("nu", nu)
         if nu.shape == (3,):
             nu = np.broadcast_to(nu, (n, 3))
@@ -171,5 +206,5 @@ def wave_loads(waves: WaveComponents, x, depth, theta, t, params: BlueROV2 = TAB
     # A scalar pose over several times (the predictor's horizon): the separable kernel.
     held = arrays[0].ndim == arrays[1].ndim == arrays[2].ndim == 0 and n > 1
     tau, _, _ = _evaluate(waves, x, depth, theta, t, params, n_strips,
-                          bool(relative_velocity), nu, held)
+                          physics, nu, held)
     return tau[0] if scalar else tau

@@ -1,7 +1,7 @@
 """FMU adapter of the true sea (:class:`components.waves.field.WaveField`)."""
 from components.fmi.adapter import (LOAD_LABELS, LOAD_UNITS, POSE_LABELS, POSE_UNITS, VELOCITY_LABELS,
                                     VELOCITY_UNITS, ComponentSlave, Param, Port)
-from components.fmi.table_ii import rov_from, rov_params
+from components.fmi.table_ii import physics_from, physics_params, rov_from, rov_params
 from components.waves import field
 
 
@@ -17,12 +17,11 @@ class WaveField(ComponentSlave):
         Param("n_components", 0, description="0: the measured bins as they are; >= 2: resampled to this many", kind=int),
         Param("second_order", True, description="include the second-order terms of eqs. WaveEquation, ParticleVelocityX/Z", kind=bool),
         Param("n_strips", 8, description="hull strips for the pitch moment M_E", kind=int),
-        Param("relative_velocity", False, description="drag on the relative velocity nu - nu_p instead of the paper's absolute form", kind=bool),
         Param("buoy_x", 0.0, "m", "x of the wave buoy"),
         Param("Hs", 2.78, "m", "JONSWAP significant wave height (sea_state = JONSWAP only)"),
         Param("Tp", 7.1, "s", "JONSWAP peak period (sea_state = JONSWAP only)"),
         Param("gamma", 3.3, "1", "JONSWAP peak enhancement (sea_state = JONSWAP only)"),
-    ) + rov_params()
+    ) + physics_params() + rov_params()
     INPUTS = (
         Port("eta", POSE_LABELS, POSE_UNITS, "true vehicle pose [x, depth, theta]", (50.0, 8.0, 0.0)),
         Port("nu", VELOCITY_LABELS, VELOCITY_UNITS, "true body velocity [u, w, q]"),
@@ -39,5 +38,5 @@ class WaveField(ComponentSlave):
         return field.WaveField(
             sea_state=p["sea_state"], wave_seed=p["wave_seed"], water_depth=p["water_depth"],
             n_components=p["n_components"], second_order=p["second_order"], n_strips=p["n_strips"],
-            relative_velocity=p["relative_velocity"], buoy_x=p["buoy_x"],
+            buoy_x=p["buoy_x"], **physics_from(p),
             Hs=p["Hs"], Tp=p["Tp"], gamma=p["gamma"], params=rov_from(p))

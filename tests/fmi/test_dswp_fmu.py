@@ -22,6 +22,6 @@ class TestDswpFmu(FmuContract):
 
 class TestDswpFftFmu(FmuContract):
     case = FmuCase("DSWP", params={**SHORT, "estimator": "fft", "update_interval": 3, "noise_std": 0.02,
-                                   "noise_seed": 7, "relative_velocity": True}, inputs=buoy_and_estimate,
+                                   "noise_seed": 7, "drag": "relative"}, inputs=buoy_and_estimate,
                    n_steps=30)
     other_params = {"estimator": "ls"}

@@ -17,6 +17,6 @@ class TestWaveFieldFmu(FmuContract):
 
 
 class TestWaveFieldRelativeFmu(FmuContract):
-    case = FmuCase("WaveField", params={"relative_velocity": True, "n_components": 64, "rov.Z_ww": 150.0},
+    case = FmuCase("WaveField", params={"drag": "relative", "n_components": 64, "rov.Z_ww": 150.0},
                    inputs=moving_vehicle, n_steps=10)
-    other_params = {"relative_velocity": False}
+    other_params = {"drag": "absolute"}
