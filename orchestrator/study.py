@@ -25,7 +25,11 @@ recognises it by that table)::
     [study.controllers.nmpc_rel]    # long form: a scenario with parameter overrides
     scenario = "nmpc_{case}.toml"
     label = "NMPC, relative-velocity drag"
-    parameters = { waves = { relative_velocity = true }, dswp = { relative_velocity = true } }
+    physics = { drag = "relative" } # a [physics] table merged over the study's (below)
+
+    [study.physics]                 # optional: merged over every run's [physics]
+    preset = "consistent"           #   (orchestrator.scenario; keys preset, munk, drag,
+                                    #   wave_inertia), e.g. the same matrix in another preset
 
     [study.experiment]              # optional: overrides of every run's [experiment]
     stop = 330.0                    #   (start, stop, step, warmup, algorithm), e.g. a short
@@ -92,8 +96,8 @@ from .scenario import ScenarioError, name_and_description, read_toml
 MAX_SEEDS = 100_000      # runs per case and controller (the plan is built in memory)
 EXPERIMENT_KEYS = ("start", "stop", "step", "warmup", "algorithm")
 _STUDY_KEYS = ("cases", "seeds", "wave_seed", "noise_seed", "workers", "run_figures", "controllers",
-               "experiment", "compare", "figures")
-_CONTROLLER_KEYS = ("scenario", "label", "parameters")
+               "experiment", "compare", "figures", "physics")
+_CONTROLLER_KEYS = ("scenario", "label", "parameters", "physics")
 _COMPARE_KEYS = ("candidate", "baseline", "label")
 _FIGURE_KEYS = ("trajectory_case", "time_history_case", "segment")
 LABELS = {"cpd": "C-PD", "ff": "FF", "nmpc": "NMPC"}
@@ -122,6 +126,7 @@ class Controller:
     scenario: str                                   # template with {case}
     label: str
     parameters: Dict[str, Dict[str, Any]] = field(default_factory=dict)
+    physics: Dict[str, str] = field(default_factory=dict)   # merged over the study's physics
 
     def path(self, base_dir: Path, case: str) -> Path:
         p = Path(self.scenario.replace("{case}", case)).expanduser()
@@ -152,6 +157,7 @@ class Study:
     base_dir: Path
     source: Optional[Path]
     data: Dict[str, Any] = field(repr=False, default_factory=dict)
+    physics: Dict[str, str] = field(default_factory=dict)   # [study.physics]
 
 
 @dataclass(frozen=True)
@@ -228,9 +234,22 @@ def parse(data: Dict[str, Any], default_name: str = "study", base_dir=None,
         if (not isinstance(seg, list) or len(seg) != 2 or not all(_is_number(v) for v in seg)
                 or not seg[0] < seg[1]):
             raise StudyError(f"study.figures.segment must be [t0, t1] with t0 < t1, got {seg!r}")
+    physics = _physics("study.physics", st.get("physics", {}))
     return Study(name, description, tuple(cases), controllers, seeds, wave_seed, noise_seed, workers,
                  run_figures, experiment, compare, figures,
-                 Path(base_dir) if base_dir else Path.cwd(), source, dict(data))
+                 Path(base_dir) if base_dir else Path.cwd(), source, dict(data), physics)
+
+
+def _physics(key: str, table) -> Dict[str, str]:
+    """A [physics] table (orchestrator.scenario), checked on its own."""
+    if not isinstance(table, dict):
+        raise StudyError(f"{key} must be a table, got {table!r}")
+    _only(table, sc._SECTIONS["physics"], key)
+    try:
+        sc.physics_of({"physics": table})
+    except ScenarioError as exc:
+        raise StudyError(f"{key}: {exc}") from None
+    return dict(table)
 
 
 def _controllers(table) -> Dict[str, Controller]:
@@ -263,7 +282,8 @@ def _controllers(table) -> Dict[str, Controller]:
                         isinstance(value, float) and not math.isfinite(value)):
                     raise StudyError(f"{key}.parameters.{inst}.{pname} must be a finite number, a bool "
                                      f"or a string, got {value!r}")
-        out[name] = Controller(name, scen, label, {k: dict(v) for k, v in params.items()})
+        out[name] = Controller(name, scen, label, {k: dict(v) for k, v in params.items()},
+                               _physics(f"{key}.physics", spec.get("physics", {})))
     return out
 
 
@@ -375,7 +395,7 @@ def plan(study: Study) -> List[RunSpec]:
 def scenario_data(study: Study, spec: RunSpec, fmu_paths: Optional[Dict[str, Path]] = None) -> Dict[str, Any]:
     """The TOML data of one run: the controller's scenario file with the case as sea state,
     the run's seeds, the study's experiment overrides and the controller's parameter
-    overrides; FMU model identifiers replaced by the paths in ``fmu_paths`` (if given)."""
+    overrides and the study's and controller's [physics]; FMU model identifiers replaced by the paths in ``fmu_paths`` (if given)."""
     data = copy.deepcopy(read_toml(spec.scenario_path, "scenario", StudyError))
     data["name"] = spec.key
     data.setdefault("sea", {})
@@ -383,6 +403,9 @@ def scenario_data(study: Study, spec: RunSpec, fmu_paths: Optional[Dict[str, Pat
     data["sea"]["seed"] = spec.sea_seed
     data.setdefault("noise", {})["seed"] = spec.noise_seed
     data.setdefault("experiment", {}).update(study.experiment)
+    physics = {**study.physics, **study.controllers[spec.controller].physics}
+    if physics:
+        data.setdefault("physics", {}).update(physics)
     fmus = data.get("fmus")
     if not isinstance(fmus, dict):
         raise StudyError(f"{spec.scenario_path}: missing section [fmus]")
@@ -691,7 +714,8 @@ def _manifest(study: Study, out: Path, tasks, results, wall: float, hashes) -> D
         "study": study.data.get("study", {}),
         "cases": list(study.cases), "seeds": study.seeds, "wave_seed": study.wave_seed,
         "noise_seed": study.noise_seed, "workers": study.workers, "experiment_overrides": study.experiment,
-        "controllers": {n: {"scenario": c.scenario, "label": c.label, "parameters": c.parameters}
+        "controllers": {n: {"scenario": c.scenario, "label": c.label, "parameters": c.parameters,
+                            "physics": c.physics}
                         for n, c in study.controllers.items()},
         "compare": [asdict(c) for c in study.compare],
         "figures": study.figures,

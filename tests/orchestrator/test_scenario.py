@@ -156,3 +156,33 @@ def test_algorithm_override_keeps_the_rest():
     assert j.fmus == s.fmus and j.experiment.stop == s.experiment.stop
     with pytest.raises(ValueError, match="algorithm"):
         s.with_algorithm("euler")
+
+
+PHYSICS_DECLARED = {"munk": "String", "drag": "String", "wave_inertia": "String", "dt": "Real"}
+
+
+def test_physics_reaches_every_fmu_that_declares_it_and_defaults_to_the_paper():
+    bare = sc.loads(BASE)
+    for inst in ("a", "b"):   # no [physics]: the paper preset, still applied to both
+        assert sc.resolve_parameters(bare, inst, PHYSICS_DECLARED) == {
+            "munk": "absolute", "drag": "absolute", "wave_inertia": "paper", "dt": 0.1}
+    s = sc.loads(BASE + '[physics]\npreset = "consistent"\nmunk = "absolute"\n')
+    for inst in ("a", "b"):
+        assert sc.resolve_parameters(s, inst, PHYSICS_DECLARED) == {
+            "munk": "absolute", "drag": "relative", "wave_inertia": "full", "dt": 0.1}
+
+
+def test_an_instance_cannot_contradict_physics_but_may_repeat_it():
+    text = BASE.replace('fmu = "A.fmu"', 'fmu = "A.fmu"\nparameters = { drag = "relative" }')
+    with pytest.raises(sc.ScenarioError, match=r"fmus.a.parameters.drag = 'relative' contradicts physics.drag"):
+        sc.resolve_parameters(sc.loads(text), "a", PHYSICS_DECLARED)
+    agreed = sc.loads(text + '[physics]\ndrag = "relative"\n')
+    assert sc.resolve_parameters(agreed, "a", PHYSICS_DECLARED)["drag"] == "relative"
+
+
+@pytest.mark.parametrize("physics, culprit", [
+    ('preset = "nice"', "preset"), ('munk = "sideways"', "munk"), ("drag = 1", "physics.drag"),
+    ('drift = "x"', "physics.drift")])
+def test_bad_physics_is_named(physics, culprit):
+    with pytest.raises(sc.ScenarioError, match=culprit):
+        sc.loads(BASE + f"[physics]\n{physics}\n")

@@ -8,6 +8,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
+from components.waves.physics import Physics
+from orchestrator import scenario as sc
 from scipy import stats
 
 from orchestrator import cli, report_stats
@@ -33,7 +36,8 @@ cpd = "{SCENARIOS}/cpd_{{case}}.toml"
 [study.controllers.ff_rel]
 scenario = "{SCENARIOS}/ff_{{case}}.toml"
 label = "FF, relative velocity"
-parameters = {{ waves = {{ relative_velocity = true }}, dswp = {{ relative_velocity = true }} }}
+physics = {{ drag = "relative" }}
+parameters = {{ waves = {{ n_strips = 4 }}, dswp = {{ n_strips = 4 }} }}
 [study.experiment]
 stop = 330.0
 """
@@ -57,11 +61,29 @@ def test_run_data_applies_case_seeds_overrides_and_parameters(tmp_path):
     assert data["sea"] == {"state": "W2", "seed": 11} and data["noise"] == {"seed": 21}
     assert data["experiment"]["stop"] == 330.0
     assert data["experiment"]["warmup"] == original["experiment"]["warmup"]
-    assert data["fmus"]["waves"]["parameters"]["relative_velocity"] is True
-    assert data["fmus"]["dswp"]["parameters"]["relative_velocity"] is True
+    assert data["fmus"]["waves"]["parameters"]["n_strips"] == 4
+    assert data["fmus"]["dswp"]["parameters"]["n_strips"] == 4
+    assert data["physics"] == {"drag": "relative"}
+    assert sc.physics_of(data) == Physics(drag="relative")
     assert data["fmus"]["waves"]["fmu"] == "/x/WaveField.fmu"
     assert data["connections"] == original["connections"]
     st.parse_run(spec, data)   # a valid scenario
+
+
+def test_study_physics_is_merged_under_the_controllers_physics(tmp_path):
+    text = BASIC.replace("[study.experiment]", "[study.physics]\npreset = \"consistent\"\nmunk = \"absolute\"\n"
+                         "[study.experiment]")
+    study = st.load(write(tmp_path, text))
+    by_key = {r.key: r for r in st.plan(study)}
+    cpd = sc.physics_of(st.scenario_data(study, by_key["cpd_W1_seed0"]))
+    ff_rel = sc.physics_of(st.scenario_data(study, by_key["ff_rel_W1_seed0"]))
+    assert cpd == Physics(munk="absolute", drag="relative", wave_inertia="full")
+    assert ff_rel == cpd   # the controller's drag = "relative" agrees with the preset's
+
+
+def test_a_bad_physics_value_in_a_study_names_its_key(tmp_path):
+    with pytest.raises(st.StudyError, match="study.physics.*munk"):
+        st.load(write(tmp_path, BASIC + "[study.physics]\nmunk = \"sideways\"\n"))
 
 
 @pytest.mark.parametrize("text, message", [
