@@ -48,6 +48,12 @@ pythonfmu FMU, see :meth:`_Slave.close`); one that discarded a step is terminate
 An observer that cannot record (a full disk) raises :class:`OutputError`: the run fails the
 same way, with no instance to blame.
 
+Outcomes: an observer that finds the run has reached an end of the models' validity (the
+vehicle above the surface, ``orchestrator.observers.StopAtBreach``) raises :class:`RunEnded`
+from ``on_step``. The run stops after that communication point with status "ok" (it is an
+outcome of the run, not a failure), ``RunResult.ended`` = {"kind", "time"}; the observers
+after it in the list have not seen that point, so such an observer goes last.
+
 Interruption: :meth:`Master.run` installs handlers of SIGINT and SIGTERM (main thread only,
 the previous ones restored after the run) that only set a flag; the loop reads it once per
 communication point, after the observers have seen t_k. So a signal never interrupts an FMU
@@ -94,6 +100,14 @@ _WARNING = 1
 class OutputError(RuntimeError):
     """Writing the run's results failed while it ran (a full disk, a file-size limit): an
     observer raises it from ``on_step`` and the run stops with status "failed"."""
+
+
+class RunEnded(Exception):
+    """Raised by an observer's ``on_step``: the run ends here as an outcome (module docstring)."""
+
+    def __init__(self, kind: str, time: float, message: str = ""):
+        super().__init__(message or f"{kind} at t = {time:.10g} s")
+        self.kind, self.time = kind, float(time)
 
 
 class FmuCallError(RuntimeError):
@@ -157,6 +171,7 @@ class RunResult:
     order: List[str] = field(default_factory=list)
     signal: Optional[int] = None         # the signal that interrupted the run (SIGINT, SIGTERM)
     phase: str = ""                      # where it failed: instantiation, initialisation, stepping
+    ended: Optional[Dict[str, Any]] = None   # {"kind", "time", "message"}: stopped as an outcome (RunEnded)
 
 
 class Layout:
@@ -505,6 +520,8 @@ class Master:
             result.failed_instance = exc.instance
             if result.failed_time is None:
                 result.failed_time = exp.time(result.steps) if started else exp.start
+        except RunEnded as exc:
+            result.ended = {"kind": exc.kind, "time": exc.time, "message": str(exc)}
         except OutputError as exc:
             result.status = "failed"
             result.phase = "stepping"

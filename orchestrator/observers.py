@@ -34,7 +34,7 @@ from typing import Any, Dict, List, Optional, Sequence
 import numpy as np
 
 from . import power
-from .master import Layout, Observer, OutputError, RunResult
+from .master import Layout, Observer, OutputError, RunEnded, RunResult
 from .system import System
 
 DOFS = ("surge", "heave", "pitch")
@@ -296,6 +296,11 @@ class Recorder(Series):
             # A run that completed but in which the vehicle lost control (metrics.loss_of_control).
             "control_lost": bool(((self.metrics.result() if self.metrics is not None else None) or {})
                                  .get("loss_of_control", {}).get("lost_control", False)),
+            # What happened to the vehicle (orchestrator.outcome.events) and whether the run
+            # stopped early as an outcome (a breach: master.RunEnded).
+            "outcome": _outcome(self.metrics),
+            "events": self.metrics.events() if self.metrics is not None else [],
+            "ended": result.ended,
             "notes": list(self.system.notes) + (self.metrics.notes if self.metrics is not None else []),
             "versions": versions(),
             "logs": result.logs,
@@ -402,6 +407,16 @@ class Metrics(Series):
                              f"window {window} (first at t = {float(t[valid][0]):.10g} s)")
         return notes
 
+    def events(self) -> List[Dict[str, Any]]:
+        """Tumble and breach over the whole recorded run (``orchestrator.outcome.events``)."""
+        from .outcome import events
+        pose = self.column("pose")
+        if pose is None or not self.rows:
+            return []
+        t = self.times[:self.rows]
+        finite = np.all(np.isfinite(pose), axis=1)
+        return events(t[finite], pose[finite])
+
     def window(self) -> np.ndarray:
         """Boolean mask of the recorded communication points in [warmup, stop]."""
         tol = _GRID_TOL * self.exp.step
@@ -448,6 +463,31 @@ class Metrics(Series):
             self.notes.extend(self._preview_notes(mask))
         self._result = out
         return out
+
+
+def _outcome(metrics: Optional["Metrics"]) -> Optional[str]:
+    """"completed", or the kind of the run's first event; None without a pose to judge."""
+    if metrics is None or metrics.column("pose") is None:
+        return None
+    found = metrics.events()
+    return found[0]["kind"] if found else "completed"
+
+
+class StopAtBreach(Observer):
+    """Ends the run as an outcome (``master.RunEnded``, status "ok") at the first
+    communication point where the pose role's depth is < 0: the vehicle centre above the
+    still-water surface, where the wave load and the submerged model end
+    (``orchestrator.outcome``). Goes last in the observer list, so that the others have
+    recorded that point. Without a pose role it does nothing."""
+
+    def on_start(self, system: System, layout: Layout) -> None:
+        pose = system.roles.get("pose") or []
+        self._depth = layout.index[pose[1].full] if len(pose) == 3 else None
+
+    def on_step(self, k: int, t: float, values: np.ndarray) -> None:
+        if self._depth is not None and values[self._depth] < 0.0:
+            raise RunEnded("breach", t, f"the vehicle breached the surface (depth "
+                                        f"{float(values[self._depth]):.4g} m) at t = {t:.10g} s")
 
 
 def _loss_of_control(t, pose, ref) -> Dict[str, Any]:

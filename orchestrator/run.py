@@ -13,7 +13,7 @@ import tempfile
 
 from . import scenario as scenario_mod
 from .master import Master, OutputError, RunResult, deferred_signals
-from .observers import RESERVE_BYTES, Metrics, Progress, Recorder, is_wall_clock
+from .observers import RESERVE_BYTES, Metrics, Progress, Recorder, StopAtBreach, is_wall_clock
 from .scenario import Scenario, ScenarioError
 from .system import System, build_system
 
@@ -164,7 +164,7 @@ def run(scenario: Union[Scenario, str, Path], out_dir=None, algorithm: Optional[
     recorder = Recorder(out, metrics)
     progress = Progress(disable=True if quiet else None)
     try:
-        result = Master(system).run([metrics, recorder, progress])
+        result = Master(system).run([metrics, recorder, progress, StopAtBreach()])
     except OutputError as exc:    # the folder became unusable before the run started
         raise OutputFolderError(str(exc)) from None
     if recorder.error and result.status == "ok":

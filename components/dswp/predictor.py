@@ -76,7 +76,8 @@ Ports (a contract with the FMU adapter; element order matters)
             "window_start", "window_end" = [s] relative to t_k
             "preview_valid" = [1.0 or 0.0]
             "record_fill" = [fraction of the record filled, 0..1]
-Before the record is full every output but record_fill is zero. The outputs at t_k include
+Before the record is full, or with the estimate above the surface (depth < 0, where the load
+model ends), every output but record_fill is zero. The outputs at t_k include
 the sample zeta_buoy(t_k) (direct feedthrough of both inputs); ``advance`` then stores it.
 Hidden state (``get_state``): the record, the sample counter and the components of the last
 update.
@@ -296,7 +297,9 @@ class DSWP(Component):
         out = {"tau_pred": np.zeros(3 * rows), "zeta_pred": np.zeros(rows),
                "v_p_pred": np.zeros(2), "window_start": np.zeros(1), "window_end": np.zeros(1),
                "preview_valid": np.zeros(1), "record_fill": np.array([self.record_fill])}
-        if est is None or est.waves is None:
+        if est is None or est.waves is None or x_hat[1] < 0.0:
+            # No record yet, or an estimate above the surface (where the load model ends):
+            # no preview (preview_valid = 0).
             return out
         waves = est.waves
         x, depth, theta = x_hat[0], x_hat[1], x_hat[2]

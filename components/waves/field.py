@@ -15,6 +15,11 @@ Ports (a contract with the FMU adapter; element order matters):
            at the vehicle centre (w_p positive up)
 
 The field is a pure function of time: no hidden state, ``advance`` only validates.
+
+Above the surface (depth < 0, a breach): the load model ends there, so ``advance`` refuses
+the step (ValueError, Discard in the FMU), while ``output`` returns tau_E = 0 (out of the
+water) and the elevations, so that a master can record the point of the breach and end the
+run there as an outcome (``orchestrator.outcome``).
 """
 from __future__ import annotations
 
@@ -98,7 +103,7 @@ class WaveField(Component):
             second_order=self.second_order)
 
     # ------------------------------------------------------------------ Component
-    def _pose(self, inputs: Mapping[str, np.ndarray]):
+    def _pose(self, inputs: Mapping[str, np.ndarray], above_surface: bool = False):
         if "eta" not in inputs:
             raise ValueError(f"input port 'eta' = [x, depth, theta] is missing, got ports "
                              f"{sorted(inputs)}")
@@ -108,6 +113,8 @@ class WaveField(Component):
             nu = checks.finite("nu", nu, shape=(3,))
         elif self.physics.needs_velocity:
             raise ValueError(f"input port 'nu' = [u, w, q] is needed with {self.physics}")
+        if above_surface and eta[1] < 0.0:
+            return eta, nu
         if not 0.0 <= eta[1] <= self.water_depth:
             where = "above the still-water surface" if eta[1] < 0.0 else "below the seabed"
             raise ValueError(f"eta[1] (depth) = {float(eta[1])!r} m is {where} "
@@ -116,7 +123,11 @@ class WaveField(Component):
 
     def output(self, t: float, inputs: Mapping[str, np.ndarray]) -> Dict[str, np.ndarray]:
         t = checks.finite("t", t, shape=()).reshape(1)
-        eta, nu = self._pose(inputs)
+        eta, nu = self._pose(inputs, above_surface=True)
+        if eta[1] < 0.0:   # breached: no wave load on a hull out of the water (docstring)
+            zeta = self.waves._elevation(np.array([self.buoy_x, eta[0]]), np.repeat(t, 2))
+            return {"zeta_buoy": zeta[0:1], "tau_E": np.zeros(3), "zeta_vehicle": zeta[1:2],
+                    "v_p": np.zeros(2)}
         tau, u_c, w_c = loads._evaluate(
             self.waves, eta[0:1], eta[1:2], eta[2:3], t, self.params, self.n_strips,
             self.physics, None if nu is None else nu[None, :])

@@ -153,7 +153,10 @@ def test_bad_inputs_and_state_raise_naming_them():
         p.set_state({**p.get_state(), "count": -1})
     with pytest.raises(ValueError, match="components"):
         p.set_state({**p.get_state(), "components": {"amplitude": [1.0]}})
-    # a vehicle estimated above the surface: the load model refuses, naming the depth
+    # a vehicle estimated above the surface, where the load model ends: no preview (the
+    # controllers then run without it), where below it the same record gives one
     t = fill(p, s, 0.0, p.n_samples - 1)
-    with pytest.raises(ValueError, match="depth"):
-        p.output(t, inputs(s, t, x_hat(depth=-1.0)))
+    above = p.output(t, inputs(s, t, x_hat(depth=-1.0)))
+    below = p.output(t, inputs(s, t, x_hat(depth=1.0)))
+    assert above["preview_valid"][0] == 0.0 and not above["tau_pred"].any()
+    assert below["tau_pred"].any()

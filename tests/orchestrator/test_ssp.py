@@ -125,7 +125,8 @@ def test_the_ssd_read_with_pyssp_has_the_scenarios_system(unpacked):
                           for p in SSV(f, mode="r").parameters}
     # every value the scenario sets, seeds included, typed as the FMU declares them
     assert values["waves"] == {"sea_state": ("String", "W2"), "wave_seed": ("Integer", "3"),
-                               "water_depth": ("Real", "54.0")}
+                               "water_depth": ("Real", "54.0"), "munk": ("String", "absolute"),
+                               "drag": ("String", "absolute"), "wave_inertia": ("String", "paper")}
     assert values["vehicle"] == {"noise_seed": ("Integer", "5"), "x0.x": ("Real", "50.0")}
     assert values["reference"]["mission_start"] == ("Real", repr(WARMUP))
     assert values["reference"]["mission_duration"] == ("Real", "300.0")   # the instance's own
@@ -147,6 +148,24 @@ def test_load_gives_back_the_scenario(exported, tmp_path):
     # port connections come back as their scalar links
     assert len(back.connections) == 30
     assert back.connections[0].source == "vehicle.eta.x" and back.connections[0].target == "waves.eta.x"
+
+
+def test_the_physics_of_a_scenario_survives_the_round_trip(fmu_dir, tmp_path):
+    """The archive sets the physics parameters on the instance; read back, they give the same
+    [physics], so the instances agree with it (no contradiction) and the run is the same."""
+    data = dict(short_cpd().data)
+    data["physics"] = {"preset": "consistent", "drag": "absolute"}
+    original = sc.parse(data, default_name="cpd_short", base_dir=ROOT / "scenarios")
+    path = tmp_path / "consistent.ssp"
+    ssp.export(original, path, fmu_dir=fmu_dir)
+    back = ssp.load(path, tmp_path / "x")
+    assert sc.physics_of(back.data) == sc.physics_of(original.data)
+    written = back.fmus["waves"].parameters
+    assert {k: written[k] for k in ("munk", "drag", "wave_inertia")} == {
+        "munk": "relative", "drag": "absolute", "wave_inertia": "full"}
+    declared = {"sea_state": "String", "wave_seed": "Integer", "water_depth": "Real",
+                "munk": "String", "drag": "String", "wave_inertia": "String"}
+    sc.resolve_parameters(back, "waves", declared)   # no contradiction with [physics]
 
 
 def test_an_archive_without_this_projects_annotation_gets_the_toml_defaults(exported, tmp_path):

@@ -125,7 +125,6 @@ def test_bad_parameters_raise_naming_them(kwargs, match):
     ({"eta": ETA, "nu": [0.0, np.inf, 0.0]}, r"nu must be finite.*inf"),
     ({"eta": [50.0, 8.0], "nu": NU}, "eta must have shape"),
     ({"nu": NU}, "'eta'"),
-    ({"eta": [50.0, -1.0, 0.0]}, "above the still-water surface"),
     ({"eta": [50.0, 60.0, 0.0]}, "below the seabed"),
 ])
 def test_bad_inputs_raise_naming_port_and_value(inputs, match):
@@ -134,6 +133,18 @@ def test_bad_inputs_raise_naming_port_and_value(inputs, match):
         field.output(0.0, inputs)
     with pytest.raises(ValueError, match=match):
         field.advance(0.0, 0.1, inputs)
+
+
+def test_above_the_surface_the_output_has_no_load_and_the_step_is_refused():
+    """A breach: the point can be recorded (no wave load out of the water, the elevations as
+    anywhere), the step from it cannot (the load model ends at the surface)."""
+    field = WaveField(sea_state="W1")
+    out = field.output(3.0, {"eta": [50.0, -1.0, 0.0], "nu": NU})
+    assert np.array_equal(out["tau_E"], np.zeros(3))
+    below = field.output(3.0, {"eta": [50.0, 1.0, 0.0], "nu": NU})
+    assert out["zeta_buoy"] == below["zeta_buoy"] and out["zeta_vehicle"] == below["zeta_vehicle"]
+    with pytest.raises(ValueError, match="above the still-water surface"):
+        field.advance(3.0, 0.1, {"eta": [50.0, -1.0, 0.0]})
 
 
 def test_bad_time_raises():

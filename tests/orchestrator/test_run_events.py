@@ -1,0 +1,108 @@
+"""A vehicle that tumbles or breaches the surface is an outcome of the run, recorded with its
+time (summary.json ``outcome``/``events``), with status "ok" and the loss-of-control flag
+set: the tumbling run goes on to its stop time, the breaching one stops at the breach."""
+import json
+
+import numpy as np
+import pytest
+
+from components.fmi import build
+from orchestrator import scenario as sc
+from orchestrator.outcome import events, loss_of_control
+from orchestrator.run import run
+
+FMUS = ("WaveField", "Vehicle", "Reference")
+# No controller: mu reads as zero. The vehicle is positively buoyant (B - W = 2 N), so from
+# 0.3 m it rises through the surface within seconds; spun at q = 60 rad/s at 8 m (the reference's start) it turns
+# past 90 deg against the pitch damping (I q' = -(M_q + M_qq |q|) q: the angle grows as a
+# logarithm of t, past 1.6 rad within 0.2 s).
+TEMPLATE = """
+[experiment]
+stop = {stop}
+warmup = 0.0
+[sea]
+state = "W1"
+seed = 1
+[fmus.waves]
+fmu = "WaveField"
+[fmus.vehicle]
+fmu = "Vehicle"
+parameters = {{ "x0.depth" = {depth}, "x0.q" = {q} }}
+[fmus.reference]
+fmu = "Reference"
+[[connections]]
+from = "vehicle.eta"
+to = "waves.eta"
+[[connections]]
+from = "vehicle.nu"
+to = "waves.nu"
+[[connections]]
+from = "waves.tau_E"
+to = "vehicle.tau_E"
+[metrics]
+control = "vehicle.eta"
+"""
+
+
+@pytest.fixture(scope="module")
+def fmu_dir(tmp_path_factory):
+    dest = tmp_path_factory.mktemp("fmus")
+    build.ensure_built(FMUS, dest, log=None)
+    return dest
+
+
+def go(tmp_path, fmu_dir, **values):
+    path = tmp_path / "s.toml"
+    path.write_text(TEMPLATE.format(**values))
+    out = run(sc.load(path), out_dir=tmp_path / "out", fmu_dir=fmu_dir, figures=False, log=None)
+    return out, json.loads((out.out_dir / "summary.json").read_text())
+
+
+def recorded(out_dir):
+    with open(out_dir / "timeseries.csv") as f:
+        header = f.readline().strip().split(",")
+    data = np.loadtxt(out_dir / "timeseries.csv", delimiter=",", skiprows=1, ndmin=2)
+    return {n: data[:, i] for i, n in enumerate(header)}
+
+
+def test_a_tumble_is_recorded_and_the_run_goes_on(tmp_path, fmu_dir):
+    out, summary = go(tmp_path, fmu_dir, stop=4.0, depth=8.0, q=60.0)
+    assert summary["status"] == "ok" and out.ok
+    assert summary["steps_done"] == 40 and summary["ended"] is None
+    assert summary["outcome"] == "tumble"
+    data = recorded(out.out_dir)
+    first = data["time"][np.argmax(np.abs(data["vehicle.eta.theta"]) > np.pi / 2)]
+    assert summary["events"] == [{"kind": "tumble", "time": pytest.approx(first)}]
+    lost = summary["metrics"]["loss_of_control"]
+    assert summary["control_lost"] and lost["lost_control"] and "pitch" in lost["reason"]
+
+
+def test_a_breach_stops_the_run_as_an_outcome(tmp_path, fmu_dir):
+    out, summary = go(tmp_path, fmu_dir, stop=60.0, depth=0.3, q=0.0)
+    assert summary["status"] == "ok" and out.ok
+    assert summary["outcome"] == "breach"
+    data = recorded(out.out_dir)
+    depth = data["vehicle.eta.depth"]
+    # The last recorded point is the first above the surface, and the run stopped there.
+    assert depth[-1] < 0.0 and (depth[:-1] >= 0.0).all()
+    t_breach = data["time"][-1]
+    assert 0.0 < t_breach < 60.0
+    assert summary["ended"]["kind"] == "breach" and summary["ended"]["time"] == pytest.approx(t_breach)
+    assert {"kind": "breach", "time": pytest.approx(t_breach)} in summary["events"]
+    assert summary["steps_done"] == round(t_breach / 0.1)
+    assert summary["metrics"]["window_covered"][1] == pytest.approx(t_breach)
+    # (lost from t = 0 already: the vehicle starts 7.7 m off the reference's depth)
+    assert summary["control_lost"] and summary["metrics"]["loss_of_control"]["lost_control"]
+
+
+def test_events_and_loss_of_control_on_a_pose_series():
+    t = np.arange(5) * 0.1
+    pose = np.zeros((5, 3))
+    pose[:, 1] = [3.0, 2.0, 1.0, -0.1, -0.2]
+    pose[:, 2] = [0.0, 1.0, 1.6, 1.0, 0.0]
+    assert events(t, pose) == [{"kind": "tumble", "time": 0.2}, {"kind": "breach", "time": pytest.approx(0.3)}]
+    assert events(t, np.zeros((5, 3)) + [0.0, 1.0, 0.0]) == []
+    verdict = loss_of_control(t[:2], pose[:2], pose[:2])
+    assert not verdict["lost_control"]
+    verdict = loss_of_control(t[3:], pose[3:], pose[3:])
+    assert verdict["lost_control"] and verdict["reason"] == "breach" and verdict["time"] == pytest.approx(0.3)
