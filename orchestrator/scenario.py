@@ -18,6 +18,8 @@ Format
     [sea]                           # optional sections of scenario-level values, bound to
     state = "W1"                    # FMU parameters (table below)
     seed = 1
+    frequency_spacing = "geometric" # optional: "uniform" (default), "geometric", "random"
+    scale_to_Hs = true              # optional, default false: the sea's Hs = Table I's
     [noise]
     seed = 2
     [geometry]
@@ -67,6 +69,8 @@ scenario value                          FMU parameter(s)
 ======================================  =============================================
 ``sea.state``                           ``sea_state``
 ``sea.seed``                            ``wave_seed``
+``sea.frequency_spacing``               ``frequency_spacing`` (uniform, geometric, random)
+``sea.scale_to_Hs``                     ``scale_to_Hs`` (true: Hs of Table I)
 ``noise.seed``                          ``noise_seed``
 ``geometry.water_depth``                ``water_depth``
 ``geometry.buoy_distance``              ``buoy_distance``, ``start_x``, ``x0.x``
@@ -114,7 +118,7 @@ _INSTANCE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 
 _SECTIONS: Dict[str, Tuple[str, ...]] = {
     "experiment": ("start", "stop", "step", "warmup", "algorithm"),
-    "sea": ("state", "seed"),
+    "sea": ("state", "seed", "frequency_spacing", "scale_to_Hs"),
     "noise": ("seed",),
     "geometry": ("buoy_distance", "water_depth"),
     "output": ("record",),
@@ -229,6 +233,8 @@ class Binding:
 BINDINGS: Tuple[Binding, ...] = (
     Binding("sea.state", ("sea_state",), lambda s: s.sea.get("state")),
     Binding("sea.seed", ("wave_seed",), lambda s: s.sea.get("seed")),
+    Binding("sea.frequency_spacing", ("frequency_spacing",), lambda s: s.sea.get("frequency_spacing")),
+    Binding("sea.scale_to_Hs", ("scale_to_Hs",), lambda s: s.sea.get("scale_to_Hs")),
     Binding("noise.seed", ("noise_seed",), lambda s: s.noise.get("seed")),
     Binding("geometry.water_depth", ("water_depth",), lambda s: s.geometry.get("water_depth")),
     Binding("geometry.buoy_distance", ("buoy_distance", "start_x", "x0.x"),
@@ -367,6 +373,11 @@ def parse(data: Mapping[str, Any], default_name: str = "scenario", base_dir=None
         raise ScenarioError(f"sea.state must be a non-empty string, got {sea['state']!r}")
     if "seed" in sea:
         _seed("sea.seed", sea["seed"])
+    if "frequency_spacing" in sea and sea["frequency_spacing"] not in ("uniform", "geometric", "random"):
+        raise ScenarioError(f"sea.frequency_spacing must be \"uniform\", \"geometric\" or \"random\", "
+                            f"got {sea['frequency_spacing']!r}")
+    if "scale_to_Hs" in sea and not isinstance(sea["scale_to_Hs"], bool):
+        raise ScenarioError(f"sea.scale_to_Hs must be true or false, got {sea['scale_to_Hs']!r}")
     noise = dict(data.get("noise", {}))
     if "seed" in noise:
         _seed("noise.seed", noise["seed"])

@@ -54,6 +54,15 @@ class WaveField(Component):
     the physics options (``components.waves.physics``; relative_velocity=True is the older
     spelling of drag="relative").
     buoy_x [m]: where zeta_buoy is measured. params: the vehicle (Table II).
+    frequency_spacing: "uniform" (default), "geometric" or "random" frequencies where they
+    are generated (JONSWAP, or a measured spectrum resampled with n_components >= 2;
+    ``spectrum.frequencies``): uniform ones make the sea repeat itself after 1 / df.
+    scale_to_Hs: scale the realised sea's amplitudes so that 4 sqrt(m0) = sum a^2 / 2 gives
+    exactly Table I's Hs (W1-W3; the measured bins give 2.854 / 3.256 / 3.315 m against
+    Table I's 2.78 / 3.47 / 3.24 m) or the JONSWAP Hs (its truncated band holds 99.5 %).
+    Off by default: the paper's simulations are driven by the buoy's spectra, and Table I
+    reads as the buoy's statistics of the same records (how the buoy computed Hs is not
+    stated), so the measured spectra are taken as they are.
     """
 
     def __init__(self, *, sea_state: str = "W1", wave_seed: int = 0,
@@ -62,6 +71,7 @@ class WaveField(Component):
                  relative_velocity: bool | None = None, buoy_x: float = 0.0,
                  Hs: float | None = None, Tp: float | None = None, gamma: float = 3.3,
                  munk: str = "absolute", drag: str = "absolute", wave_inertia: str = "paper",
+                 frequency_spacing: str = "uniform", scale_to_Hs: bool = False,
                  params: BlueROV2 = TABLE_II):
         if sea_state not in SEA_STATES:
             raise ValueError(f"unknown sea_state {sea_state!r}; valid: {list(SEA_STATES)}")
@@ -82,6 +92,13 @@ class WaveField(Component):
             raise ValueError(f"params must be a BlueROV2, got {type(params).__name__}")
         self.params = params
 
+        if frequency_spacing not in spectrum.SPACINGS:
+            raise ValueError(f"frequency_spacing must be one of {list(spectrum.SPACINGS)}, "
+                             f"got {frequency_spacing!r}")
+        if not isinstance(scale_to_Hs, (bool, np.bool_)):
+            raise ValueError(f"scale_to_Hs must be True or False, got {scale_to_Hs!r}")
+        self.frequency_spacing = frequency_spacing
+        self.scale_to_Hs = bool(scale_to_Hs)
         n = self.n_components or None
         if sea_state == "JONSWAP":
             if Hs is None or Tp is None:
@@ -90,17 +107,24 @@ class WaveField(Component):
             self.Hs = checks.positive("Hs", Hs)
             self.Tp = checks.positive("Tp", Tp)
             self.gamma = checks.positive("gamma", gamma)
-            f = np.linspace(JONSWAP_F_RANGE[0] / self.Tp, JONSWAP_F_RANGE[1] / self.Tp,
-                            n or JONSWAP_N_DEFAULT)
+            f = spectrum.frequencies(JONSWAP_F_RANGE[0] / self.Tp, JONSWAP_F_RANGE[1] / self.Tp,
+                                     n or JONSWAP_N_DEFAULT, frequency_spacing, self.wave_seed)
             S = spectrum.jonswap(f, self.Hs, self.Tp, self.gamma)
             n = None  # already on its grid
         else:
             self.Hs = self.Tp = self.gamma = None
             f, S = spectrum.buoy_spectrum(sea_state)
         self.spectrum = (f, S)
-        self.waves = WaveComponents.from_spectrum(
+        waves = WaveComponents.from_spectrum(
             f, S, self.water_depth, self.wave_seed, n_components=n,
-            second_order=self.second_order)
+            second_order=self.second_order, spacing=frequency_spacing)
+        if self.scale_to_Hs:
+            target = self.Hs if sea_state == "JONSWAP" else spectrum.TABLE_I[sea_state][1]
+            ratio = target / (4.0 * np.sqrt(0.5 * np.sum(waves.amplitude ** 2)))
+            waves = WaveComponents(amplitude=waves.amplitude * ratio, omega=waves.omega,
+                                   k=waves.k, phase=waves.phase, depth=waves.depth,
+                                   second_order=waves.second_order, g=waves.g)
+        self.waves = waves
 
     # ------------------------------------------------------------------ Component
     def _pose(self, inputs: Mapping[str, np.ndarray], above_surface: bool = False):

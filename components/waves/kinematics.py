@@ -144,13 +144,15 @@ class WaveComponents:
     @classmethod
     def from_spectrum(cls, f, S, depth, seed, n_components=None, f_range=None,
                       second_order: bool = True, dispersion_relation: str = "finite",
-                      g: float = GRAVITY):
+                      g: float = GRAVITY, spacing: str = "uniform"):
         """A random-phase realisation of the spectrum S(f) [m^2/Hz] at frequencies f [Hz].
 
         a_i = sqrt(2 S_i df_i) with each bin's own width df_i (``spectrum.bin_widths``);
         phases uniform on [0, 2 pi) from ``np.random.default_rng(seed)``. With
         ``n_components`` (>= 2) the spectrum is linearly interpolated (zero outside the
-        given frequencies) onto that many uniformly spaced frequencies over ``f_range``
+        given frequencies) onto that many frequencies of ``spacing``
+        (``spectrum.frequencies``: uniform, geometric or random, the last drawn from
+        ``seed``) over ``f_range``
         (default: [f[0], f[-1]]); otherwise the given bins are used as they are
         (those inside ``f_range`` if it is given).
         """
@@ -175,7 +177,7 @@ class WaveComponents:
             f_c, S_c = f[keep], S[keep]
         else:
             n = checks.integer("n_components", n_components, minimum=2)
-            f_c = np.linspace(lo, hi, n)
+            f_c = spectrum.frequencies(lo, hi, n, spacing, seed)
             S_c = np.interp(f_c, f, S, left=0.0, right=0.0)
         amplitude = np.sqrt(2.0 * S_c * spectrum.bin_widths(f_c))
         phase = np.random.default_rng(seed).uniform(0.0, 2.0 * np.pi, f_c.size)

@@ -31,6 +31,30 @@ from scipy import integrate
 from .. import checks
 
 BUOY_CASES = ("W1", "W2", "W3")
+# Table I of the paper: (peak period Tp [s], significant wave height Hs [m]) per case.
+TABLE_I = {"W1": (7.1, 2.78), "W2": (9.5, 3.47), "W3": (11.1, 3.24)}
+SPACINGS = ("uniform", "geometric", "random")
+_SPACING_STREAM = 0x53504143  # "SPAC": the random frequencies' draws, apart from the phases'
+
+
+def frequencies(lo: float, hi: float, n: int, spacing: str = "uniform", seed: int = 0) -> np.ndarray:
+    """n frequencies over [lo, hi] Hz: "uniform" (np.linspace: a sea of them repeats itself
+    after 1 / df, e.g. 201 s for 100 bins over [0.5, 4] / 7.1 s), "geometric" (a constant
+    ratio, np.geomspace) or "random" (one uniform draw in each of n equal strata, from
+    ``default_rng([seed, _SPACING_STREAM])``, sorted): the last two have no common period
+    within a run. Each frequency stands for its own band (``bin_widths``), so the energy
+    sum S_i df_i approximates m0 whatever the spacing."""
+    if spacing not in SPACINGS:
+        raise ValueError(f"frequency spacing must be one of {list(SPACINGS)}, got {spacing!r}")
+    n = checks.integer("n", n, minimum=2)
+    if not 0.0 < lo < hi:
+        raise ValueError(f"the frequency range must satisfy 0 < lo < hi, got [{lo!r}, {hi!r}]")
+    if spacing == "uniform":
+        return np.linspace(lo, hi, n)
+    if spacing == "geometric":
+        return np.geomspace(lo, hi, n)
+    rng = np.random.default_rng([checks.integer("seed", seed, minimum=0), _SPACING_STREAM])
+    return lo + (np.arange(n) + rng.uniform(0.0, 1.0, n)) * ((hi - lo) / n)
 
 
 @functools.lru_cache(maxsize=None)
@@ -137,5 +161,5 @@ def jonswap(f, Hs, Tp, gamma=3.3) -> np.ndarray:
     return Hs**2 / 16.0 / (fp * _jonswap_norm(gamma)) * _jonswap_shape(f / fp, gamma)
 
 
-__all__ = ["BUOY_CASES", "buoy_spectrum", "jonswap", "bin_edges", "bin_widths", "m0",
+__all__ = ["BUOY_CASES", "TABLE_I", "SPACINGS", "frequencies", "buoy_spectrum", "jonswap", "bin_edges", "bin_widths", "m0",
            "significant_height"]

@@ -21,6 +21,8 @@ class WaveField(ComponentSlave):
         Param("Hs", 2.78, "m", "JONSWAP significant wave height (sea_state = JONSWAP only)"),
         Param("Tp", 7.1, "s", "JONSWAP peak period (sea_state = JONSWAP only)"),
         Param("gamma", 3.3, "1", "JONSWAP peak enhancement (sea_state = JONSWAP only)"),
+        Param("frequency_spacing", "uniform", description="uniform, geometric or random frequencies where they are generated (JONSWAP, resampling)", kind=str),
+        Param("scale_to_Hs", False, description="scale the sea so that 4 sqrt(m0) equals Table I's Hs (W1-W3) or the JONSWAP Hs", kind=bool),
     ) + physics_params() + rov_params()
     INPUTS = (
         Port("eta", POSE_LABELS, POSE_UNITS, "true vehicle pose [x, depth, theta]", (50.0, 8.0, 0.0)),
@@ -39,4 +41,5 @@ class WaveField(ComponentSlave):
             sea_state=p["sea_state"], wave_seed=p["wave_seed"], water_depth=p["water_depth"],
             n_components=p["n_components"], second_order=p["second_order"], n_strips=p["n_strips"],
             buoy_x=p["buoy_x"], **physics_from(p),
-            Hs=p["Hs"], Tp=p["Tp"], gamma=p["gamma"], params=rov_from(p))
+            Hs=p["Hs"], Tp=p["Tp"], gamma=p["gamma"], frequency_spacing=p["frequency_spacing"],
+            scale_to_Hs=p["scale_to_Hs"], params=rov_from(p))
