@@ -30,6 +30,9 @@ here the wave particle velocity nu_p) form:
     acceleration, so X_qdot multiplies zero). The Froude-Krylov moment of the surge
     pressure gradient about the centre of gravity (arm z_B = 0.028 m) is left out.
 
+tau_E is thus, under every option, what the sea adds to the calm-water model of the vehicle
+(with nu_p = 0 every option gives tau_E = 0), and the FF's -tau_pred cancels exactly that.
+
 The Vehicle's own model (``components.vehicle.dynamics``) is the same under every option:
 the options live entirely in tau_E, which is why the Vehicle, FF and NMPC need no
 parameter of their own. ``nu`` = [u, w, q] enters the load for the relative terms and is

@@ -145,3 +145,10 @@ def test_the_nmpc_model_equals_the_plant_for_each_option(physics):
     vehicle = Vehicle(x0=x, n_substeps=config.n_substeps)
     vehicle.advance(0.0, config.dt, {"mu": mu, "tau_E": tau_E})
     np.testing.assert_allclose(model, vehicle.state, rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("physics", ALL, ids=lambda p: "-".join(p.as_dict().values()))
+def test_in_calm_water_every_option_gives_no_load(physics):
+    calm = WaveComponents.from_omega([0.0], [0.8], [0.0], 54.0)
+    tau = loads.wave_loads(calm, 50.0, 3.0, 0.4, 10.0, nu=[0.5, -0.3, 0.2], physics=physics)
+    assert np.array_equal(tau, np.zeros(3))
