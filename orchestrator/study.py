@@ -371,7 +371,8 @@ def select(study: Study, controllers: Optional[Sequence[str]] = None, cases: Opt
                  _int("seeds", seeds, 1) if seeds is not None else study.seeds,
                  study.wave_seed, study.noise_seed,
                  _int("workers", workers, 1) if workers is not None else study.workers,
-                 study.run_figures, exp, compare, figures, study.base_dir, study.source, study.data)
+                 study.run_figures, exp, compare, figures, study.base_dir, study.source, study.data,
+                 study.physics)
 
 
 def plan(study: Study) -> List[RunSpec]:
@@ -714,6 +715,7 @@ def _manifest(study: Study, out: Path, tasks, results, wall: float, hashes) -> D
         "study": study.data.get("study", {}),
         "cases": list(study.cases), "seeds": study.seeds, "wave_seed": study.wave_seed,
         "noise_seed": study.noise_seed, "workers": study.workers, "experiment_overrides": study.experiment,
+        "physics": study.physics,
         "controllers": {n: {"scenario": c.scenario, "label": c.label, "parameters": c.parameters,
                             "physics": c.physics}
                         for n, c in study.controllers.items()},

@@ -79,6 +79,9 @@ def test_study_physics_is_merged_under_the_controllers_physics(tmp_path):
     ff_rel = sc.physics_of(st.scenario_data(study, by_key["ff_rel_W1_seed0"]))
     assert cpd == Physics(munk="absolute", drag="relative", wave_inertia="full")
     assert ff_rel == cpd   # the controller's drag = "relative" agrees with the preset's
+    # a selection (the command line's --seeds, --stop, --controllers) keeps the physics
+    chosen = st.select(study, controllers=["cpd"], seeds=1, experiment={"stop": 320.0})
+    assert sc.physics_of(st.scenario_data(chosen, st.plan(chosen)[0])) == cpd
 
 
 def test_a_bad_physics_value_in_a_study_names_its_key(tmp_path):
