@@ -96,7 +96,8 @@ def resolve(preset: str = "paper", **overrides) -> Physics:
 
 def from_flags(physics, relative_velocity=None, where: str = "") -> Physics:
     """``physics`` (a Physics, a preset name or None = "paper") combined with the older
-    ``relative_velocity`` flag (True = drag "relative"); a contradiction is an error."""
+    ``relative_velocity`` flag: True sets drag "relative", False or None leaves ``physics``
+    as it is (False is the flag's old default, not a request for the absolute form)."""
     if physics is None:
         physics = PRESETS["paper"]
     elif isinstance(physics, str):
