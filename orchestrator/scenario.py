@@ -30,6 +30,8 @@ Format
     preset = "paper"                # "paper" (default) or "consistent" (components.waves.physics)
     munk = "relative"               # per-term overrides of the preset: munk, drag
                                     # ("absolute" | "relative"), wave_inertia ("paper" | "full")
+    predictor = { drag = "absolute" }   # optional: terms of the predicted load (DSWP) only,
+                                    # a deliberate plant/model mismatch (below)
 
     [fmus.waves]                    # instance name -> FMU (scenario order matters: it breaks
     fmu = "WaveField"               # ties of the Gauss-Seidel order)
@@ -85,7 +87,10 @@ to every FMU that declares them (WaveField, DSWP), always, so that the true load
 predicted load (hence the FF and the NMPC) use one physics. An instance's own
 ``parameters`` may repeat the resolved value but not contradict it: a contradiction is an
 error naming both (a half-applied physics is then a deliberate edit of ``[physics]``, never
-an accident of one FMU's parameters).
+an accident of one FMU's parameters). The one deliberate mismatch is ``[physics.predictor]``
+(terms only, e.g. ``predictor = { drag = "absolute" }``): the predicted load (the DSWP's
+instances, hence the FF's and the NMPC's model) keeps those forms while the plant uses the
+scenario's, the experiment "the plant changes, the controllers' model does not".
 
 The experiment values are checked here (step > 0, stop > start, stop - start a whole number
 of steps, warmup in [start, stop]); everything that needs the FMUs' model descriptions
@@ -123,7 +128,7 @@ _SECTIONS: Dict[str, Tuple[str, ...]] = {
     "geometry": ("buoy_distance", "water_depth"),
     "output": ("record",),
     "metrics": ("pose", "reference", "control", "solver"),
-    "physics": ("preset", "munk", "drag", "wave_inertia"),
+    "physics": ("preset", "munk", "drag", "wave_inertia", "predictor"),
 }
 _TOP = ("name", "description", "fmus", "connections") + tuple(_SECTIONS)
 
@@ -205,19 +210,34 @@ class Scenario:
                         self.explicit_roles, self.base_dir, self.source, data)
 
 
-def physics_of(data: Mapping[str, Any]):
+def physics_of(data: Mapping[str, Any], predictor: bool = False):
     """The :class:`components.waves.physics.Physics` of a parsed scenario's ``[physics]``
-    table (absent: the "paper" preset); a bad value raises :class:`ScenarioError`."""
+    table (absent: the "paper" preset); with ``predictor``, the physics of the predicted load
+    (``[physics.predictor]`` applied over it). A bad value raises :class:`ScenarioError`."""
     from components.waves import physics
     table = dict(data.get("physics", {}))
+    override = table.pop("predictor", {})
+    if not isinstance(override, Mapping):
+        raise ScenarioError(f"physics.predictor must be a table of physics terms, got {override!r}")
+    unknown = set(override) - set(physics.TERMS)
+    if unknown:
+        raise ScenarioError(f"physics.predictor: unknown term(s) {sorted(unknown)}; valid: "
+                            f"{list(physics.TERMS)} (the preset is the scenario's)")
     preset = table.pop("preset", "paper")
-    for key, value in table.items():
+    for key, value in list(table.items()) + [(f"predictor.{k}", v) for k, v in override.items()]:
         if not isinstance(value, str):
             raise ScenarioError(f"physics.{key} must be a string, got {value!r}")
     try:
-        return physics.resolve(preset, **table)
+        resolved = physics.resolve(preset, **table)
+        predicted = physics.resolve(preset, **{**table, **override})   # checked either way
     except ValueError as exc:
         raise ScenarioError(f"physics: {exc}") from None
+    return predicted if predictor else resolved
+
+
+# The FMU whose load is the predicted one (DSWP: its tau_pred feeds the FF and the NMPC);
+# ``[physics.predictor]`` applies to its instances only.
+PREDICTOR_FMU = "DSWP"
 
 
 # ---------------------------------------------------------------------------- bindings
@@ -247,6 +267,11 @@ BINDINGS: Tuple[Binding, ...] = (
     Binding("physics.drag", ("drag",), lambda s: physics_of(s.data).drag),
     Binding("physics.wave_inertia", ("wave_inertia",), lambda s: physics_of(s.data).wave_inertia),
 )
+# The same terms for the predictor's instances, with [physics.predictor] applied.
+_PREDICTOR_BINDINGS: Tuple[Binding, ...] = tuple(
+    Binding(f"physics.{term} (with physics.predictor)", (term,),
+            lambda s, term=term: getattr(physics_of(s.data, predictor=True), term))
+    for term in ("munk", "drag", "wave_inertia"))
 # Bindings an instance's own parameters may not contradict (module docstring).
 _STRICT = {"munk", "drag", "wave_inertia"}
 
@@ -290,7 +315,10 @@ def resolve_parameters(scenario: Scenario, instance: str, declared: Mapping[str,
             raise ScenarioError(f"{where}: FMU {label} has no parameter {name!r}; its parameters: "
                                 f"{sorted(declared)}")
         values[name] = coerce_parameter(where, name, declared[name], value)
-    for binding in BINDINGS:
+    bindings = BINDINGS
+    if label == PREDICTOR_FMU:
+        bindings = tuple(b for b in BINDINGS if not b.source.startswith("physics.")) + _PREDICTOR_BINDINGS
+    for binding in bindings:
         value = binding.value(scenario)
         if value is None:
             continue

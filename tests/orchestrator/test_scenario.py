@@ -180,9 +180,23 @@ def test_an_instance_cannot_contradict_physics_but_may_repeat_it():
     assert sc.resolve_parameters(agreed, "a", PHYSICS_DECLARED)["drag"] == "relative"
 
 
+def test_physics_predictor_changes_the_predicted_load_only():
+    s = sc.loads(BASE + '[physics]\npreset = "consistent"\npredictor = { drag = "absolute" }\n')
+    plant = sc.resolve_parameters(s, "a", PHYSICS_DECLARED, "WaveField")
+    predictor = sc.resolve_parameters(s, "b", PHYSICS_DECLARED, sc.PREDICTOR_FMU)
+    assert plant == {"munk": "relative", "drag": "relative", "wave_inertia": "full", "dt": 0.1}
+    assert predictor == {**plant, "drag": "absolute"}
+    # the predictor's own parameters must agree with [physics.predictor], not with [physics]
+    text = BASE.replace('fmu = "B.fmu"', 'fmu = "B.fmu"\nparameters = { drag = "relative" }')
+    mismatched = sc.loads(text + '[physics]\ndrag = "relative"\npredictor = { drag = "absolute" }\n')
+    with pytest.raises(sc.ScenarioError, match="contradicts physics.drag"):
+        sc.resolve_parameters(mismatched, "b", PHYSICS_DECLARED, sc.PREDICTOR_FMU)
+
+
 @pytest.mark.parametrize("physics, culprit", [
     ('preset = "nice"', "preset"), ('munk = "sideways"', "munk"), ("drag = 1", "physics.drag"),
-    ('drift = "x"', "physics.drift")])
+    ('drift = "x"', "physics.drift"), ('predictor = { preset = "paper" }', "physics.predictor"),
+    ('predictor = { drag = "sideways" }', "drag"), ('predictor = "paper"', "physics.predictor")])
 def test_bad_physics_is_named(physics, culprit):
     with pytest.raises(sc.ScenarioError, match=culprit):
         sc.loads(BASE + f"[physics]\n{physics}\n")
