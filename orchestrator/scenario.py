@@ -18,11 +18,20 @@ Format
     [sea]                           # optional sections of scenario-level values, bound to
     state = "W1"                    # FMU parameters (table below)
     seed = 1
+    frequency_spacing = "geometric" # optional: "uniform" (default), "geometric", "random"
+    scale_to_Hs = true              # optional, default false: the sea's Hs = Table I's
     [noise]
     seed = 2
     [geometry]
     buoy_distance = 50.0
     water_depth = 54.0
+
+    [physics]                       # optional: the wave-load physics of every model
+    preset = "paper"                # "paper" (default) or "consistent" (components.waves.physics)
+    munk = "relative"               # per-term overrides of the preset: munk, drag
+                                    # ("absolute" | "relative"), wave_inertia ("paper" | "full")
+    predictor = { drag = "absolute" }   # optional: terms of the predicted load (DSWP) only,
+                                    # a deliberate plant/model mismatch (below)
 
     [fmus.waves]                    # instance name -> FMU (scenario order matters: it breaks
     fmu = "WaveField"               # ties of the Gauss-Seidel order)
@@ -62,13 +71,26 @@ scenario value                          FMU parameter(s)
 ======================================  =============================================
 ``sea.state``                           ``sea_state``
 ``sea.seed``                            ``wave_seed``
+``sea.frequency_spacing``               ``frequency_spacing`` (uniform, geometric, random)
+``sea.scale_to_Hs``                     ``scale_to_Hs`` (true: Hs of Table I)
 ``noise.seed``                          ``noise_seed``
 ``geometry.water_depth``                ``water_depth``
 ``geometry.buoy_distance``              ``buoy_distance``, ``start_x``, ``x0.x``
 ``experiment.warmup``                   ``mission_start``
 ``experiment.stop - experiment.warmup`` ``mission_duration``
 ``experiment.step``                     ``dt``
+``physics`` (preset and overrides)      ``munk``, ``drag``, ``wave_inertia``
 ======================================  =============================================
+
+The physics options are resolved from ``[physics]`` (absent: the "paper" preset) and applied
+to every FMU that declares them (WaveField, DSWP), always, so that the true load and the
+predicted load (hence the FF and the NMPC) use one physics. An instance's own
+``parameters`` may repeat the resolved value but not contradict it: a contradiction is an
+error naming both (a half-applied physics is then a deliberate edit of ``[physics]``, never
+an accident of one FMU's parameters). The one deliberate mismatch is ``[physics.predictor]``
+(terms only, e.g. ``predictor = { drag = "absolute" }``): the predicted load (the DSWP's
+instances, hence the FF's and the NMPC's model) keeps those forms while the plant uses the
+scenario's, the experiment "the plant changes, the controllers' model does not".
 
 The experiment values are checked here (step > 0, stop > start, stop - start a whole number
 of steps, warmup in [start, stop]); everything that needs the FMUs' model descriptions
@@ -101,11 +123,12 @@ _INSTANCE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 
 _SECTIONS: Dict[str, Tuple[str, ...]] = {
     "experiment": ("start", "stop", "step", "warmup", "algorithm"),
-    "sea": ("state", "seed"),
+    "sea": ("state", "seed", "frequency_spacing", "scale_to_Hs"),
     "noise": ("seed",),
     "geometry": ("buoy_distance", "water_depth"),
     "output": ("record",),
     "metrics": ("pose", "reference", "control", "solver"),
+    "physics": ("preset", "munk", "drag", "wave_inertia", "predictor"),
 }
 _TOP = ("name", "description", "fmus", "connections") + tuple(_SECTIONS)
 
@@ -187,6 +210,36 @@ class Scenario:
                         self.explicit_roles, self.base_dir, self.source, data)
 
 
+def physics_of(data: Mapping[str, Any], predictor: bool = False):
+    """The :class:`components.waves.physics.Physics` of a parsed scenario's ``[physics]``
+    table (absent: the "paper" preset); with ``predictor``, the physics of the predicted load
+    (``[physics.predictor]`` applied over it). A bad value raises :class:`ScenarioError`."""
+    from components.waves import physics
+    table = dict(data.get("physics", {}))
+    override = table.pop("predictor", {})
+    if not isinstance(override, Mapping):
+        raise ScenarioError(f"physics.predictor must be a table of physics terms, got {override!r}")
+    unknown = set(override) - set(physics.TERMS)
+    if unknown:
+        raise ScenarioError(f"physics.predictor: unknown term(s) {sorted(unknown)}; valid: "
+                            f"{list(physics.TERMS)} (the preset is the scenario's)")
+    preset = table.pop("preset", "paper")
+    for key, value in list(table.items()) + [(f"predictor.{k}", v) for k, v in override.items()]:
+        if not isinstance(value, str):
+            raise ScenarioError(f"physics.{key} must be a string, got {value!r}")
+    try:
+        resolved = physics.resolve(preset, **table)
+        predicted = physics.resolve(preset, **{**table, **override})   # checked either way
+    except ValueError as exc:
+        raise ScenarioError(f"physics: {exc}") from None
+    return predicted if predictor else resolved
+
+
+# The FMU whose load is the predicted one (DSWP: its tau_pred feeds the FF and the NMPC);
+# ``[physics.predictor]`` applies to its instances only.
+PREDICTOR_FMU = "DSWP"
+
+
 # ---------------------------------------------------------------------------- bindings
 @dataclass(frozen=True)
 class Binding:
@@ -200,6 +253,8 @@ class Binding:
 BINDINGS: Tuple[Binding, ...] = (
     Binding("sea.state", ("sea_state",), lambda s: s.sea.get("state")),
     Binding("sea.seed", ("wave_seed",), lambda s: s.sea.get("seed")),
+    Binding("sea.frequency_spacing", ("frequency_spacing",), lambda s: s.sea.get("frequency_spacing")),
+    Binding("sea.scale_to_Hs", ("scale_to_Hs",), lambda s: s.sea.get("scale_to_Hs")),
     Binding("noise.seed", ("noise_seed",), lambda s: s.noise.get("seed")),
     Binding("geometry.water_depth", ("water_depth",), lambda s: s.geometry.get("water_depth")),
     Binding("geometry.buoy_distance", ("buoy_distance", "start_x", "x0.x"),
@@ -208,7 +263,17 @@ BINDINGS: Tuple[Binding, ...] = (
     Binding("experiment.stop - experiment.warmup", ("mission_duration",),
             lambda s: s.experiment.stop - s.experiment.warmup),
     Binding("experiment.step", ("dt",), lambda s: s.experiment.step),
+    Binding("physics.munk", ("munk",), lambda s: physics_of(s.data).munk),
+    Binding("physics.drag", ("drag",), lambda s: physics_of(s.data).drag),
+    Binding("physics.wave_inertia", ("wave_inertia",), lambda s: physics_of(s.data).wave_inertia),
 )
+# The same terms for the predictor's instances, with [physics.predictor] applied.
+_PREDICTOR_BINDINGS: Tuple[Binding, ...] = tuple(
+    Binding(f"physics.{term} (with physics.predictor)", (term,),
+            lambda s, term=term: getattr(physics_of(s.data, predictor=True), term))
+    for term in ("munk", "drag", "wave_inertia"))
+# Bindings an instance's own parameters may not contradict (module docstring).
+_STRICT = {"munk", "drag", "wave_inertia"}
 
 
 def coerce_parameter(where: str, name: str, fmi_type: str, value: Any) -> Any:
@@ -250,7 +315,10 @@ def resolve_parameters(scenario: Scenario, instance: str, declared: Mapping[str,
             raise ScenarioError(f"{where}: FMU {label} has no parameter {name!r}; its parameters: "
                                 f"{sorted(declared)}")
         values[name] = coerce_parameter(where, name, declared[name], value)
-    for binding in BINDINGS:
+    bindings = BINDINGS
+    if label == PREDICTOR_FMU:
+        bindings = tuple(b for b in BINDINGS if not b.source.startswith("physics.")) + _PREDICTOR_BINDINGS
+    for binding in bindings:
         value = binding.value(scenario)
         if value is None:
             continue
@@ -258,6 +326,10 @@ def resolve_parameters(scenario: Scenario, instance: str, declared: Mapping[str,
             if target in declared and target not in values:
                 values[target] = coerce_parameter(
                     f"{binding.source} bound to instance {instance}", target, declared[target], value)
+            elif target in _STRICT and target in values and values[target] != value:
+                raise ScenarioError(
+                    f"{where}.{target} = {values[target]!r} contradicts {binding.source} = {value!r} "
+                    f"(from [physics]): set it in [physics] so that every model uses it")
     return values
 
 
@@ -321,6 +393,7 @@ def parse(data: Mapping[str, Any], default_name: str = "scenario", base_dir=None
             _only(data[section], keys, section)
 
     name, description = name_and_description(data, default_name)
+    physics_of(data)   # checked here, applied by resolve_parameters
 
     experiment = _experiment(data.get("experiment"))
     sea = dict(data.get("sea", {}))
@@ -328,6 +401,11 @@ def parse(data: Mapping[str, Any], default_name: str = "scenario", base_dir=None
         raise ScenarioError(f"sea.state must be a non-empty string, got {sea['state']!r}")
     if "seed" in sea:
         _seed("sea.seed", sea["seed"])
+    if "frequency_spacing" in sea and sea["frequency_spacing"] not in ("uniform", "geometric", "random"):
+        raise ScenarioError(f"sea.frequency_spacing must be \"uniform\", \"geometric\" or \"random\", "
+                            f"got {sea['frequency_spacing']!r}")
+    if "scale_to_Hs" in sea and not isinstance(sea["scale_to_Hs"], bool):
+        raise ScenarioError(f"sea.scale_to_Hs must be true or false, got {sea['scale_to_Hs']!r}")
     noise = dict(data.get("noise", {}))
     if "seed" in noise:
         _seed("noise.seed", noise["seed"])
