@@ -107,11 +107,45 @@ from ..parameters import TABLE_II, BlueROV2
 from .lag import LagPredictor, lag_steps as _lag_steps
 from .stability import DERIVATIVES
 
-# Chosen gains (module docstring): surge retuned, heave as the authors', pitch retuned.
-KP_DEFAULT = (2.0, 1.2, 4.0)    # 1/s: velocity demand per unit error
-KD_DEFAULT = (1.0, 3.0, 2.0)    # velocity demand per unit of e_k - e_{k-1} ("difference")
-KV_DEFAULT = (1.0, 1.2, 0.1)    # mu per m/s (surge, heave), per rad/s (pitch)
-AUTHORS_GAINS = {"Kp": (1.2, 1.2, 0.5), "Kd": (3.0, 3.0, 1.0), "Kv": (1.2, 1.2, 1.2)}
+# Gain sets (module docstring). "designed" (the default) from the design rule of
+# ``stability.DESIGN_RULE``; "previous" the defaults before it (surge retuned, heave as the
+# authors', pitch retuned with a soft K_v), kept so that earlier results can be reproduced;
+# "authors" the authors' public code (unstable in pitch with Table II).
+GAIN_SETS = {
+    "designed": {"Kp": (4.0, 4.5, 6.0), "Kd": (2.5, 2.0, 1.0), "Kv": (1.25, 1.5, 0.16)},
+    "previous": {"Kp": (2.0, 1.2, 4.0), "Kd": (1.0, 3.0, 2.0), "Kv": (1.0, 1.2, 0.1)},
+    "authors": {"Kp": (1.2, 1.2, 0.5), "Kd": (3.0, 3.0, 1.0), "Kv": (1.2, 1.2, 1.2)},
+}
+GAINS_DEFAULT = "designed"
+KP_DEFAULT = GAIN_SETS[GAINS_DEFAULT]["Kp"]    # 1/s: velocity demand per unit error
+KD_DEFAULT = GAIN_SETS[GAINS_DEFAULT]["Kd"]    # velocity demand per unit of e_k - e_{k-1} ("difference")
+KV_DEFAULT = GAIN_SETS[GAINS_DEFAULT]["Kv"]    # mu per m/s (surge, heave), per rad/s (pitch)
+AUTHORS_GAINS = GAIN_SETS["authors"]
+PREVIOUS_GAINS = GAIN_SETS["previous"]
+
+
+def gain_set(name: str) -> dict:
+    """The named gain set {"Kp": ..., "Kd": ..., "Kv": ...} (``GAIN_SETS``)."""
+    if name not in GAIN_SETS:
+        raise ValueError(f"gains must be one of {tuple(GAIN_SETS)}, got {name!r}")
+    return {k: tuple(v) for k, v in GAIN_SETS[name].items()}
+
+
+def resolve_gains(gains: str, Kp, Kd, Kv) -> dict:
+    """The gains an FMU runs with: ``gains = "custom"`` takes Kp, Kd, Kv as given; a set's
+    name takes that set, and then Kp, Kd, Kv must be left at their defaults (the designed
+    set), so that a scenario never silently mixes a named set with explicit values."""
+    if gains == "custom":
+        return {"Kp": Kp, "Kd": Kd, "Kv": Kv}
+    chosen = gain_set(gains)
+    for key, value, default in (("Kp", Kp, KP_DEFAULT), ("Kd", Kd, KD_DEFAULT), ("Kv", Kv, KV_DEFAULT)):
+        if tuple(float(x) for x in np.asarray(value, dtype=float).reshape(-1)) != tuple(default):
+            raise ValueError(f"gains = {gains!r} names a set, so {key} must be left at its default "
+                             f"{list(default)!r}, got {np.asarray(value).tolist()!r} (use gains = 'custom' "
+                             f"to give explicit values)")
+    return chosen
+
+
 DERIVATIVE_DEFAULT = "difference"
 
 

@@ -7,6 +7,9 @@ from components.fmi.table_ii import rov_from, rov_params
 
 # C-PD's parameters and inputs, shared with the feed-forward controller that contains it.
 GAINS = (
+    Param("gains", "custom", description="custom: Kp, Kd, Kv as given (default: the designed set); or a named "
+          "set, with Kp, Kd, Kv left at their defaults: " + ", ".join(cpd.GAIN_SETS) + " (components.control.cpd)",
+          kind=str),
     Param("Kp", cpd.KP_DEFAULT, ("1/s", "1/s", "1/s"), "position gain (velocity demand per unit error)", DOF_LABELS),
     Param("Kd", cpd.KD_DEFAULT, "1", "derivative gain (see derivative)", DOF_LABELS),
     Param("Kv", cpd.KV_DEFAULT, ("s/m", "s/m", "s/rad"), "velocity gain (mu per unit velocity error)", DOF_LABELS),
@@ -36,5 +39,6 @@ class CPD(ComponentSlave):
 
     @staticmethod
     def build(p):
-        return cpd.CascadedPD(Kp=p["Kp"], Kd=p["Kd"], Kv=p["Kv"], derivative=p["derivative"], dt=p["dt"],
+        return cpd.CascadedPD(**cpd.resolve_gains(p["gains"], p["Kp"], p["Kd"], p["Kv"]),
+                              derivative=p["derivative"], dt=p["dt"],
                               params=rov_from(p), lag_steps=p["lag_steps"])

@@ -1,5 +1,5 @@
 """FMU adapter of the feed-forward controller (:class:`components.control.ff.FeedForward`)."""
-from components.control import ff
+from components.control import cpd, ff
 from components.control.cpd_fmu import ESTIMATE, GAINS, LAG, REFERENCE
 from components.fmi.adapter import DOF_LABELS, LOAD_LABELS, LOAD_UNITS, ComponentSlave, Port
 from components.fmi.table_ii import rov_from, rov_params
@@ -28,5 +28,6 @@ class FF(ComponentSlave):
 
     @staticmethod
     def build(p):
-        return ff.FeedForward(Kp=p["Kp"], Kd=p["Kd"], Kv=p["Kv"], derivative=p["derivative"], dt=p["dt"],
+        return ff.FeedForward(**cpd.resolve_gains(p["gains"], p["Kp"], p["Kd"], p["Kv"]),
+                              derivative=p["derivative"], dt=p["dt"],
                               params=rov_from(p), lag_steps=p["lag_steps"])

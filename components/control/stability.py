@@ -26,6 +26,7 @@ factor on tau_max at which a DoF loses stability, with ``delay=1`` for a Jacobi 
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from functools import lru_cache
 from typing import Dict, Tuple
 
 import numpy as np
@@ -205,3 +206,146 @@ def gain_margin(plant: DofPlant, Kp: float, Kd: float, Kv: float, dt: float = 0.
                 lo, hi = (mid, hi) if radius(mid) < 1.0 else (lo, mid)
             return float(0.5 * (lo + hi))
     return float(upper)
+
+
+# ---------------------------------------------------------------------------------------------
+# Frequency-domain margins and the gain design (cpd.py's table).
+
+@lru_cache(maxsize=64)
+def _plant_zoh(plant: DofPlant, dt: float):
+    """ZOH of one DoF, cached: the design search evaluates thousands of gains per plant."""
+    return zoh(*plant.continuous(), dt)
+
+
+def _sampled_plant(plant: DofPlant, w: np.ndarray, dt: float):
+    """(P_x, P_v)(e^{j w dt}) = [1 0; 0 1] (zI - A_d)^-1 B_d of the ZOH-sampled DoF (2x2 inverse
+    written out, vectorised over w)."""
+    Ad, Bd = _plant_zoh(plant, dt)
+    z = np.exp(1j * np.asarray(w, dtype=float) * dt)
+    a, b, c, d = Ad[0, 0], Ad[0, 1], Ad[1, 0], Ad[1, 1]
+    det = (z - a) * (z - d) - b * c
+    P_x = ((z - d) * Bd[0, 0] + b * Bd[1, 0]) / det
+    P_v = (c * Bd[0, 0] + (z - a) * Bd[1, 0]) / det
+    return P_x, P_v
+
+
+def loop_response(plant: DofPlant, Kp: float, Kd: float, Kv: float, w, dt: float = 0.1,
+                  derivative: str = "difference", delay: int = 0) -> np.ndarray:
+    """The loop gain L(e^{j w dt}) broken at the plant input mu (negative feedback: the loop
+    is mu -> plant -> controller -> -mu), at angular frequencies ``w`` (rad/s, below the
+    Nyquist frequency pi / dt).
+
+    Plant: the ZOH-sampled DoF, position P_x(z) and velocity P_v(z) per unit mu; controller
+    (eq. `PIDcontrol` as cpd.py reads it): mu = K_v (K_p e + c K_d (1 - z^-1) e - v) with
+    e = -x, so L(z) = z^-delay K_v [ (K_p + c K_d (1 - z^-1)) P_x(z) + P_v(z) ]."""
+    c = _derivative_factor(derivative, dt)
+    delay = checks.integer("delay", delay, minimum=0)
+    w = np.atleast_1d(np.asarray(w, dtype=float))
+    P_x, P_v = _sampled_plant(plant, w, dt)
+    z = np.exp(1j * w * dt)
+    L = Kv * ((Kp + c * Kd * (1.0 - 1.0 / z)) * P_x + P_v) * z ** (-delay)
+    return L
+
+
+@dataclass(frozen=True)
+class Margins:
+    """Stability margins of one sampled DoF loop (``loop_margins``)."""
+
+    radius: float           # largest closed-loop pole modulus (per-step decay of the slowest mode)
+    gain_margin: float      # factor on the loop gain (on tau_max) to the stability limit
+    phase_margin: float     # deg, 180 + arg L at the gain crossover |L| = 1 (inf: no crossover)
+    crossover: float        # rad/s, the gain crossover frequency (nan: none)
+    delay_margin: float     # s, the extra pure delay the loop tolerates: PM / crossover
+    stiffness: float        # N/m or N m/rad, K_v K_p tau_max: the thrust per unit steady error
+    damping: float          # N s/m or N m s/rad, K_v tau_max: the thrust per unit velocity
+
+
+def loop_margins(plant: DofPlant, Kp: float, Kd: float, Kv: float, dt: float = 0.1,
+                 derivative: str = "difference", delay: int = 0, n: int = 4000) -> Margins:
+    """Gain and phase margin of ``loop_response`` on a frequency grid up to Nyquist (the
+    crossings refined by interpolation), the delay margin, and the closed-loop pole radius.
+    The gain margin here is the smallest 1 / |L| where the phase crosses -180 deg; it agrees
+    with :func:`gain_margin` (the pole-based bisection) when the loop is stable."""
+    w = np.linspace(1e-4, np.pi / dt, n)
+    L = loop_response(plant, Kp, Kd, Kv, w, dt, derivative, delay)
+    mag = np.abs(L)
+    phase = np.unwrap(np.angle(L))
+    gm = np.inf
+    # -180 deg crossings (and -180 - 360 k): where the imaginary part changes sign with Re < 0.
+    im = L.imag
+    for i in np.nonzero(np.sign(im[:-1]) != np.sign(im[1:]))[0]:
+        f = im[i] / (im[i] - im[i + 1])
+        re = L.real[i] + f * (L.real[i + 1] - L.real[i])
+        if re < 0.0:
+            gm = min(gm, -1.0 / re)
+    # At Nyquist the loop of a sampled system is real: a negative value there is a crossing.
+    if abs(im[-1]) < 1e-12 * max(mag[-1], 1e-300) and L.real[-1] < 0.0:
+        gm = min(gm, -1.0 / L.real[-1])
+    pm, wc = np.inf, np.nan
+    above = mag >= 1.0
+    for i in np.nonzero(above[:-1] & ~above[1:])[0]:        # last downward crossing counts
+        f = (mag[i] - 1.0) / (mag[i] - mag[i + 1])
+        wc = w[i] + f * (w[i + 1] - w[i])
+        ph = phase[i] + f * (phase[i + 1] - phase[i])
+        pm = min(pm, float(np.degrees(ph) % 360.0 - 180.0))
+    dm = np.radians(pm) / wc if np.isfinite(pm) and wc > 0 else np.inf
+    radius = spectral_radius(dof_poles(plant, Kp, Kd, Kv, dt, derivative, delay))
+    return Margins(radius, float(gm), float(pm), float(wc), float(dm),
+                   float(Kv * Kp * plant.tau_max), float(Kv * plant.tau_max))
+
+
+def disturbance_response(plant: DofPlant, Kp: float, Kd: float, Kv: float, w, dt: float = 0.1,
+                         derivative: str = "difference", delay: int = 0) -> np.ndarray:
+    """|x / d| at ``w`` (rad/s): the position (or pitch angle) per unit load d (N or N m)
+    entering beside the thrust, with the loop closed: P_x / tau_max / (1 + L). The wave
+    loads' band (peak periods 7-9 s, W1-W3) is where this sets the tracking error."""
+    _derivative_factor(derivative, dt)     # validates derivative
+    w = np.atleast_1d(np.asarray(w, dtype=float))
+    P_x, _ = _sampled_plant(plant, w, dt)
+    L = loop_response(plant, Kp, Kd, Kv, w, dt, derivative, delay)
+    return np.abs(P_x / plant.tau_max / (1.0 + L))
+
+
+# The design rule of cpd.py's gain table.
+DESIGN_RULE = {
+    "gain_margin": 2.5,     # the thrust may be 2.5 times what Table II says before instability
+    "phase_margin": 45.0,   # deg
+    "delay_margin": 0.075,  # s: three quarters of a step of extra lag (the EKF, the compute)
+    "radius": 0.95,         # no closed-loop mode slower than 2 s
+}
+WAVE_BAND = (0.5, 1.6)      # rad/s: the wave loads' band, peak periods 4-12 s around Table I's 7-9 s
+
+
+def design_objective(plant: DofPlant, Kp: float, Kd: float, Kv: float, dt: float = 0.1,
+                     derivative: str = "difference", band=WAVE_BAND) -> float:
+    """The largest position (or angle) response per unit load over the wave band: what the
+    design minimises (m/N or rad/(N m))."""
+    return float(disturbance_response(plant, Kp, Kd, Kv, np.linspace(*band, 12), dt,
+                                      derivative).max())
+
+
+def meets_rule(m: Margins, rule=None) -> bool:
+    """Whether margins ``m`` satisfy the design rule (``DESIGN_RULE`` by default)."""
+    rule = DESIGN_RULE if rule is None else rule
+    return (m.gain_margin >= rule["gain_margin"] and m.phase_margin >= rule["phase_margin"]
+            and m.delay_margin >= rule["delay_margin"] and m.radius <= rule["radius"])
+
+
+def design_dof(plant: DofPlant, Kp_grid, Kd_grid, step_gain_grid, dt: float = 0.1,
+               derivative: str = "difference", rule=None):
+    """The grid point (Kp, Kd, Kv) that minimises :func:`design_objective` among those that
+    meet the design rule; Kv enters through the per-step velocity-loop gain
+    g = Kv tau_max dt / inertia (the fraction of a velocity error the thrust removes in one
+    step), the quantity the margins depend on. Returns (Kp, Kd, Kv, objective, Margins)."""
+    best = None
+    for g in step_gain_grid:
+        Kv = float(g) * plant.inertia / (plant.tau_max * dt)
+        for Kp in Kp_grid:
+            for Kd in Kd_grid:
+                m = loop_margins(plant, float(Kp), float(Kd), Kv, dt, derivative, n=800)
+                if not meets_rule(m, rule):
+                    continue
+                obj = design_objective(plant, float(Kp), float(Kd), Kv, dt, derivative)
+                if best is None or obj < best[3] - 1e-12:
+                    best = (float(Kp), float(Kd), Kv, obj, m)
+    return best
