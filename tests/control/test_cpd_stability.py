@@ -8,7 +8,7 @@ from scipy.integrate import solve_ivp
 from scipy.signal import cont2discrete
 
 from components.control import CascadedPD
-from components.control.cpd import AUTHORS_GAINS, KD_DEFAULT, KP_DEFAULT, KV_DEFAULT
+from components.control.cpd import AUTHORS_GAINS, KD_DEFAULT, KP_DEFAULT, KV_DEFAULT, PREVIOUS_GAINS
 from components.control.stability import (DOFS, coupled_poles, cpd_poles, dof_plants,
                                           dof_poles, gain_margin, spectral_radius, zoh)
 from components.parameters import GRAVITY, TABLE_II
@@ -16,7 +16,10 @@ from components.vehicle.model import Vehicle
 
 DT = 0.1
 REF = np.array([50.0, 8.0, 0.0])
-CHOSEN = dict(Kp=KP_DEFAULT, Kd=KD_DEFAULT, Kv=KV_DEFAULT)
+# The analysis is checked on the previous default set (surge 2, 1, 1; heave 1.2, 3, 1.2;
+# pitch 4, 2, 0.1: slow enough modes to measure decay rates well); the designed defaults
+# are checked in test_cpd_design.py.
+CHOSEN = dict(PREVIOUS_GAINS)
 
 
 @pytest.fixture(scope="module")
@@ -142,8 +145,8 @@ def test_authors_gains_are_unstable_by_the_poles():
         assert spectral_radius(poles["pitch"]) > 4.0
         assert spectral_radius(coupled_poles(derivative=derivative, **AUTHORS_GAINS)) > 1.0
     # Surge read as a rate: the authors' surge and heave with a stable pitch loop.
-    mixed = dict(Kp=[1.2, 1.2, KP_DEFAULT[2]], Kd=[3.0, 3.0, KD_DEFAULT[2]],
-                 Kv=[1.2, 1.2, KV_DEFAULT[2]])
+    mixed = dict(Kp=[1.2, 1.2, CHOSEN['Kp'][2]], Kd=[3.0, 3.0, CHOSEN['Kd'][2]],
+                 Kv=[1.2, 1.2, CHOSEN['Kv'][2]])
     assert spectral_radius(coupled_poles(derivative="rate", **mixed)) > 1.0
     assert spectral_radius(coupled_poles(derivative="difference", **mixed)) < 1.0
 
@@ -163,8 +166,8 @@ def test_authors_gains_make_the_nonlinear_vehicle_oscillate_with_growing_pitch(d
 
 
 def test_authors_surge_read_as_rate_grows_in_the_nonlinear_vehicle():
-    mixed = dict(Kp=[1.2, 1.2, KP_DEFAULT[2]], Kd=[3.0, 3.0, KD_DEFAULT[2]],
-                 Kv=[1.2, 1.2, KV_DEFAULT[2]])
+    mixed = dict(Kp=[1.2, 1.2, CHOSEN['Kp'][2]], Kd=[3.0, 3.0, CHOSEN['Kd'][2]],
+                 Kv=[1.2, 1.2, CHOSEN['Kv'][2]])
     x0 = np.r_[REF + [1e-4, 0.0, 0.0], 0.0, 0.0, 0.0]
     states, _ = simulate_vehicle(mixed, "rate", x0, 300)
     u = states[:, 3]
@@ -173,7 +176,7 @@ def test_authors_surge_read_as_rate_grows_in_the_nonlinear_vehicle():
     assert np.max(np.abs(states[200:, 3])) < 1e-2 * np.max(np.abs(states[:50, 3]))
 
 
-def test_chosen_gains_are_stable_with_margin(plants):
+def test_previous_gains_are_stable_with_margin(plants):
     for i, dof in enumerate(DOFS):
         g = [CHOSEN[k][i] for k in ("Kp", "Kd", "Kv")]
         assert spectral_radius(dof_poles(plants[dof], *g, DT, "difference")) < 0.95
@@ -182,7 +185,7 @@ def test_chosen_gains_are_stable_with_margin(plants):
         assert spectral_radius(dof_poles(plants[dof], *g, DT, "rate")) < 1.0
     for kw in ({}, {"delay": 1}, {"derivative": "rate"}):
         assert spectral_radius(coupled_poles(**CHOSEN, **kw)) < 0.98
-    poles = CascadedPD().poles()
+    poles = CascadedPD(**CHOSEN).poles()
     for dof in DOFS:
         np.testing.assert_array_equal(poles[dof], cpd_poles(**CHOSEN)[dof])
 
