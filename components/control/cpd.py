@@ -24,74 +24,88 @@ divided by dt, so K_d then has the units of K_p (1/s); ``"rate"`` uses (e_k - e_
 and a dimensionless K_d. The two readings are the same controller when K_d(difference) =
 dt * K_d(rate). On the first step (no previous error) e_dot = 0: no derivative kick.
 
-Gains: a discrete-time stability analysis (``components.control.stability``)
-----------------------------------------------------------------------------
-The paper gives no gains; the authors' public code uses K_p = [1.2, 1.2, 0.5],
-K_d = [3, 3, 1], K_v = 1.2. Each DoF was linearised about rest from the vehicle model itself
+Gains: designed from the sampled loop's margins (``components.control.stability``)
+-------------------------------------------------------------------------------------
+The paper gives no gains. Each DoF is linearised about rest from the vehicle model itself
 (inertia incl. added mass, linear drag, pitch restoring stiffness z_B B = 3.21 N m/rad, thrust
-scaling tau_max = [98.99 N, 140 N, 16.8 N m]) and the sampled loop (dt = 0.1 s, zero-order
-hold, controller then vehicle in sequence as in the Gauss-Seidel master) closed with the law
-above. "Poles" are the discrete closed-loop eigenvalues (|z| < 1 stable; the largest |z| is
-the per-step decay of the slowest mode: 0.91 is a 1.1 s time constant); "GM" is the factor on
-tau_max at which the loop loses stability; "GM Jacobi" is the same with a one-step delay
-(controller and vehicle run in parallel); "-" means unstable as is.
+scaling tau_max = [98.99 N, 140 N, 16.8 N m]) and the loop is analysed as the discrete-time
+system the master runs: dt = 0.1 s, zero-order hold, the controller reading the estimate of
+t_k and the vehicle applying its mu over [t_k, t_{k+1}] (Gauss-Seidel: no extra delay). The
+loop gain broken at mu is L(z) = K_v [(K_p + c K_d (1 - z^-1)) P_x(z) + P_v(z)]
+(``stability.loop_response``).
 
-=====  ===============  ==========  ================================  =====  ==========
-DoF    Kp, Kd, Kv       reading     discrete poles                    GM     GM Jacobi
-=====  ===============  ==========  ================================  =====  ==========
-**authors' gains**
-surge  1.2, 3, 1.2      difference  0.911, 0.119 +- 0.300j            2.99   1.12
-surge  1.2, 3, 1.2      rate        0.971, -0.349 +- 0.925j           1.02   -
-heave  1.2, 3, 1.2      difference  0.915, 0.171 +- 0.236j            3.57   1.37
-heave  1.2, 3, 1.2      rate        0.972, -0.220 +- 0.866j           1.25   -
-pitch  0.5, 1, 1.2      difference  -4.139, 0.943, -0.058             -      -
-pitch  0.5, 1, 1.2      rate        -6.005, 0.968, -0.387             -      -
-**chosen gains** (defaults)
-surge  2.0, 1.0, 1.0    difference  0.792, 0.444, 0.075               3.60   1.50
-surge  2.0, 1.0, 1.0    rate        0.905, 0.081 +- 0.533j            3.44   -
-heave  1.2, 3, 1.2      difference  0.915, 0.171 +- 0.236j            3.57   1.37
-heave  1.2, 3, 1.2      rate        0.972, -0.220 +- 0.866j           1.25   -
-pitch  4.0, 2.0, 0.1    difference  0.568 +- 0.261j, 0.096            4.54   1.55
-pitch  4.0, 2.0, 0.1    rate        0.838, 0.017 +- 0.669j            2.30   -
-=====  ===============  ==========  ================================  =====  ==========
+Design rule (``stability.DESIGN_RULE``, ``stability.design_dof``): among gains with
 
-The full 3-DoF linearisation (``stability.coupled_poles``: surge-pitch added-mass coupling
-X_qdot = 0.67 kg m, which is large next to the pitch inertia) has spectral radius 4.51
-(authors', difference), 6.58 (authors', rate) and, for the chosen gains, 0.915 (difference),
-0.936 (difference, Jacobi), 0.972 (rate).
+* gain margin >= 2.5 (the thrust may be 2.5 times Table II's before the loop goes unstable),
+* phase margin >= 45 deg, delay margin >= 75 ms (3/4 of a step of extra lag, for the EKF),
+* closed-loop pole radius <= 0.95,
 
-Rule used: keep the authors' gains for a DoF when they are stable with a gain margin of at
-least 2.5 in their own reading and the coupled loop stays stable when read as a rate and,
-separately, with a one-step delay; otherwise retune that DoF, keeping at least the authors'
-position stiffness K_v K_p and better wave rejection. (Read as a rate *and* delayed, the
-heave loop, and so the coupled loop, is unstable: radius 1.39.)
+take the one that minimises the largest position (angle) response per unit load over the
+wave band 0.5-1.6 rad/s (``stability.design_objective``; a search over K_p in 0.5..8,
+K_d in 0..3, and K_v through the per-step velocity gain K_v tau_max dt / inertia in 0.2..1.6),
+then round. In the wave band the response is about 1 / (K_v K_p tau_max), so the rule
+raises the stiffness until the margins bind: the phase and gain margins bind in every DoF.
 
-* Heave keeps the authors' gains (GM 3.6; coupled loop stable read as a rate or delayed).
-* Pitch is unstable with the authors' gains in either reading: Table II's pitch inertia
-  (I_y + M_qdot = 0.388 kg m^2) is tiny next to tau_max = 16.8 N m, so a velocity gain of 1.2
-  puts the velocity-loop pole near 1 - 1.2 * 16.8 / 0.388 * dt = -4.2. K_v is cut to 0.1 (a
-  velocity-loop gain per step of 0.43) and K_p, K_d are raised to give a position stiffness
-  K_v K_p tau_max = 6.7 N m/rad, twice the hull's own z_B B (the authors' numbers ask for
-  10 N m/rad, which the reduced velocity gain cannot carry with margin). It settles in about
-  0.2 s (slowest |z| = 0.625) and stays stable read as a rate.
-* Surge with the authors' gains is stable in their reading (GM 3), but the coupled loop is
-  not once the derivative is read as a rate (radius 1.03) or delayed one step (1.02), and
-  read as a rate alone it has a lightly damped 3 Hz pair (|z| = 0.99) with no margin
-  (GM 1.02). Surge is retuned
-  to K_p = 2, K_d = 1, K_v = 1: stiffness K_v K_p = 2.0 (authors' 1.44), wave-force response at
-  the W1 peak period 7.1 s 8 % lower, the steady error on the mission's 0.067 m/s legs
-  e = (v + (X_u + X_uu v) v / (K_v X_max)) / K_p = 4.1 cm instead of 6.6 cm, and a third
-  of the authors' derivative gain, which matters with noisy position fixes.
-* No integral action (C-PD is a PD): the net buoyancy B - W = 2 N leaves a steady depth offset
-  (B - W) / (K_v K_p Z_max) = 2 / 201.6 = 1 cm above the reference.
+Saturation. The wave loads set what each loop needs: in surge and heave their standard
+deviation (40-70 N, W1-W3) is a large part of X_max = 99 N, Z_max = 140 N, so those loops
+saturate whatever the gains (4-16 % of the steps, measured) and more stiffness only helps
+between saturations; in pitch the largest moment, the Munk moment of the vehicle's own
+velocity (``benchmarks/moment_budget.py``: 1.2 N m RMS, peaks of 9 N m in cpd_W1), is half of
+tau_max = 16.8 N m, while the previous pitch loop answered 9 N m with a stiffness of only
+6.7 N m/rad (an error of 1.3 rad) and never saturated. The designed pitch loop is 2.4 times
+stiffer (16.1 N m/rad); a stiffer one (e.g. K_p 5, K_d 1, K_v 0.3: 25 N m/rad) has a gain
+margin of 1.5 and a phase margin of 34 deg. The pitch thrust still does not saturate in
+W1-W3 (its largest |mu| is 0.46-0.71 in cpd_W1-W3), so the margins, not the authority, limit it.
 
-Under a real Jacobi master the loss is worse than the "GM Jacobi" delay: the controller's
-output is then computed with the inputs of its last step, so e_k - e_{k-1} = 0 and the
-derivative term vanishes (measured: the loop does not change with K_d); ``lag_steps``
-(``components.control.lag``) restores it with the delay.
+"r" the closed-loop pole radius (the slowest mode decays as r^k; 2 % after ln 0.02 / ln r
+steps), "GM" the gain margin, "PM" the phase margin at the crossover "w_c", "DM" the delay
+margin PM / w_c, "K" the stiffness K_v K_p tau_max (N/m, N m/rad), "r Jacobi" the radius
+with a one-step delay (a Jacobi master without ``lag_steps``). Derivative "difference".
 
-The analysis is about rest: saturation of mu (which large waves reach) and the quadratic
-drag (which only adds damping) are not in it.
+=========  =====  ================  =====  ====  =====  ========  =====  =====  ========
+set        DoF    Kp, Kd, Kv        r      GM    PM     w_c       DM     K      r Jacobi
+=========  =====  ================  =====  ====  =====  ========  =====  =====  ========
+designed   surge  4, 2.5, 1.25      0.630  2.87  45.2   9.3 r/s   85 ms  495    1.054
+designed   heave  4.5, 2, 1.5       0.533  2.85  45.4   9.2 r/s   86 ms  945    1.048
+designed   pitch  6, 1, 0.16        0.541  2.84  45.2   9.6 r/s   82 ms  16.1   1.062
+previous   surge  2, 1, 1           0.792  3.60  61.4   6.4 r/s   168 ms 198    0.832
+previous   heave  1.2, 3, 1.2       0.915  3.57  66.0   7.3 r/s   159 ms 202    0.915
+previous   pitch  4, 2, 0.1         0.625  4.54  62.3   6.8 r/s   161 ms 6.7    0.866
+authors    pitch  0.5, 1, 1.2       4.14   -     -      -         -      10.1   -
+=========  =====  ================  =====  ====  =====  ========  =====  =====  ========
+
+The full 3-DoF linearisation (``stability.coupled_poles``, with the surge-pitch added-mass
+coupling X_qdot = 0.67 kg m) has radius 0.641 for the designed gains (0.987 read as a rate),
+0.915 for the previous. The designed gains settle a small calm-water step within 2 % in
+6-9 steps (tests/control/test_cpd_design.py checks the nonlinear vehicle against this).
+
+What the designed gains give up: the margin for an uncompensated one-step delay. Under a
+Jacobi master without lag compensation every DoF is unstable (r Jacobi > 1; the previous
+gains stayed stable there with GM 1.4-1.6); run Jacobi with ``lag_steps = 2``
+(``components.control.lag``), which restores the Gauss-Seidel loop, or with
+``gains = "previous"``.
+
+Gain sets (``GAIN_SETS``; the FMU parameter ``gains``): ``"designed"`` (the default),
+``"previous"`` (the defaults until the design: surge retuned from the authors' for the
+coupled loop's margin, heave the authors', pitch with the soft K_v = 0.1 that made the
+authors' pitch loop stable), reproducing earlier results bit for bit, and ``"authors"``
+(the authors' public code: K_p = [1.2, 1.2, 0.5], K_d = [3, 3, 1], K_v = 1.2; unstable in
+pitch with Table II's pitch inertia I_y + M_qdot = 0.388 kg m^2, the velocity-loop pole near
+1 - 1.2 * 16.8 / 0.388 * dt = -4.2). In the FMUs ``gains = "custom"`` (the default) takes
+K_p, K_d, K_v as given (their defaults are the designed set); a set's name takes that set
+and refuses explicit K values beside it.
+
+No integral action (C-PD is a PD): the net buoyancy B - W = 2 N leaves a steady depth offset
+(B - W) / (K_v K_p Z_max) = 2 / 945 = 2 mm above the reference (1 cm with the previous gains).
+
+Under a real Jacobi master the derivative also vanishes: the controller's output is then
+computed with the inputs of its last step, so e_k - e_{k-1} = 0 (measured: the loop does not
+change with K_d); ``lag_steps`` restores it with the delay.
+
+The analysis is about rest: saturation of mu (which large waves reach in surge and heave) and
+the quadratic drag (which only adds damping) are not in it, nor the Munk moment
+(Z_wdot - X_udot) u w, whose slope is zero at rest but not about a vehicle moving with the
+waves (``benchmarks/moment_budget.py``).
 
 :meth:`CascadedPD.poles` recomputes the per-DoF poles for any gains.
 """

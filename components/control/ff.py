@@ -45,11 +45,14 @@ hold: the load is held over the step in the vehicle as in the truth, so none is 
 
 Measured (scenarios ff_W1-3 against cpd_W1-3, 300 s mission): the load preview at k = 0 is
 within 2-4 % of std(tau_E) in surge and heave (5 % in pitch), yet the surge and heave loads
-(std 40-70 N against X_max = 99 N, Z_max = 140 N) still drive mu into saturation 6-12 % of
-the time, and that is where the remaining tracking error comes from. FF cuts the RMSE by
-40-44 % in surge, 20-40 % in heave and 36-41 % in pitch (the wave moment itself is small,
-std ~0.2 N m; the pitch error is mostly the surge-pitch added-mass coupling, which the
-cancelled surge load no longer excites).
+(std 40-70 N against X_max = 99 N, Z_max = 140 N) still drive mu into saturation 7-15 % of
+the time, and that is where the remaining tracking error comes from. With the designed C-PD
+gains (``components.control.cpd``, which the FF inherits) FF cuts the RMSE by 30-33 % in
+surge, 16-23 % in heave and 18-21 % in pitch (with the previous, softer gains: 40-44 %,
+20-40 %, 36-41 %; table in docs/choices.md). The wave moment itself is small (std ~0.2 N m):
+the pitch error comes from the Munk moment of the vehicle's own velocity and the surge-pitch
+added-mass coupling (``benchmarks/moment_budget.py``), which the cancelled surge and heave
+loads excite less.
 
 Ports (contract)
     inputs  "x_hat" = [x, depth, theta, u, w, q] state estimate

@@ -22,6 +22,11 @@ inertia M_ii (for pitch I_y + M_qdot, as Table II reads) and the others held;
 :func:`coupled_poles` keeps the full 3-DoF coupling (the surge-pitch added mass X_qdot, large
 next to the pitch inertia) as a check on the per-DoF reading. :func:`gain_margin` gives the
 factor on tau_max at which a DoF loses stability, with ``delay=1`` for a Jacobi master.
+
+In the frequency domain, :func:`loop_response` is the loop gain L(z) broken at mu,
+:func:`loop_margins` its gain, phase and delay margins (with the pole radius, also with one
+more step of delay), :func:`disturbance_response` the closed loop's position response to a
+load; :func:`design_dof` picks the gains of cpd.py's table by ``DESIGN_RULE``.
 """
 from __future__ import annotations
 
@@ -258,6 +263,7 @@ class Margins:
     delay_margin: float     # s, the extra pure delay the loop tolerates: PM / crossover
     stiffness: float        # N/m or N m/rad, K_v K_p tau_max: the thrust per unit steady error
     damping: float          # N s/m or N m s/rad, K_v tau_max: the thrust per unit velocity
+    radius_delayed: float   # the pole radius with one more step of delay (a Jacobi master)
 
 
 def loop_margins(plant: DofPlant, Kp: float, Kd: float, Kv: float, dt: float = 0.1,
@@ -290,8 +296,9 @@ def loop_margins(plant: DofPlant, Kp: float, Kd: float, Kv: float, dt: float = 0
         pm = min(pm, float(np.degrees(ph) % 360.0 - 180.0))
     dm = np.radians(pm) / wc if np.isfinite(pm) and wc > 0 else np.inf
     radius = spectral_radius(dof_poles(plant, Kp, Kd, Kv, dt, derivative, delay))
+    delayed = spectral_radius(dof_poles(plant, Kp, Kd, Kv, dt, derivative, delay + 1))
     return Margins(radius, float(gm), float(pm), float(wc), float(dm),
-                   float(Kv * Kp * plant.tau_max), float(Kv * plant.tau_max))
+                   float(Kv * Kp * plant.tau_max), float(Kv * plant.tau_max), delayed)
 
 
 def disturbance_response(plant: DofPlant, Kp: float, Kd: float, Kv: float, w, dt: float = 0.1,
@@ -313,6 +320,10 @@ DESIGN_RULE = {
     "delay_margin": 0.075,  # s: three quarters of a step of extra lag (the EKF, the compute)
     "radius": 0.95,         # no closed-loop mode slower than 2 s
 }
+# Not in the rule: stability with one more step of delay (Margins.radius_delayed). The
+# Gauss-Seidel master gives none; under Jacobi the controllers' lag_steps = 2 restores the
+# undelayed loop. Asking for it as well caps the coupled pitch loop near the previous, soft
+# gains (stiffness 9 N m/rad), which is what the rule is meant to fix.
 WAVE_BAND = (0.5, 1.6)      # rad/s: the wave loads' band, peak periods 4-12 s around Table I's 7-9 s
 
 
@@ -328,7 +339,8 @@ def meets_rule(m: Margins, rule=None) -> bool:
     """Whether margins ``m`` satisfy the design rule (``DESIGN_RULE`` by default)."""
     rule = DESIGN_RULE if rule is None else rule
     return (m.gain_margin >= rule["gain_margin"] and m.phase_margin >= rule["phase_margin"]
-            and m.delay_margin >= rule["delay_margin"] and m.radius <= rule["radius"])
+            and m.delay_margin >= rule["delay_margin"] and m.radius <= rule["radius"]
+            and m.radius_delayed <= rule.get("radius_delayed", np.inf))
 
 
 def design_dof(plant: DofPlant, Kp_grid, Kd_grid, step_gain_grid, dt: float = 0.1,

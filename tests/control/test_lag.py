@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from components.control import nmpc_loop as loop
-from components.control.cpd import CascadedPD
+from components.control.cpd import PREVIOUS_GAINS, CascadedPD
 from components.control.ff import FeedForward
 from components.control.lag import LagPredictor
 from components.control.nmpc import NMPC
@@ -41,12 +41,15 @@ def vehicle(params=NEUTRAL, x0=X0):
     return Vehicle(x0=x0, sigma=np.zeros(6), params=params)
 
 
+# The lag tests run the previous default gains (components.control.cpd "previous"): the
+# values below were recorded with them, and the uncompensated delayed loop they compare
+# against stays stable with them (the designed gains need lag_steps under Jacobi).
 def cpd(lag, params=NEUTRAL):
-    return CascadedPD(params=params, lag_steps=lag)
+    return CascadedPD(params=params, lag_steps=lag, **PREVIOUS_GAINS)
 
 
 def ff(lag, params=NEUTRAL):
-    return FeedForward(params=params, lag_steps=lag)
+    return FeedForward(params=params, lag_steps=lag, **PREVIOUS_GAINS)
 
 
 def deviation(a, b):
@@ -74,9 +77,9 @@ def test_lag_steps_zero_is_the_controller_without_the_option(name):
 
     def make(**kw):
         if name == "cpd":
-            return CascadedPD(**kw)
+            return CascadedPD(**PREVIOUS_GAINS, **kw)
         if name == "ff":
-            return FeedForward(**kw)
+            return FeedForward(**PREVIOUS_GAINS, **kw)
         return NMPC(timing=False, codegen=False, **kw)
 
     def go(c):

@@ -39,6 +39,9 @@ fmu = "EKF"
 fmu = "Reference"
 [fmus.controller]
 fmu = "CPD"
+# The previous gains: the Jacobi comparison below runs the loop without lag compensation,
+# which the designed gains need under Jacobi (components/control/cpd.py).
+parameters = { gains = "previous" }
 [[connections]]
 from = "vehicle.eta"
 to = "waves.eta"
