@@ -67,7 +67,8 @@ Fallback (counted in ``stats.fallbacks``)
     ``time_limit``) is not applied. The controller applies the last successful plan shifted
     to the current step, mu = U*_j[k - j] for the plan U* of step j, while k - j < N
     (``stats.fallback`` = 1); once that plan is used up, the cascaded PD controller
-    (``components.control.cpd``, eq. `PIDcontrol`, default gains) on x_hat and the reference
+    (``components.control.cpd``, eq. `PIDcontrol`, the "previous" gain set, which it has
+    always used, so NMPC results do not move with the C-PD's defaults) on x_hat and the reference
     at t_k (``stats.fallback`` = 2). The C-PD is stepped every step, so its derivative memory
     is current when it takes over. The next solve is warm-started from the last good plan
     shifted further.
@@ -133,7 +134,7 @@ from .. import checks
 from ..component import Component
 from ..parameters import TABLE_II, BlueROV2
 from . import nmpc_ocp
-from .cpd import CascadedPD
+from .cpd import PREVIOUS_GAINS, CascadedPD
 from .lag import LagPredictor, lag_steps as _lag_steps
 from .nmpc_ocp import NP, NU, NX, OcpConfig
 
@@ -253,7 +254,7 @@ class NMPC(Component):
         self.N = self.config.N
         self.dt = self.config.dt
         self.params = params
-        self.cpd = CascadedPD(dt=self.dt, params=params)
+        self.cpd = CascadedPD(dt=self.dt, params=params, **PREVIOUS_GAINS)
         self.lag_steps = _lag_steps(lag_steps)
         if self.lag_steps and max_horizon is not None and self.config.N + 1 > max_horizon:
             raise ValueError(f"with lag_steps > 0 the reference is read one row later: N must be "
