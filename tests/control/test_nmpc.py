@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from components.control import nmpc_ocp
-from components.control.cpd import CascadedPD
+from components.control.cpd import PREVIOUS_GAINS, CascadedPD
 from components.control.nmpc import NMPC
 from components.control.nmpc_ocp import Layout, OcpConfig, shooting_step
 from components.parameters import TABLE_II
@@ -240,7 +240,7 @@ def test_failed_solve_applies_the_shifted_plan_then_the_cpd():
     _, U = good.last_plan()
     failing = NMPC(N=N, max_iter=0, timing=False)
     failing.set_state(good.get_state())
-    cpd = CascadedPD()
+    cpd = CascadedPD(**PREVIOUS_GAINS)      # the NMPC's fallback gains
     cpd.set_state(good.get_state()["cpd"])
     for k in range(1, N + 3):
         out = failing.output(0.1 * k, given)

@@ -6,7 +6,7 @@ import pytest
 
 from components.control import nmpc_loop as loop
 from components.control import nmpc_ocp
-from components.control.cpd import CascadedPD
+from components.control.cpd import PREVIOUS_GAINS, CascadedPD
 from components.control.nmpc import NMPC
 from components.reference.square import SquareMission
 from components.vehicle.dynamics import restoring
@@ -102,7 +102,7 @@ def test_run_with_every_solve_failing_is_the_cpd_run():
     mission = SquareMission(**SHORT)
     n = 60
     failing = loop.run(NMPC(max_iter=0, timing=False), mission, n)
-    cpd = loop.run(CascadedPD(), mission, n)
+    cpd = loop.run(CascadedPD(**PREVIOUS_GAINS), mission, n)     # the NMPC's fallback gains
     np.testing.assert_array_equal(failing.x, cpd.x)
     np.testing.assert_array_equal(failing.mu, cpd.mu)
     stats = failing.outputs["stats"]
