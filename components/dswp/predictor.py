@@ -10,7 +10,9 @@ relation (a ``WaveComponents`` sea: theta_n = k_n x - omega_n t + eps_n) and pre
 now and each of the next N steps t_k + j dt, j = 0..N:
 
 * the wave load tau_E on the vehicle, by ``components.waves.loads.wave_loads`` (the one load
-  model, eq. `wave_forces`, the same code the true sea uses), with the pose held at the
+  model, eq. `wave_forces`, the same code the true sea uses, with the same physics options
+  ``munk``, ``drag``, ``wave_inertia`` of ``components.waves.physics``; the relative terms
+  use the estimated velocity x_hat[3:], held over the horizon), with the pose held at the
   current estimate over the horizon: the preview is of the disturbance at the point the
   vehicle is at, not along a trajectory the predictor would have to guess (a controller that
   plans a trajectory, the NMPC, can re-evaluate the same components along it);
@@ -76,7 +78,8 @@ Ports (a contract with the FMU adapter; element order matters)
             "window_start", "window_end" = [s] relative to t_k
             "preview_valid" = [1.0 or 0.0]
             "record_fill" = [fraction of the record filled, 0..1]
-Before the record is full every output but record_fill is zero. The outputs at t_k include
+Before the record is full, or with the estimate above the surface (depth < 0, where the load
+model ends), every output but record_fill is zero. The outputs at t_k include
 the sample zeta_buoy(t_k) (direct feedthrough of both inputs); ``advance`` then stores it.
 Hidden state (``get_state``): the record, the sample counter and the components of the last
 update.
@@ -92,7 +95,7 @@ from .. import checks, frames
 from ..component import Component
 from ..parameters import TABLE_II, BlueROV2
 from ..waves import dispersion as waves_dispersion
-from ..waves import loads
+from ..waves import loads, physics
 from ..waves.kinematics import WaveComponents
 from . import estimators, window
 
@@ -139,7 +142,9 @@ class DSWP(Component):
                  water_depth: float = 54.0, noise_std: float = 0.0, noise_seed: int = 0,
                  estimator: str = "ls", oversampling: int = 2, ridge: float = 1e-3,
                  second_order: bool = False, n_strips: int = loads.DEFAULT_N_STRIPS,
-                 relative_velocity: bool = False, params: BlueROV2 = TABLE_II):
+                 relative_velocity: Optional[bool] = None, munk: str = "absolute",
+                 drag: str = "absolute", wave_inertia: str = "paper",
+                 params: BlueROV2 = TABLE_II):
         self.dt = checks.positive("dt", dt)
         self.record_length = checks.positive("record_length", record_length)
         J = int(round(self.record_length / self.dt))
@@ -172,7 +177,9 @@ class DSWP(Component):
             raise ValueError(f"estimator must be one of {ESTIMATORS}, got {estimator!r}")
         self.estimator = estimator
         self.second_order = _flag("second_order", second_order)
-        self.relative_velocity = _flag("relative_velocity", relative_velocity)
+        # The same load model as the true sea (components.waves.physics).
+        self.physics = physics.from_flags(
+            physics.Physics(munk=munk, drag=drag, wave_inertia=wave_inertia), relative_velocity)
         self.n_strips = checks.integer("n_strips", n_strips, minimum=1)
         if not isinstance(params, BlueROV2):
             raise ValueError(f"params must be a BlueROV2, got {type(params).__name__}")
@@ -292,13 +299,16 @@ class DSWP(Component):
         out = {"tau_pred": np.zeros(3 * rows), "zeta_pred": np.zeros(rows),
                "v_p_pred": np.zeros(2), "window_start": np.zeros(1), "window_end": np.zeros(1),
                "preview_valid": np.zeros(1), "record_fill": np.array([self.record_fill])}
-        if est is None or est.waves is None:
+        if est is None or est.waves is None or x_hat[1] < 0.0:
+            # No record yet, or an estimate above the surface (where the load model ends):
+            # no preview (preview_valid = 0).
             return out
         waves = est.waves
         x, depth, theta = x_hat[0], x_hat[1], x_hat[2]
         times = t + self._lead
         tau = loads.wave_loads(waves, x, depth, theta, times, self.params, self.n_strips,
-                               self.relative_velocity, x_hat[3:] if self.relative_velocity else None)
+                               nu=x_hat[3:] if self.physics.needs_velocity else None,
+                               physics=self.physics)
         out["tau_pred"][:tau.size] = tau.ravel()
         out["zeta_pred"][:times.size] = waves.elevation(x, times)
         u, w = waves.velocity(x, frames.depth_to_z(depth), t)
