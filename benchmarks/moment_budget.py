@@ -26,6 +26,10 @@ the coefficients from ``components.parameters``, the one copy):
 It prints RMS and peaks over the mission [warmup, stop] and over an event window, and
 writes a figure of the terms around the event. With two results directories (e.g. the
 previous and the designed C-PD gains) both go in the table and the figure.
+
+The terms are those of the paper's physics preset (the Munk moment in the vehicle's
+Coriolis matrix, on the absolute velocity). A run with other physics options
+(``[physics]``, applied in the wave load) records their corrections inside M_E.
 """
 from __future__ import annotations
 
@@ -50,7 +54,6 @@ LABELS = {"munk_abs": "Munk, absolute nu (model)", "munk_rel": "Munk, nu - nu_p 
           "coupling": "coupling -M_udot u_dot", "M_E": "wave moment M_E",
           "restoring": "restoring -z_B B sin(theta)", "damping": "damping -D(q) q",
           "control": "control tau_M"}
-WAVE_KEYS = ("n_components", "second_order", "n_strips", "relative_velocity")
 
 
 def read_series(results: Path) -> dict:
@@ -72,13 +75,14 @@ def column(series: dict, name: str) -> np.ndarray:
 
 
 def sea_of(scen) -> WaveField:
-    """The scenario's sea, rebuilt in-process with its seed and wave parameters."""
-    spec = next((f for f in scen.fmus.values() if f.fmu == "WaveField"), None)
-    if spec is None:
+    """The scenario's sea, rebuilt in-process with the parameters the run gave its WaveField
+    (its own and the bound scenario values: seed, spacing, physics options)."""
+    from orchestrator.inprocess import declared_parameters, slave_class
+    name = next((n for n, f in scen.fmus.items() if f.fmu == "WaveField"), None)
+    if name is None:
         raise SystemExit(f"{scen.source}: no WaveField instance")
-    extra = {k: v for k, v in spec.parameters.items() if k in WAVE_KEYS}
-    return WaveField(sea_state=scen.sea.get("state", "W1"), wave_seed=scen.sea.get("seed", 0),
-                     water_depth=scen.geometry.get("water_depth", 54.0), **extra)
+    cls = slave_class("WaveField")
+    return cls.make_model(scenario_mod.resolve_parameters(scen, name, declared_parameters(cls), "WaveField"))
 
 
 def budget(series: dict, sea: WaveField, params=TABLE_II) -> dict:
