@@ -48,6 +48,10 @@ def scenario_data(controller: str, case: str, variant: str, lag: int, seed_index
     if seed_index:   # as a study numbers its runs: sea.seed = 1 + i, noise.seed = 2 + i
         data["sea"]["seed"] = data["sea"]["seed"] + seed_index
         data["noise"]["seed"] = data["noise"]["seed"] + seed_index
+    if controller in ("cpd", "ff"):
+        # the gains the report was measured on; the designed set needs lag compensation under
+        # Jacobi (scenarios/jacobi.toml, components/control/cpd.py)
+        data["fmus"]["controller"].setdefault("parameters", {})["gains"] = "previous"
     if variant != "gauss-seidel":
         data["experiment"]["algorithm"] = "jacobi"
     if variant == "jacobi+lag":
