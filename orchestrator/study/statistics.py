@@ -8,6 +8,17 @@ are independent: seed i draws new wave phases and new sensor noise for every run
 A reduction of a candidate against a baseline is paired by seed (both runs of seed i share
 the same sea and noise): r_i = 100 (1 - c_i / b_i) in %, positive when the candidate's
 value is smaller; the interval is that of the r_i.
+
+A rate (the loss-of-control rate of a controller in a case: k runs of n) is given with the
+Wilson score interval (E. B. Wilson, "Probable inference, the law of succession, and
+statistical inference", JASA 22, 1927): with p = k / n and z the standard normal quantile,
+
+    centre = (p + z^2 / 2n) / (1 + z^2 / n),
+    half   = z / (1 + z^2 / n) * sqrt(p (1 - p) / n + z^2 / 4n^2),
+
+which stays inside [0, 1] and is not empty at k = 0 or k = n (where the normal
+approximation p +- z sqrt(p (1 - p) / n) collapses to a point), the common case here: a
+controller that never loses control in M = 30 seeds has a rate in [0, 11.4 %].
 """
 from __future__ import annotations
 
@@ -77,3 +88,35 @@ def _clean(v):
     if isinstance(v, float) and not math.isfinite(v):
         return None
     return v
+
+
+@dataclass(frozen=True)
+class Rate:
+    """k events in n trials with the Wilson score interval [low, high]."""
+
+    k: int
+    n: int
+    rate: float          # k / n (NaN when n = 0)
+    low: float
+    high: float
+
+    def as_dict(self) -> Dict[str, Optional[float]]:
+        return {k: _clean(getattr(self, k)) for k in ("k", "n", "rate", "low", "high")}
+
+
+def wilson(k: int, n: int, confidence: float = CONFIDENCE) -> Rate:
+    """The rate k / n with its Wilson score interval (module docstring)."""
+    if isinstance(k, bool) or isinstance(n, bool) or not isinstance(k, int) or not isinstance(n, int) \
+            or n < 0 or not 0 <= k <= max(n, 0):
+        raise ValueError(f"wilson(k, n) needs integers 0 <= k <= n, got k={k!r}, n={n!r}")
+    if n == 0:
+        return Rate(0, 0, math.nan, math.nan, math.nan)
+    z = float(stats.norm.ppf(0.5 + confidence / 2.0))
+    p = k / n
+    denom = 1.0 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z / denom * math.sqrt(p * (1.0 - p) / n + z * z / (4.0 * n * n))
+    # Exactly 0 and 1 at the ends (rounding would put them a hair outside).
+    low = 0.0 if k == 0 else max(0.0, centre - half)
+    high = 1.0 if k == n else min(1.0, centre + half)
+    return Rate(k, n, p, low, high)

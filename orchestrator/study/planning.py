@@ -1,6 +1,8 @@
-"""Studies: the paper's matrix of sea states x controllers (Section "Results"), over many
-wave-phase and noise seeds, run in parallel on the local cores, with a report
-(:mod:`orchestrator.report`).
+"""The study's plan: the study file's format, its checks, the selection of the command
+line's options, and the list of runs (controller x case x seed) with each run's scenario.
+A study is the paper's matrix of sea states x controllers (Section "Results") over many
+wave-phase and noise seeds; :mod:`orchestrator.study.execution` runs the plan on Dask and
+:mod:`orchestrator.study.report` writes the report.
 
 A study file is a TOML file with a ``[study]`` table (``python -m orchestrator run FILE``
 recognises it by that table)::
@@ -14,7 +16,9 @@ recognises it by that table)::
     wave_seed = 1                   # optional, default 1: run i (0-based) has sea.seed =
     noise_seed = 2                  #   wave_seed + i and noise.seed = noise_seed + i, the same
                                     #   for every controller (comparisons are paired by seed)
-    workers = 2                     # optional, default: the number of cores
+    workers = 2                     # optional, default: the number of cores (local cluster)
+    scheduler = "tcp://host:8786"   # optional: submit to this running Dask scheduler instead
+                                    #   of a local cluster (--scheduler overrides it)
     run_figures = false             # optional, default false: each run's own figures
 
     [study.controllers]             # required: controller name -> scenario file, with
@@ -53,15 +57,9 @@ The study's output folder::
                                    timeseries.csv, summary.json, run.json (what was run)
     <out>/report.md, results.csv, runs.csv, reductions.csv, report.json, *.png  (the report)
 
-Running
-    The FMUs are built (or found current) once in the parent process and copied into
-    ``<out>/fmus/``, so that a rebuild elsewhere cannot change them under a running study;
-    every run's scenario points at those copies. The runs go to a
-    :class:`concurrent.futures.ProcessPoolExecutor` with the "spawn" context (each worker
-    loads its own FMUs), longest first. A run whose FMU fails is reported with status
-    "failed" and its message, an exception in a worker with status "error"; the others go
-    on. ``reuse=True`` keeps a run whose folder holds a successful run of exactly the same
-    scenario and FMU sources.
+Running: :mod:`orchestrator.study.execution` (the FMUs are built once on the client and
+travel to the Dask workers by content hash; each run's folder and study.json are written
+as each run completes).
 
 Selecting (``controllers=``, ``cases=``): only the selected runs are planned, and only
 their scenario files must exist; a requested one that is missing stops the study before
@@ -70,28 +68,22 @@ anything runs, naming every missing file.
 from __future__ import annotations
 
 import copy
-import json
+import hashlib
 import math
 import os
 import shutil
-import sys
-import time
 import tomllib
-import traceback
 import zipfile
-from concurrent.futures import ProcessPoolExecutor, as_completed
-from concurrent.futures.process import BrokenProcessPool
-from dataclasses import asdict, dataclass, field
-from multiprocessing import get_context
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 
-from . import scenario as sc
-from .scenario import ScenarioError, name_and_description, read_toml
+from .. import scenario as sc
+from ..scenario import ScenarioError, name_and_description, read_toml
 
 MAX_SEEDS = 100_000      # runs per case and controller (the plan is built in memory)
 EXPERIMENT_KEYS = ("start", "stop", "step", "warmup", "algorithm")
-_STUDY_KEYS = ("cases", "seeds", "wave_seed", "noise_seed", "workers", "run_figures", "controllers",
+_STUDY_KEYS = ("cases", "seeds", "wave_seed", "noise_seed", "workers", "scheduler", "run_figures", "controllers",
                "experiment", "compare", "figures")
 _CONTROLLER_KEYS = ("scenario", "label", "parameters")
 _COMPARE_KEYS = ("candidate", "baseline", "label")
@@ -99,7 +91,7 @@ _FIGURE_KEYS = ("trajectory_case", "time_history_case", "segment")
 LABELS = {"cpd": "C-PD", "ff": "FF", "nmpc": "NMPC"}
 DEFAULT_COMPARE = (("nmpc", "ff"), ("ff", "cpd"), ("nmpc", "cpd"))
 # Relative cost of one run by controller (scheduling order only: the longest start first).
-_COST = {"nmpc": 10.0, "ff": 2.5, "cpd": 1.0}
+COST = {"nmpc": 10.0, "ff": 2.5, "cpd": 1.0}
 
 
 class StudyInterrupted(KeyboardInterrupt):
@@ -152,6 +144,7 @@ class Study:
     base_dir: Path
     source: Optional[Path]
     data: Dict[str, Any] = field(repr=False, default_factory=dict)
+    scheduler: Optional[str] = None                 # a Dask scheduler's address, None: local
 
 
 @dataclass(frozen=True)
@@ -205,6 +198,7 @@ def parse(data: Dict[str, Any], default_name: str = "study", base_dir=None,
     noise_seed = _int("study.noise_seed", st.get("noise_seed", 2), minimum=0)
     _seed_range(seeds, wave_seed, noise_seed)
     workers = _int("study.workers", st.get("workers", os.cpu_count() or 1), minimum=1)
+    scheduler = _scheduler("study.scheduler", st.get("scheduler"))
     run_figures = st.get("run_figures", False)
     if not isinstance(run_figures, bool):
         raise StudyError(f"study.run_figures must be true or false, got {run_figures!r}")
@@ -230,7 +224,17 @@ def parse(data: Dict[str, Any], default_name: str = "study", base_dir=None,
             raise StudyError(f"study.figures.segment must be [t0, t1] with t0 < t1, got {seg!r}")
     return Study(name, description, tuple(cases), controllers, seeds, wave_seed, noise_seed, workers,
                  run_figures, experiment, compare, figures,
-                 Path(base_dir) if base_dir else Path.cwd(), source, dict(data))
+                 Path(base_dir) if base_dir else Path.cwd(), source, dict(data), scheduler)
+
+
+def _scheduler(key: str, value) -> Optional[str]:
+    """A Dask scheduler address ("tcp://host:port", "host:port", "tls://...") or None."""
+    if value is None:
+        return None
+    if not isinstance(value, str) or not value.strip() or any(c.isspace() for c in value.strip()):
+        raise StudyError(f"{key} must be a Dask scheduler address such as \"tcp://10.0.0.5:8786\", "
+                         f"got {value!r}")
+    return value.strip()
 
 
 def _controllers(table) -> Dict[str, Controller]:
@@ -323,9 +327,10 @@ def _seed_range(seeds: int, wave_seed: int, noise_seed: int) -> None:
 # ---------------------------------------------------------------------------- selection and plan
 def select(study: Study, controllers: Optional[Sequence[str]] = None, cases: Optional[Sequence[str]] = None,
            seeds: Optional[int] = None, workers: Optional[int] = None,
-           experiment: Optional[Dict[str, Any]] = None) -> Study:
+           experiment: Optional[Dict[str, Any]] = None, scheduler: Optional[str] = None) -> Study:
     """The same study restricted to some controllers and cases, with another number of
-    seeds or workers, or further experiment overrides (the command line's options)."""
+    seeds or workers, another scheduler, or further experiment overrides (the command
+    line's options)."""
     ctrl = dict(study.controllers)
     if controllers is not None:
         unknown = [c for c in controllers if c not in ctrl]
@@ -351,7 +356,8 @@ def select(study: Study, controllers: Optional[Sequence[str]] = None, cases: Opt
                  _int("seeds", seeds, 1) if seeds is not None else study.seeds,
                  study.wave_seed, study.noise_seed,
                  _int("workers", workers, 1) if workers is not None else study.workers,
-                 study.run_figures, exp, compare, figures, study.base_dir, study.source, study.data)
+                 study.run_figures, exp, compare, figures, study.base_dir, study.source, study.data,
+                 _scheduler("scheduler", scheduler) if scheduler is not None else study.scheduler)
 
 
 def plan(study: Study) -> List[RunSpec]:
@@ -455,327 +461,35 @@ def prepare_fmus(names: Sequence[str], out_dir: Path, fmu_dir=None,
     return out
 
 
-# ---------------------------------------------------------------------------- running
-def run_one(task: Dict[str, Any]) -> Dict[str, Any]:
-    """Run one scenario (a worker's job; top level so that "spawn" workers can import it).
-    Never raises: an exception becomes status "error" with its message."""
-    t0 = time.perf_counter()
-    out_dir = Path(task["out_dir"])
-    base = {"key": task["key"], "folder": str(out_dir)}
-    try:
-        from .run import run
-
-        scenario = sc.parse(task["data"], default_name=task["key"], base_dir=Path(task["base_dir"]),
-                            source=Path(task["source"]))
-        outcome = run(scenario, out_dir=out_dir, quiet=True, figures=task["figures"], log=None)
-        res = outcome.result
-        return {**base, "status": res.status, "message": res.message, "signal": res.signal,
-                "failed_instance": res.failed_instance, "failed_time": res.failed_time,
-                "wall_s": time.perf_counter() - t0, "loop_s": res.wall.get("loop"),
-                "loop_cpu_s": res.wall.get("loop_cpu"), "pid": os.getpid()}
-    except Exception as exc:   # noqa: BLE001 - any failure of one run must not stop the study
-        return {**base, "status": "error", "message": f"{type(exc).__name__}: {exc}",
-                "traceback": traceback.format_exc(), "wall_s": time.perf_counter() - t0, "pid": os.getpid()}
 
 
-@dataclass
-class StudyOutcome:
-    study: Study
-    out_dir: Path
-    runs: List[Dict[str, Any]]
-    wall_s: float
-    report_files: List[Path] = field(default_factory=list)
-
-    @property
-    def ok(self) -> bool:
-        return all(r["status"] in ("ok", "reused") for r in self.runs)
+def fmu_content_hash(path: Path) -> str:
+    """SHA-256 of an FMU file's bytes: the key under which workers cache it."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
 
 
-def _reusable(folder: Path, record: Dict[str, Any]) -> bool:
-    try:
-        previous = json.loads((folder / "run.json").read_text())
-        summary = json.loads((folder / "summary.json").read_text())
-    except (OSError, ValueError):
-        return False
-    return (summary.get("status") == "ok" and previous.get("scenario") == record["scenario"]
-            and previous.get("fmu_hashes") == record["fmu_hashes"] and (folder / "timeseries.csv").is_file())
+def run_record(spec: RunSpec, scenario: sc.Scenario, hashes: Dict[str, Optional[str]]) -> Dict[str, Any]:
+    """What a run is (its run.json): the plan's entry, the resolved scenario, the FMU sources."""
+    return {"controller": spec.controller, "case": spec.case, "seed_index": spec.seed_index,
+            "sea_seed": spec.sea_seed, "noise_seed": spec.noise_seed,
+            "scenario_file": str(spec.scenario_path), "scenario": scenario.data, "fmu_hashes": hashes}
 
 
-def run_study(study: Study, out_dir=None, fmu_dir=None, reuse: bool = False, quiet: bool = True,
-              algorithm: Optional[str] = None, report: bool = True,
-              log: Optional[Callable[[str], None]] = None) -> StudyOutcome:
-    """Run every planned run of ``study`` (module docstring) and write the report.
-
-    Study errors (format, missing scenario files, scenario or system errors of any run)
-    raise :class:`StudyError` / ``ValueError`` before any run starts."""
-    say = log if (log is not None and not quiet) else (lambda m: None)
-    t_start = time.perf_counter()
-    if algorithm is not None:
-        study = select(study, experiment={"algorithm": algorithm})
-    out = Path(out_dir) if out_dir is not None else Path("results") / study.name
-    runs = plan(study)
-    names = fmu_names(study, runs)
-    from .run import check_folder
-
-    check_folder(out, "study folder", StudyError)
-    fmu_paths = prepare_fmus(names, out, fmu_dir, log=say)
-    hashes = {n: fmu_source_hash(p) for n, p in fmu_paths.items()}
-
-    # Check every (controller, case) scenario against the FMUs before any run starts.
-    from .system import build_system
-
-    checked = set()
-    tasks = []
-    for spec in runs:
-        data = scenario_data(study, spec, fmu_paths)
-        scenario = parse_run(spec, data)
-        if (spec.controller, spec.case) not in checked:
-            build_system(scenario, log=None)
-            checked.add((spec.controller, spec.case))
-        folder = out / "runs" / spec.key
-        record = {"controller": spec.controller, "case": spec.case, "seed_index": spec.seed_index,
-                  "sea_seed": spec.sea_seed, "noise_seed": spec.noise_seed,
-                  "scenario_file": str(spec.scenario_path), "scenario": scenario.data, "fmu_hashes": hashes}
-        tasks.append((spec, record, {"key": spec.key, "data": scenario.data, "base_dir": str(spec.scenario_path.parent),
-                                     "source": str(spec.scenario_path), "out_dir": str(folder),
-                                     "figures": study.run_figures}))
-
-    results: Dict[str, Dict[str, Any]] = {}
-    todo = []
-    for spec, record, task in tasks:
-        folder = Path(task["out_dir"])
-        if reuse and _reusable(folder, record):
-            results[spec.key] = {"key": spec.key, "folder": str(folder), "status": "reused", "message": ""}
-        else:
-            if folder.exists():
-                shutil.rmtree(folder)
-            folder.mkdir(parents=True)
-            (folder / "run.json").write_text(json.dumps(record, indent=2) + "\n")
-            todo.append(task)
-    say(f"{study.name}: {len(tasks)} runs ({len(tasks) - len(todo)} reused), {min(study.workers, max(len(todo), 1))} "
-        f"worker(s)")
-    todo.sort(key=lambda t: -_COST.get(t["key"].split("_")[0], 2.0))
-    try:
-        _execute(todo, study.workers, results, say)
-    except KeyboardInterrupt:
-        # Keep what finished: the manifest lists the rest as "not run" (python -m
-        # orchestrator.report can still write the report, --reuse resumes).
-        manifest = _manifest(study, out, tasks, results, time.perf_counter() - t_start, hashes)
-        _write_manifest(out, manifest)
-        raise
-
-    wall = time.perf_counter() - t_start
-    manifest = _manifest(study, out, tasks, results, wall, hashes)
-    _write_manifest(out, manifest)
-    outcome = StudyOutcome(study, out, manifest["runs"], wall)
-    if report:
-        from . import report as report_mod
-
-        outcome.report_files = report_mod.write_report(out)
-        say(f"report in {out / 'report.md'}")
-    return outcome
-
-
-def _ignore_sigint() -> None:
-    """Pool worker initialiser: an idle worker ignores SIGINT (Ctrl-C reaches the whole
-    process group); a running one stops its run between two steps (the master's handler),
-    which then comes back with status "interrupted"."""
-    import signal
-
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
-def _execute(todo: List[Dict[str, Any]], workers: int, results: Dict[str, Dict[str, Any]], say) -> None:
-    """Run ``todo`` into ``results``. A run that comes back "interrupted" (SIGINT or SIGTERM
-    in its process) or Ctrl-C in this one stops the study: no further run starts, the runs
-    in progress (interrupted too when the signal reached the process group) are waited for
-    and recorded, then KeyboardInterrupt is raised."""
-    total = len(todo)
-    if not todo:
-        return
-    if workers == 1:
-        for i, task in enumerate(todo, start=1):
-            results[task["key"]] = r = run_one(task)
-            say(f"[{i}/{total}] {task['key']}: {r['status']} ({r['wall_s']:.1f} s) {r.get('message', '')}")
-            if r["status"] == "interrupted":
-                raise StudyInterrupted(r["message"], r.get("signal"))
-        return
-    pending = list(todo)
-    for attempt in (1, 2):   # a crashed worker breaks the pool: the runs it took down get one more try
-        if not pending:
-            return
-        with ProcessPoolExecutor(max_workers=min(workers, len(pending)), mp_context=get_context("spawn"),
-                                 initializer=_ignore_sigint) as pool:
-            futures = {pool.submit(run_one, task): task for task in pending}
-            interrupted = False
-            try:
-                for fut in as_completed(futures):
-                    task = futures[fut]
-                    try:
-                        r = fut.result()
-                    except BrokenProcessPool:
-                        continue
-                    results[task["key"]] = r
-                    say(f"[{len(results)}/{total}] {task['key']}: {r['status']} ({r['wall_s']:.1f} s) "
-                        f"{r.get('message', '')}")
-                    if r["status"] == "interrupted":
-                        interrupted = True
-                        break
-            except KeyboardInterrupt:
-                interrupted = True
-            if interrupted:
-                _collect_after_interrupt(pool, futures, results, say)
-                raise StudyInterrupted("study interrupted")
-        pending = [t for t in pending if t["key"] not in results]
-        if pending and attempt == 1:
-            say(f"a worker process died; retrying {len(pending)} run(s) in a new pool")
-    for task in pending:
-        results[task["key"]] = {"key": task["key"], "folder": task["out_dir"], "status": "error",
-                                "message": "the worker process running it died (twice)"}
-
-
-def _collect_after_interrupt(pool, futures, results, say, timeout: float = 60.0) -> None:
-    """Cancel the runs not started, ask the ones in progress to stop (SIGINT to the
-    workers: their runs end "interrupted" at the next step; idle workers ignore it), wait
-    for them (up to ``timeout``; a second Ctrl-C gives up) and record what they return."""
-    import signal
-
-    from concurrent.futures import FIRST_COMPLETED, wait
-
-    for fut in futures:
-        fut.cancel()
-    # Futures already handed to the pool's queue cannot be cancelled: their runs start and
-    # are stopped by the next SIGINT, so the workers get one every half second.
-    running = {f for f in futures if not f.cancelled() and futures[f]["key"] not in results}
-    deadline = time.monotonic() + timeout
-    try:
-        while running and time.monotonic() < deadline:
-            for pid in list(getattr(pool, "_processes", None) or {}):
-                try:
-                    os.kill(pid, signal.SIGINT)
-                except OSError:
-                    pass
-            done, running = wait(running, timeout=0.5, return_when=FIRST_COMPLETED)
-            for fut in done:
-                try:
-                    r = fut.result()
-                except Exception:   # noqa: BLE001 - a broken pool: nothing to record
-                    continue
-                results[futures[fut]["key"]] = r
-                say(f"{futures[fut]['key']}: {r['status']} {r.get('message', '')}")
-    except KeyboardInterrupt:
-        pass
-
-
-def _write_manifest(out: Path, manifest: Dict[str, Any]) -> None:
-    from .observers import write_atomic
-
-    write_atomic(out / "study.json", json.dumps(manifest, indent=2, default=str) + "\n")
-
-
-def _manifest(study: Study, out: Path, tasks, results, wall: float, hashes) -> Dict[str, Any]:
-    from .observers import versions
-
-    runs = []
-    for spec, record, task in tasks:
-        r = results.get(spec.key, {"status": "not run", "message": ""})
-        runs.append({"key": spec.key, "controller": spec.controller, "case": spec.case,
-                     "seed_index": spec.seed_index, "sea_seed": spec.sea_seed, "noise_seed": spec.noise_seed,
-                     "scenario_file": str(spec.scenario_path),
-                     "folder": str(Path("runs") / spec.key), "status": r["status"],
-                     "message": r.get("message", ""), "wall_s": r.get("wall_s"),
-                     "loop_cpu_s": r.get("loop_cpu_s"), "traceback": r.get("traceback")})
-    return {
-        "name": study.name, "description": study.description,
-        "source": str(study.source) if study.source else None,
-        "study": study.data.get("study", {}),
-        "cases": list(study.cases), "seeds": study.seeds, "wave_seed": study.wave_seed,
-        "noise_seed": study.noise_seed, "workers": study.workers, "experiment_overrides": study.experiment,
-        "controllers": {n: {"scenario": c.scenario, "label": c.label, "parameters": c.parameters}
-                        for n, c in study.controllers.items()},
-        "compare": [asdict(c) for c in study.compare],
-        "figures": study.figures,
-        "fmu_hashes": hashes,
-        "wall_s": wall, "cpu_count": os.cpu_count(),
-        "versions": versions(),
-        "runs": runs,
-    }
-
-
-# ---------------------------------------------------------------------------- command line
-def cli_run(path, out=None, quiet=False, fmu_dir=None, algorithm=None, controllers=None, cases=None,
-            seeds=None, workers=None, reuse=False, experiment=None) -> int:
-    """Run a study file from the command line; exit status as :mod:`orchestrator.cli`
-    (SIGTERM stops the study as Ctrl-C does, exit 143)."""
-    import signal
-    import threading
-
-    log = lambda m: print(m, file=sys.stderr)   # noqa: E731
-    received: List[int] = []
-
-    def on_term(signum, frame):
-        received.append(signum)
-        raise StudyInterrupted("study interrupted", signum)
-
-    main = threading.current_thread() is threading.main_thread()
-    previous = signal.signal(signal.SIGTERM, on_term) if main else None
-    try:
-        return _cli_run(path, out, quiet, fmu_dir, algorithm, controllers, cases, seeds, workers, reuse,
-                        experiment, log, received)
-    finally:
-        if main:
-            signal.signal(signal.SIGTERM, previous if previous is not None else signal.SIG_DFL)
-
-
-def _cli_run(path, out, quiet, fmu_dir, algorithm, controllers, cases, seeds, workers, reuse, experiment,
-             log, received) -> int:
-    import signal
-
-    try:
-        study = select(load(path), controllers=controllers, cases=cases, seeds=seeds, workers=workers,
-                       experiment=experiment)
-        outcome = run_study(study, out_dir=out, fmu_dir=fmu_dir, reuse=reuse, quiet=quiet,
-                            algorithm=algorithm, log=log)
-    except ValueError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt as exc:
-        sig = getattr(exc, "signal", None) or (received[0] if received else signal.SIGINT)
-        print(f"interrupted by {signal.Signals(sig).name}: no further run started; study.json records "
-              f"every run's status (--reuse resumes)", file=sys.stderr)
-        return 128 + sig
-    bad = [r for r in outcome.runs if r["status"] not in ("ok", "reused")]
-    print(f"{study.name}: {len(outcome.runs)} runs in {outcome.wall_s:.0f} s wall "
-          f"({len(bad)} not ok); report in {outcome.out_dir / 'report.md'}")
-    for r in bad:
-        print(f"  {r['key']}: {r['status']}: {r['message']}", file=sys.stderr)
-    return 0 if not bad else 1
-
-
-def _csv(text: Optional[str]) -> Optional[List[str]]:
-    return None if text is None else [s.strip() for s in text.split(",") if s.strip()]
-
-
-def main(argv: Optional[List[str]] = None) -> int:
-    import argparse
-
-    p = argparse.ArgumentParser(prog="python -m orchestrator.study", description="Run a study file (module docstring).")
-    p.add_argument("study", type=Path)
-    p.add_argument("--out", type=Path, default=None, help="output folder (default results/<name>/)")
-    p.add_argument("--controllers", default=None, help="comma-separated subset of the study's controllers")
-    p.add_argument("--cases", default=None, help="comma-separated subset of the study's cases")
-    p.add_argument("--seeds", type=int, default=None, help="number of seeds M")
-    p.add_argument("--workers", type=int, default=None, help="worker processes (default: the study's)")
-    p.add_argument("--stop", type=float, default=None, help="override experiment.stop (s)")
-    p.add_argument("--warmup", type=float, default=None, help="override experiment.warmup (s)")
-    p.add_argument("--reuse", action="store_true", help="keep runs already done with the same scenario and FMUs")
-    p.add_argument("--quiet", action="store_true")
-    p.add_argument("--fmu-dir", type=Path, default=None)
-    a = p.parse_args(argv)
-    experiment = {k: v for k, v in (("stop", a.stop), ("warmup", a.warmup)) if v is not None}
-    return cli_run(a.study, out=a.out, quiet=a.quiet, fmu_dir=a.fmu_dir, controllers=_csv(a.controllers),
-                   cases=_csv(a.cases), seeds=a.seeds, workers=a.workers, reuse=a.reuse, experiment=experiment)
-
-
-if __name__ == "__main__":
-    sys.exit(main())
+def task(study: Study, spec: RunSpec, fmu_paths: Dict[str, Path], run_dir: Path) -> Dict[str, Any]:
+    """The self-contained job of one run (a worker's input: plain data, no file of the
+    client's but the FMUs, which travel by content hash): the scenario's data with every
+    FMU named by its model identifier, and the FMUs' hashes."""
+    data = scenario_data(study, spec, fmu_paths)
+    by_path = {str(p): name for name, p in fmu_paths.items()}
+    fmus = {}
+    for inst, entry in data.get("fmus", {}).items():
+        f = entry.get("fmu") if isinstance(entry, dict) else None
+        if isinstance(f, str) and f in by_path:
+            fmus[inst] = by_path[f]
+    return {"key": spec.key, "data": data, "base_dir": str(spec.scenario_path.parent),
+            "source": str(spec.scenario_path), "out_dir": str(run_dir), "figures": study.run_figures,
+            "fmus": fmus, "cost": COST.get(spec.controller, 2.0)}

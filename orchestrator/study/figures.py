@@ -7,7 +7,7 @@
   controller;
 * ``tracking_bars.png``: Fig. `traj_rmse`, RMSE and maximum error per DoF and case;
 * ``power_bars.png``: Fig. `traj_power`, (a) the mean power and (b)-(c) the power relative to
-  the normalised RMSE (P RMSE, :mod:`orchestrator.report`), per case;
+  the normalised RMSE (P RMSE, :mod:`orchestrator.study.report`), per case;
 * ``reductions.png``: the paired RMSE reductions of every comparison per DoF and case, with
   the paper's smallest NMPC-against-FF reductions for reference (axis from -150 % to 100 %,
   a lower mean labelled with its value).
@@ -24,7 +24,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from .report import DOFS, PAPER, Run, _find
+from .results import DOFS, PAPER, Run, find as _find
 
 POSE = ("vehicle.eta.x", "vehicle.eta.depth", "vehicle.eta.theta")
 REF = ("reference.x_ref.x", "reference.x_ref.depth", "reference.x_ref.theta")
