@@ -329,23 +329,34 @@ def _key_of(dask_key: str) -> str:
     return dask_key.split("-")[1]
 
 
-def _stop(ex: Executor, running: Dict[str, Any], results, say, grace: float = 15.0) -> None:
-    """Cancel what has not started, tell what runs to stop (the study's Dask event, which
-    every task polls), and wait a little for those to come back, so that their processes
-    end and their scratch folders are removed on the workers."""
+def _stop(ex: Executor, running: Dict[str, Any], results, say, grace: float = 20.0) -> None:
+    """Stop the study's runs: set the study's Dask event, which every task polls; a task
+    not yet started returns "not run" without starting its process, a running one stops its
+    process at the next step and returns "interrupted". Waited for up to ``grace`` s (so
+    that the processes end and their scratch folders are removed); the rest is cancelled."""
     from distributed import Event, wait
 
     try:
-        ex.client.cancel([f for f in running.values() if f.status == "pending"], force=True)
         for name in ex.stop_names:
             Event(name, client=ex.client).set()
-        left = [f for f in running.values() if f.status == "pending"]
-        wait(left, timeout=grace)
+        wait(list(running.values()), timeout=grace)
     except BaseException:   # noqa: BLE001 - a second Ctrl-C, the timeout, a lost scheduler: give up
         pass
-    for key in running:
-        if key not in results or results[key].get("status") not in DONE:
-            results[key] = {"status": "interrupted", "message": "stopped with the study (not kept)"}
+    for key, fut in running.items():
+        status = "interrupted"
+        try:
+            if fut.status == "finished":
+                status = fut.result(timeout=1).get("status", "interrupted")
+        except BaseException:   # noqa: BLE001
+            pass
+        # A run that happened to finish in the meantime is not kept either (its folder
+        # would need writing while the study is being stopped): --reuse runs it again.
+        results[key] = ({"status": "not run", "message": ""} if status == "not run" else
+                        {"status": "interrupted", "message": "stopped with the study (not kept)"})
+    try:
+        ex.client.cancel(list(running.values()), force=True)
+    except BaseException:   # noqa: BLE001
+        pass
 
 
 def _write_run(folder: Path, record: Dict[str, Any], files: Dict[str, bytes]) -> None:

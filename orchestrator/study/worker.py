@@ -42,6 +42,7 @@ from typing import Any, Callable, Dict, Optional
 
 FMU_CACHE_ENV = "WAVE_PREVIEW_NMPC_FMU_CACHE"
 _PR_SET_PDEATHSIG = 1
+_SCRATCH_PREFIX = "wave_nmpc_run_"
 
 
 def fmu_cache_dir() -> Path:
@@ -119,7 +120,8 @@ def run_in_subprocess(task: Dict[str, Any], should_stop: Optional[Callable[[], b
     (``files``: relative path -> bytes). ``should_stop()`` true: the child gets SIGTERM (it
     stops between two steps and ends "interrupted")."""
     t0 = time.perf_counter()
-    scratch = Path(tempfile.mkdtemp(prefix="wave_nmpc_run_"))
+    remove_stale_scratch()
+    scratch = Path(tempfile.mkdtemp(prefix=f"{_SCRATCH_PREFIX}{os.getpid()}_"))
     try:
         job = dict(task, out_dir=str(scratch / "run"))
         (scratch / "task.json").write_text(json.dumps(job))
@@ -162,6 +164,31 @@ def run_in_subprocess(task: Dict[str, Any], should_stop: Optional[Callable[[], b
         shutil.rmtree(scratch, ignore_errors=True)
 
 
+def remove_stale_scratch() -> list:
+    """Remove the scratch folders of workers of this user that no longer exist (a worker
+    killed with its client cannot remove its own; the next study on the machine does)."""
+    removed = []
+    root = Path(tempfile.gettempdir())
+    try:
+        entries = list(root.iterdir())
+    except OSError:
+        return removed
+    for path in entries:
+        if not path.name.startswith(_SCRATCH_PREFIX):
+            continue
+        pid = path.name[len(_SCRATCH_PREFIX):].split("_", 1)[0]
+        try:
+            if not pid.isdigit() or path.stat().st_uid != os.getuid():
+                continue
+            os.kill(int(pid), 0)
+        except ProcessLookupError:
+            shutil.rmtree(path, ignore_errors=True)
+            removed.append(str(path))
+        except OSError:
+            continue
+    return removed
+
+
 def _read_folder(folder: Path) -> Dict[str, bytes]:
     if not folder.is_dir():
         return {}
@@ -188,12 +215,27 @@ def dask_task(task: Dict[str, Any], hashes: Dict[str, str], stop_event: Optional
                 return event.is_set()
             except Exception:   # noqa: BLE001 - the scheduler gone: the study is over
                 return True
+
+        if check():     # the study was stopped before this run started: it is not started
+            return {"key": task["key"], "status": "not run", "message": "", "files": {}}
     return run_in_subprocess(job, should_stop=check)
 
 
 def main(argv=None) -> int:
     """The child: run the job in ``argv[0]`` (JSON), write its result to ``argv[1]``."""
+    import atexit
+
     argv = sys.argv[1:] if argv is None else argv
+    scratch, parent = Path(argv[0]).parent, os.getppid()
+
+    def orphaned_cleanup() -> None:
+        # Registered first, so it runs last (after the FMU extraction folder is removed):
+        # a child whose worker died removes its own scratch folder, which the worker's task
+        # would have removed.
+        if os.getppid() != parent:
+            shutil.rmtree(scratch, ignore_errors=True)
+
+    atexit.register(orphaned_cleanup)
     task = json.loads(Path(argv[0]).read_text())
     result = run_in_process(task)
     tmp = Path(argv[1]).with_suffix(".tmp")

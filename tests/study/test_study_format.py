@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from orchestrator import cli, report_stats
+from orchestrator import cli
+from orchestrator.study import statistics as report_stats
 from orchestrator import study as st
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
