@@ -113,10 +113,16 @@ def _duration(s: float) -> str:
 
 # ---------------------------------------------------------------------------- executor
 def _die_with_client() -> None:
-    """Run in each local worker process: killed when the client process dies (Linux)."""
+    """Run in each local worker process: killed when the client process dies (Linux), and
+    deaf to the terminal's Ctrl-C (it reaches the whole process group; the client stops
+    the runs itself, so a worker must not die before its run's process has stopped)."""
     try:
         ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL, 0, 0, 0)   # PR_SET_PDEATHSIG
     except (OSError, AttributeError):
+        pass
+    try:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+    except ValueError:          # not the worker's main thread: left as it is
         pass
 
 
@@ -136,15 +142,21 @@ class Executor:
         from distributed import Client, LocalCluster
 
         self.cluster = None
+        self.local_dir: Optional[str] = None
         self.stop_names: List[str] = []
         self.kind = "external" if scheduler else "local"
         if scheduler is None:
             # One retry of a task whose worker died (Dask's own count); ours is on top.
-            with dask.config.set({"distributed.scheduler.allowed-failures": 1,
+            import tempfile
+
+            # The workers' own folder, removed with the cluster (Dask leaves its default,
+            # <tmp>/dask-scratch-space, behind).
+            self.local_dir = tempfile.mkdtemp(prefix="wave_nmpc_dask_")
+            with dask.config.set({"distributed.scheduler.allowed-failures": 1, "temporary-directory": self.local_dir,
                                   "distributed.worker.daemon": False}):
                 self.cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                             host="127.0.0.1", dashboard_address=_dashboard_address(),
-                                            silence_logs=40)
+                                            silence_logs=40, local_directory=self.local_dir)
             self.client = Client(self.cluster)
             # Workers started before this call are covered (all of them: n_workers are
             # started by the constructor above).
@@ -183,6 +195,8 @@ class Executor:
                 self.cluster.close(timeout=20)
             except Exception:   # noqa: BLE001
                 pass
+        if self.local_dir is not None:
+            shutil.rmtree(self.local_dir, ignore_errors=True)
 
 
 # ---------------------------------------------------------------------------- the study
@@ -343,16 +357,18 @@ def _stop(ex: Executor, running: Dict[str, Any], results, say, grace: float = 20
     except BaseException:   # noqa: BLE001 - a second Ctrl-C, the timeout, a lost scheduler: give up
         pass
     for key, fut in running.items():
-        status = "interrupted"
+        status, message = "interrupted", ""
         try:
             if fut.status == "finished":
-                status = fut.result(timeout=1).get("status", "interrupted")
+                r = fut.result(timeout=1)
+                status, message = r.get("status", "interrupted"), r.get("message", "")
         except BaseException:   # noqa: BLE001
             pass
         # A run that happened to finish in the meantime is not kept either (its folder
         # would need writing while the study is being stopped): --reuse runs it again.
         results[key] = ({"status": "not run", "message": ""} if status == "not run" else
-                        {"status": "interrupted", "message": "stopped with the study (not kept)"})
+                        {"status": "interrupted", "message": "stopped with the study, not kept"
+                         + (f" ({message})" if message else "")})
     try:
         ex.client.cancel(list(running.values()), force=True)
     except BaseException:   # noqa: BLE001

@@ -5,8 +5,8 @@ FMUs named by model identifier, and the FMUs themselves as bytes keyed by their 
 (scattered once per study to every worker). The worker needs nothing but this package:
 
 * FMU cache: each FMU is written once per content hash and machine into
-  ``$WAVE_PREVIEW_NMPC_FMU_CACHE`` (default ``<tmp>/wave_nmpc_fmu_cache_<uid>``) with a
-  temporary name and an atomic rename, and every run of that FMU loads the same file.
+  :func:`fmu_cache_dir` with a temporary name and an atomic rename, and every run of that
+  FMU loads the same file.
 * NMPC library: :mod:`components.control.codegen` compiles it once per machine into its
   disk cache (keyed by the hash of the generated C source, locked between processes), so
   the first NMPC run on a machine compiles and the others load; a worker machine needs a
@@ -46,9 +46,13 @@ _SCRATCH_PREFIX = "wave_nmpc_run_"
 
 
 def fmu_cache_dir() -> Path:
+    """``$WAVE_PREVIEW_NMPC_FMU_CACHE``, else ``fmus/`` in the NMPC's compile cache folder
+    (``$XDG_CACHE_HOME/wave-preview-nmpc``, :func:`components.control.codegen.cache_dir`)."""
     if os.environ.get(FMU_CACHE_ENV):
         return Path(os.environ[FMU_CACHE_ENV]).expanduser()
-    return Path(tempfile.gettempdir()) / f"wave_nmpc_fmu_cache_{os.getuid()}"
+    from components.control.codegen import cache_dir
+
+    return cache_dir() / "fmus"
 
 
 def cached_fmu(digest: str, blob: bytes) -> Path:

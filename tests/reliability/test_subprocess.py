@@ -181,6 +181,27 @@ cpd = "{scenarios}/cpd_{{case}}.toml"
 """
 
 
+def _a_run_in_progress(tmp: Path):
+    """The time series being written by one of a study's runs (in its worker's scratch
+    folder, orchestrator/study/worker.py), once there is one."""
+    found = sorted(tmp.glob("wave_nmpc_run_*/run/timeseries.partial.csv"))
+    return found[0] if found else None
+
+
+def _wait_for_a_run(tmp: Path, proc, rows=100, timeout=300):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        assert proc.poll() is None, proc.communicate()[1]
+        f = _a_run_in_progress(tmp)
+        try:
+            if f is not None and f.read_text().count("\n") > rows:
+                return f
+        except OSError:
+            pass
+        time.sleep(0.2)
+    raise AssertionError("no run of the study started")
+
+
 def test_ctrl_c_in_a_study_records_the_runs_in_progress_as_interrupted(tmp_path, fmu_dir):
     path = tmp_path / "study.toml"
     path.write_text(STUDY.format(scenarios=ROOT / "scenarios"))
@@ -190,17 +211,17 @@ def test_ctrl_c_in_a_study_records_the_runs_in_progress_as_interrupted(tmp_path,
     proc = subprocess.Popen([sys.executable, "-m", "orchestrator", "run", str(path), "--out", str(out),
                              "--fmu-dir", str(fmu_dir)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, cwd=ROOT, env={**os.environ, "TMPDIR": str(tmp)}, start_new_session=True)
-    wait_for_rows(out / "runs" / "cpd_W1_seed0" / "timeseries.partial.csv", 100, proc, timeout=300)
+    _wait_for_a_run(tmp, proc)
     os.killpg(proc.pid, signal.SIGINT)      # Ctrl-C: the whole process group
     _, err = proc.communicate(timeout=300)
     assert proc.returncode == 130, err
     runs = {r["key"]: r for r in json.loads((out / "study.json").read_text())["runs"]}
+    # The costliest first, the two workers each on one: seed0 and seed1 were in progress.
     assert runs["cpd_W1_seed0"]["status"] == "interrupted"
-    assert runs["cpd_W1_seed0"]["message"].startswith("interrupted by SIGINT at t = ")
-    assert all(r["status"] in ("interrupted", "not run", "ok") for r in runs.values())
-    assert "failed" not in {r["status"] for r in runs.values()}
-    run0 = json.loads((out / "runs" / "cpd_W1_seed0" / "summary.json").read_text())
-    assert run0["status"] == "interrupted"
+    assert "interrupted by SIGTERM at t = " in runs["cpd_W1_seed0"]["message"]   # stopped between steps
+    assert runs["cpd_W1_seed2"]["status"] == "not run"                            # never started
+    assert all(r["status"] in ("interrupted", "not run") for r in runs.values())
+    assert not (out / "runs" / "cpd_W1_seed0").exists(), "a run stopped half-way is not kept"
     assert list(tmp.iterdir()) == [], "no temporary files are left"
 
 
@@ -208,10 +229,12 @@ def test_sigterm_to_a_study_stops_it_like_ctrl_c_and_exits_143(tmp_path, fmu_dir
     path = tmp_path / "study.toml"
     path.write_text(STUDY.format(scenarios=ROOT / "scenarios"))
     out = tmp_path / "study"
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
     proc = subprocess.Popen([sys.executable, "-m", "orchestrator", "run", str(path), "--out", str(out),
                              "--fmu-dir", str(fmu_dir)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, cwd=ROOT)
-    wait_for_rows(out / "runs" / "cpd_W1_seed0" / "timeseries.partial.csv", 100, proc, timeout=300)
+                            text=True, cwd=ROOT, env={**os.environ, "TMPDIR": str(tmp)})
+    _wait_for_a_run(tmp, proc)
     proc.terminate()                         # the study's own process only
     _, err = proc.communicate(timeout=300)
     assert proc.returncode == 143, err
@@ -219,6 +242,7 @@ def test_sigterm_to_a_study_stops_it_like_ctrl_c_and_exits_143(tmp_path, fmu_dir
     runs = {r["key"]: r for r in json.loads((out / "study.json").read_text())["runs"]}
     assert runs["cpd_W1_seed0"]["status"] == "interrupted"
     assert "failed" not in {r["status"] for r in runs.values()}
+    assert list(tmp.iterdir()) == [], "no temporary files are left (SIGTERM used to leave them)"
 
 
 def test_a_study_leaves_no_temporary_files(tmp_path, fmu_dir):
