@@ -126,12 +126,12 @@ def _die_with_client() -> None:
         pass
 
 
-def _dashboard_address() -> Optional[str]:
+def _has_bokeh() -> bool:
     try:
         import bokeh  # noqa: F401 - the dashboard needs it
     except ImportError:
-        return None
-    return "127.0.0.1:0"
+        return False
+    return True
 
 
 class Executor:
@@ -155,7 +155,11 @@ class Executor:
             with dask.config.set({"distributed.scheduler.allowed-failures": 1, "temporary-directory": self.local_dir,
                                   "distributed.worker.daemon": False}):
                 self.cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                            host="127.0.0.1", dashboard_address=_dashboard_address(),
+                                            host="127.0.0.1",
+                                            # The scheduler's HTTP server (the dashboard when
+                                            # bokeh is installed) on loopback, any free port;
+                                            # None would bind :8787 on every interface.
+                                            dashboard_address="127.0.0.1:0",
                                             silence_logs=40, local_directory=self.local_dir)
             self.client = Client(self.cluster)
             # Workers started before this call are covered (all of them: n_workers are
@@ -170,7 +174,7 @@ class Executor:
         self.dashboard = None
         try:
             served = (self.client.scheduler_info().get("services") or {}).get("dashboard")
-            if served and (scheduler is not None or _dashboard_address() is not None):
+            if served and (scheduler is not None or _has_bokeh()):
                 self.dashboard = self.client.dashboard_link
         except Exception:   # noqa: BLE001 - no dashboard to show
             self.dashboard = None

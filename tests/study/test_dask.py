@@ -222,3 +222,76 @@ def test_a_killed_run_process_is_retried_once(tmp_path, study_fmu_dir, scratch):
     assert "retrying once" in text
     assert set(statuses(out).values()) == {"ok"}
     assert not marked_pids(mark)
+
+
+def test_a_lost_worker_costs_only_a_rerun_of_its_run(tmp_path, study_fmu_dir, scratch):
+    mark = uuid.uuid4().hex
+    path = study_file(tmp_path, stop=40.0, seeds=2)
+    out = tmp_path / "out"
+    proc = start_study(path, out, study_fmu_dir, mark, scratch)
+    assert wait_until(lambda: len(run_children(mark)) >= 1, timeout=90)
+    child = run_children(mark)[0]
+    worker = int(Path(f"/proc/{child}/stat").read_text().rsplit(")", 1)[1].split()[1])   # its parent
+    assert b"spawn_main" in Path(f"/proc/{worker}/cmdline").read_bytes()           # a Dask worker process
+    os.kill(worker, signal.SIGKILL)
+    _, err = proc.communicate(timeout=300)
+    assert proc.returncode == 0, err.decode()[-2000:]
+    assert set(statuses(out).values()) == {"ok"}
+    assert wait_until(lambda: not marked_pids(mark), timeout=30), marked_pids(mark)
+
+
+def test_the_local_cluster_listens_on_loopback_only():
+    import psutil
+
+    from orchestrator.study.execution import Executor
+
+    ex = Executor(2)
+    try:
+        me = psutil.Process()
+        procs = [me] + me.children(recursive=True)
+        listening = [c.laddr for p in procs for c in p.net_connections(kind="inet") if c.status == psutil.CONN_LISTEN]
+        assert listening and all(a.ip == "127.0.0.1" for a in listening), listening
+        assert all(w["nthreads"] == 1 for w in ex.describe()["workers"]) and len(ex.describe()["workers"]) == 2
+    finally:
+        ex.close()
+
+
+def test_progress_counts_reused_runs_within_the_total():
+    from orchestrator.study.execution import Progress
+
+    lines = []
+    p = Progress(total=6, costs={"a": 1.0, "b": 3.0, "c": 1.0}, say=lines.append)
+    p.reused = 3                         # 3 of 6 reused; 3 to run
+    for key, status in (("a", "ok"), ("b", "failed"), ("c", "ok")):
+        p.update(key, status, 1.0)
+    assert [ln.split("]")[1].split(" runs")[0].strip() for ln in lines] == ["4/6", "5/6", "6/6"]
+    assert "(2 ok, 1 failed, 3 reused, 0 running)" in lines[-1]
+    assert "~0 s left" in lines[-1]
+
+
+def test_thirty_seeds_per_cell(tmp_path, study_fmu_dir):
+    """M = 30 (the issue's 270-run study in miniature: one cell): every run ok, each metric
+    with n = 30 and the Student t interval of the 30 values in runs.csv (scipy), the
+    loss-of-control rate with its Wilson interval."""
+    import csv
+
+    import numpy as np
+    from scipy import stats
+
+    path = study_file(tmp_path, stop=2.8, seeds=30, controllers=("cpd",))   # a 0.8 s mission (4 dt multiples)
+    o = st.run_study(st.load(path), out_dir=tmp_path / "out", fmu_dir=study_fmu_dir)
+    assert o.ok and len(o.runs) == 30
+    with open(tmp_path / "out" / "runs.csv") as f:
+        x = np.array([float(r["surge_rmse"]) for r in csv.DictReader(f)])
+    with open(tmp_path / "out" / "results.csv") as f:
+        row = next(r for r in csv.DictReader(f) if r["metric"] == "surge_rmse")
+    assert int(row["n"]) == 30
+    half = stats.t.ppf(0.975, 29) * x.std(ddof=1) / math.sqrt(30)
+    assert float(row["mean"]) == pytest.approx(x.mean(), rel=1e-12)
+    assert float(row["ci95_half"]) == pytest.approx(half, rel=1e-9)
+    with open(tmp_path / "out" / "loss_of_control.csv") as f:
+        lc = list(csv.DictReader(f))
+    assert len(lc) == 1 and int(lc[0]["n"]) == 30
+    k = int(lc[0]["lost"])
+    w = statistics.wilson(k, 30)
+    assert float(lc[0]["wilson95_high"]) == pytest.approx(w.high)
