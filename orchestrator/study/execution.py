@@ -167,7 +167,7 @@ class Executor:
             self.client.run(_die_with_client)
         else:
             try:
-                self.client = Client(scheduler, timeout="20s")
+                self.client = Client(scheduler, timeout="10s")
             except (OSError, TimeoutError) as exc:
                 raise StudyError(f"cannot reach the Dask scheduler {scheduler!r}: {exc}") from None
         self.scheduler = self.client.scheduler.address

@@ -235,8 +235,8 @@ def markdown(manifest, runs: Sequence[Run], analysis, figures: Sequence[Path]) -
           f"- Seeds: M = {M} (run i: sea.seed = {manifest['wave_seed']} + i, noise.seed = "
           f"{manifest['noise_seed']} + i; seed 0 is the scenario files' own run)",
           f"- Mission window: {exp}",
-          f"- Runs: {len(ok)} of {len(runs)} ok, {manifest['workers']} worker(s), study wall time "
-          f"{manifest['wall_s']:.0f} s on {manifest.get('cpu_count')} core(s)",
+          f"- Runs: {len(ok)} of {len(runs)} ok, {_executor(manifest)}, study wall time "
+          f"{manifest['wall_s']:.0f} s (client on {manifest.get('cpu_count')} core(s))",
           "- Values: mean ± half-width of the 95 % confidence interval (Student t, n - 1 dof) over "
           "the seeds" + (" (one seed: no interval)" if M < 2 else "") + "; 'lost control': runs that lost "
           "control of those that completed, with the 95 % Wilson interval of the rate", ""]
@@ -350,6 +350,15 @@ def markdown(manifest, runs: Sequence[Run], analysis, figures: Sequence[Path]) -
           "- Intervals: mean ± t(0.975, n - 1) s / sqrt(n) over the seeds; reductions paired by seed "
           "(`orchestrator/study/statistics.py`).", ""]
     return "\n".join(L)
+
+
+def _executor(manifest) -> str:
+    """Where the runs ran (study.json's executor; older manifests: the worker count)."""
+    ex = manifest.get("executor") or {}
+    if not ex.get("kind"):
+        return f"{manifest.get('workers')} worker(s)"
+    n = len(ex.get("workers") or [])
+    return f"{'a local' if ex['kind'] == 'local' else 'an external'} Dask cluster of {n} worker(s)"
 
 
 def _experiment(runs: Sequence[Run]) -> str:

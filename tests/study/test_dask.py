@@ -295,3 +295,17 @@ def test_thirty_seeds_per_cell(tmp_path, study_fmu_dir):
     k = int(lc[0]["lost"])
     w = statistics.wilson(k, 30)
     assert float(lc[0]["wilson95_high"]) == pytest.approx(w.high)
+
+
+def test_an_unreachable_scheduler_and_a_bad_address_are_named_errors(tmp_path, study_fmu_dir):
+    path = study_file(tmp_path, stop=6.0)
+    port = _free_port()                  # nothing listens there
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    proc = subprocess.run([sys.executable, "-m", "orchestrator.study", str(path), "--out", str(tmp_path / "o"),
+                           "--fmu-dir", str(study_fmu_dir), "--scheduler", f"tcp://127.0.0.1:{port}"],
+                          capture_output=True, text=True, env=env, cwd=ROOT, timeout=120)
+    assert proc.returncode == 2, proc.stderr
+    assert f"cannot reach the Dask scheduler 'tcp://127.0.0.1:{port}'" in proc.stderr
+    path.write_text(path.read_text().replace("workers = 2", "workers = 2\nscheduler = 8786"))
+    with pytest.raises(st.StudyError, match="study.scheduler must be a Dask scheduler address"):
+        st.load(path)
