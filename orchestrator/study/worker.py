@@ -131,7 +131,7 @@ def run_in_subprocess(task: Dict[str, Any], should_stop: Optional[Callable[[], b
         (scratch / "task.json").write_text(json.dumps(job))
         cmd = [sys.executable, "-m", "orchestrator.study.worker", str(scratch / "task.json"),
                str(scratch / "result.json")]
-        env = dict(os.environ, TMPDIR=str(scratch))   # the child's FMU extraction goes here too
+        env = run_environment(dict(os.environ, TMPDIR=str(scratch)))   # FMU extraction goes there too
         proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
                                 stderr=subprocess.PIPE, preexec_fn=_die_with_parent, env=env)
         stopped = False
@@ -191,6 +191,24 @@ def remove_stale_scratch() -> list:
         except OSError:
             continue
     return removed
+
+
+def run_environment(env: Dict[str, str]) -> Dict[str, str]:
+    """The environment of a run's process: the worker's, without what Dask's nanny set for
+    its worker processes (``distributed.nanny.pre-spawn-environ``: OMP_NUM_THREADS=1,
+    MKL_NUM_THREADS=1, OPENBLAS_NUM_THREADS=1, ...). The BLAS thread count changes the
+    order of floating-point sums (the DSWP's least squares), so with those a study's run
+    would differ in the last digits from the same scenario run on its own."""
+    try:
+        import dask
+
+        injected = dask.config.get("distributed.nanny.pre-spawn-environ", default={}) or {}
+    except Exception:   # noqa: BLE001 - no Dask here: nothing was injected
+        injected = {}
+    for key, value in injected.items():
+        if key in env and env[key] == str(value):
+            del env[key]
+    return env
 
 
 def _read_folder(folder: Path) -> Dict[str, bytes]:

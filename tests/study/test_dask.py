@@ -159,6 +159,17 @@ def test_local_and_external_cluster_give_identical_tables(tmp_path, study_fmu_di
     for r in local.runs:
         a = (tmp_path / "local" / r["folder"] / "timeseries.csv").read_bytes()
         assert a == (tmp_path / "external" / r["folder"] / "timeseries.csv").read_bytes(), r["key"]
+    # And a study's run is the same scenario run on its own (python -m orchestrator run),
+    # byte for byte: the Dask workers' thread limits do not reach the runs.
+    folder = tmp_path / "local" / "runs" / "ff_W1_seed1"
+    scen = json.loads((folder / "run.json").read_text())["scenario"]
+    code = ("import json, sys; from pathlib import Path; from orchestrator import scenario as sc; "
+            "from orchestrator.run import run; d = json.load(open(sys.argv[1])); "
+            "run(sc.parse(d, base_dir=Path(sys.argv[3])), out_dir=sys.argv[2], quiet=True, figures=False, log=None)")
+    (tmp_path / "scen.json").write_text(json.dumps(scen))
+    subprocess.run([sys.executable, "-c", code, str(tmp_path / "scen.json"), str(tmp_path / "solo"),
+                    str(SCENARIOS)], check=True, env=env, cwd=ROOT, timeout=300)
+    assert (tmp_path / "solo" / "timeseries.csv").read_bytes() == (folder / "timeseries.csv").read_bytes()
 
 
 # ---------------------------------------------------------------------------- faults
