@@ -25,6 +25,7 @@ def main(argv=None) -> int:
     p.add_argument("--seeds", type=int, default=1)
     p.add_argument("--stop", type=float, default=330.0)
     p.add_argument("--controllers", default=None)
+    p.add_argument("--skip-external", action="store_true", help="only the local 1- and 2-worker runs")
     a = p.parse_args(argv)
     from orchestrator import study as st
 
@@ -37,7 +38,9 @@ def main(argv=None) -> int:
         o = st.run_study(st.select(study, workers=n), out_dir=tmp / f"local{n}", report=True)
         walls[n] = time.perf_counter() - t0
         print(f"local, {n} worker(s): {len(o.runs)} runs in {walls[n]:.1f} s ({'ok' if o.ok else 'NOT ok'})", flush=True)
-    print(f"speed-up 2 vs 1 workers: {walls[1] / walls[2]:.2f}x")
+    print(f"speed-up 2 vs 1 workers: {walls[1] / walls[2]:.2f}x", flush=True)
+    if a.skip_external:
+        return 0
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]

@@ -28,18 +28,16 @@ from __future__ import annotations
 
 import ctypes
 import json
-import math
 import os
 import shutil
 import signal
-import sys
 import time
 import uuid
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Dict, List, Optional
 
-from .planning import (COST, Study, StudyError, StudyInterrupted, fmu_content_hash, fmu_names, fmu_source_hash,
+from .planning import (Study, StudyError, StudyInterrupted, fmu_content_hash, fmu_names, fmu_source_hash,
                        parse_run, plan, prepare_fmus, run_record, select, task as make_task)
 
 DONE = ("ok", "failed", "error")

@@ -46,14 +46,12 @@ import json
 import math
 import sys
 
-import numpy as np
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Dict, List, Optional, Sequence, Tuple
+from typing import Any, Dict, List, Optional, Sequence
 
 from . import statistics as rs
-from .results import (DOFS, DOF_UNIT, FINAL_COLUMNS, METRICS, OK, PAPER, REDUCED, Run, find as _find,
-                      load_runs, run_values)
+from .results import (DOF_UNIT, DOFS, FINAL_COLUMNS, METRICS, OK, PAPER, REDUCED, Run,  # noqa: F401 - re-exported
+                      find as _find, load_runs, run_values)
 
 # ---------------------------------------------------------------------------- analysis
 def samples(runs: Sequence[Run], controller: str, case: str, metric: str) -> Dict[int, float]:
