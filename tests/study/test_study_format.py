@@ -161,3 +161,25 @@ def test_one_sample_has_no_interval_and_reductions_are_paired():
     assert math.isnan(report_stats.estimate([2.0]).half)
     red = report_stats.reductions({0: 1.0, 1: 3.0, 2: 1.0}, {0: 2.0, 1: 2.0})
     assert red == {0: 50.0, 1: -50.0}
+
+
+def test_the_study_modules_import_each_other_without_a_cycle():
+    """orchestrator/study/: every import between its modules (also inside functions) goes
+    one way (report.py and report_figures.py used to import each other)."""
+    import ast
+    import graphlib
+
+    folder = Path(__file__).resolve().parents[2] / "orchestrator" / "study"
+    mods = {p.stem for p in folder.glob("*.py")} - {"__init__", "__main__"}
+    graph = {}
+    for m in mods:
+        deps = set()
+        for node in ast.walk(ast.parse((folder / f"{m}.py").read_text())):
+            if isinstance(node, ast.ImportFrom) and node.level == 1:
+                if node.module:
+                    deps.add(node.module.split(".")[0])
+                else:
+                    deps |= {a.name for a in node.names}
+        graph[m] = deps & mods
+    assert graph["figures"] == {"results"} and "report" not in graph["figures"]
+    list(graphlib.TopologicalSorter(graph).static_order())   # raises CycleError on a cycle
