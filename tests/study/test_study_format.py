@@ -208,3 +208,18 @@ def test_the_study_modules_import_each_other_without_a_cycle():
         graph[m] = deps & mods
     assert graph["figures"] == {"results"} and "report" not in graph["figures"]
     list(graphlib.TopologicalSorter(graph).static_order())   # raises CycleError on a cycle
+
+
+@pytest.mark.parametrize("path", sorted(p.name for p in SCENARIOS.glob("*.toml")
+                                        if st.is_study(SCENARIOS / p.name)))
+def test_every_study_file_of_the_project_plans_runs_that_parse(path):
+    """The shipped study files stay valid as the formats change: each plans, and each planned
+    run's scenario (overrides and physics applied) parses and binds its physics."""
+    study = st.load(SCENARIOS / path)
+    runs = st.plan(study)
+    assert len(runs) == len(study.cases) * len(study.controllers) * study.seeds
+    for spec in runs[:: max(1, len(runs) // 40)]:
+        data = st.scenario_data(study, spec)
+        scenario = sc.parse(data, default_name=spec.key, base_dir=SCENARIOS)
+        sc.physics_of(scenario.data)
+        sc.physics_of(scenario.data, predictor=True)
