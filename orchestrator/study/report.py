@@ -270,8 +270,10 @@ def markdown(manifest, runs: Sequence[Run], analysis, figures: Sequence[Path]) -
     if lost_runs:
         L += ["Runs that lost control (|pitch| > 90 deg or a position error > 2.5 m in the mission window; "
               "they stay in the statistics):", ""]
-        L += _table(["run", "first at (s)", "reason", "max abs pitch (deg)", "max position error (m)"],
+        L += _table(["run", "first at (s)", "reason", "outcome (first event at, s)", "max abs pitch (deg)",
+                     "max position error (m)"],
                     [[r.key, fmt(r.control.get("time")), r.control.get("reason"),
+                      (f"{r.outcome} ({fmt(r.events[0].get('time'))})" if r.events else r.outcome or "-"),
                       fmt(r.control.get("max_abs_pitch_deg")), fmt(r.control.get("max_position_error"))]
                      for r in lost_runs]) + [""]
 
@@ -396,11 +398,13 @@ def write_report(out_dir, figures: bool = True) -> List[Path]:
     metrics = list(METRICS)
     files.append(_write_csv(out_dir / "runs.csv",
                             ["key", "controller", "case", "seed_index", "sea_seed", "noise_seed", "status", "message"]
-                            + metrics + list(FINAL_COLUMNS) + ["lost_control", "max_abs_pitch_deg", "wall_s", "folder"],
+                            + metrics + list(FINAL_COLUMNS) + ["lost_control", "max_abs_pitch_deg", "outcome",
+                                                               "first_event_s", "wall_s", "folder"],
                             [[r.key, r.controller, r.case, r.seed_index, r.sea_seed, r.noise_seed, r.status,
                               r.message] + [r.values.get(m) for m in metrics]
                              + [r.extra.get(k) for k in FINAL_COLUMNS]
-                             + [r.control.get("lost_control"), r.control.get("max_abs_pitch_deg")]
+                             + [r.control.get("lost_control"), r.control.get("max_abs_pitch_deg"), r.outcome,
+                                (r.events[0].get("time") if r.events else None)]
                              + [r.wall_s, str(r.folder.relative_to(out_dir))] for r in runs]))
     cols = ["n", "mean", "half", "std", "low", "high", "seed0"]
     files.append(_write_csv(out_dir / "results.csv", ["controller", "case", "metric", "unit"] +
@@ -419,7 +423,8 @@ def write_report(out_dir, figures: bool = True) -> List[Path]:
     doc = {"study": {k: v for k, v in manifest.items() if k != "runs"},
            "runs": [{"key": r.key, "controller": r.controller, "case": r.case, "seed_index": r.seed_index,
                      "sea_seed": r.sea_seed, "noise_seed": r.noise_seed, "status": r.status, "message": r.message,
-                     "values": r.values, "extra": r.extra, "control": r.control, "wall_s": r.wall_s}
+                     "values": r.values, "extra": r.extra, "control": r.control, "outcome": r.outcome,
+                     "events": r.events, "wall_s": r.wall_s}
                     for r in runs],
            "metrics": {k: {"unit": u, "description": d} for k, (u, d) in METRICS.items()},
            "results": analysis["results"],

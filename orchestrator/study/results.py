@@ -63,6 +63,8 @@ class Run:
     values: Dict[str, float] = field(default_factory=dict)
     extra: Dict[str, float] = field(default_factory=dict)
     control: Dict[str, Any] = field(default_factory=dict)   # the loss-of-control verdict
+    outcome: str = ""                                        # summary.json outcome (orchestrator.outcome)
+    events: List[Dict[str, Any]] = field(default_factory=list)   # its events: kind, time
 
     @property
     def ok(self) -> bool:
@@ -149,6 +151,9 @@ def load_runs(out_dir) -> Tuple[Dict[str, Any], List[Run]]:
             run.status, run.message = "missing", f"no summary.json in {folder}"
         last = _last_row(folder / "timeseries.csv") if run.status in OK else {}
         run.extra = {k: last[c] for k, c in FINAL_COLUMNS.items() if c in last}
+        if summary is not None:
+            run.outcome = summary.get("outcome") or ""
+            run.events = list(summary.get("events") or [])
         if run.ok and summary is not None:
             # The run's own verdict (summary.json metrics.loss_of_control); recomputed from the
             # time series only for a folder written before the summary carried it.

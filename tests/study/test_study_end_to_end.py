@@ -103,6 +103,14 @@ def test_every_run_succeeds_and_every_report_file_is_written(outcome):
                 assert summary["seeds"] == {"sea.seed": 1 + i, "noise.seed": 2 + i}
                 assert summary["scenario"]["sea"]["state"] == case
                 assert summary["experiment"]["stop"] == STOP and summary["experiment"]["warmup"] == WARMUP
+    # runs.csv carries each run's outcome and first event as its summary.json has them
+    import csv
+    with open(out / "runs.csv") as f:
+        for row in csv.DictReader(f):
+            summary = json.loads((out / row["folder"] / "summary.json").read_text())
+            assert row["outcome"] == summary["outcome"]
+            events = summary["events"]
+            assert row["first_event_s"] == (str(events[0]["time"]) if events else "")
     text = (out / "report.md").read_text()
     assert "## Tracking error and power per case and controller" in text
     assert "## Comparisons (reductions paired by seed)" in text
@@ -175,3 +183,22 @@ def test_the_report_can_be_regenerated_from_the_folder(outcome):
     before = {n: (out / n).read_text() for n in ("results.csv", "reductions.csv", "runs.csv")}
     report.write_report(out, figures=False)
     assert {n: (out / n).read_text() for n in before} == before
+
+
+def test_side_by_side_shows_each_study_as_its_report_does(outcome, tmp_path):
+    """Two reports side by side: a study beside itself gives identical columns, and each cell
+    is the report's own number (results.csv)."""
+    import csv
+    from orchestrator.study import side_by_side, report
+
+    out = outcome.out_dir
+    text = side_by_side.markdown([side_by_side.load(out), side_by_side.load(out)])
+    lines = [l for l in text.splitlines() if l.startswith("| W1 | ")]
+    assert lines and len(lines) % 2 == 0
+    for first, second in zip(lines[::2], lines[1::2]):
+        assert first == second
+    with open(out / "results.csv") as f:
+        row = next(r for r in csv.DictReader(f) if r["case"] == "W1" and r["metric"] == "surge_rmse")
+    cell = report.fmt(float(row["mean"]), float(row["ci95_half"]) if row["ci95_half"] else None)
+    assert any(f"| {cell} |" in l for l in lines)
+    assert side_by_side.main([str(tmp_path / "nothing")]) == 2
