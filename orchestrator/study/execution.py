@@ -132,6 +132,17 @@ def _has_bokeh() -> bool:
     return True
 
 
+def _answers(url: str, timeout: float = 2.0) -> bool:
+    """True if an HTTP GET of ``url`` succeeds (status 200)."""
+    import urllib.error
+    import urllib.request
+    try:
+        with urllib.request.urlopen(url, timeout=timeout) as response:
+            return response.status == 200
+    except (urllib.error.URLError, OSError, ValueError):
+        return False
+
+
 class Executor:
     """A Dask client on a local cluster (``scheduler`` None) or on a running scheduler."""
 
@@ -173,7 +184,10 @@ class Executor:
         try:
             served = (self.client.scheduler_info().get("services") or {}).get("dashboard")
             if served and (scheduler is not None or _has_bokeh()):
-                self.dashboard = self.client.dashboard_link
+                link = self.client.dashboard_link
+                # A scheduler without bokeh (or started with --no-dashboard) still serves
+                # HTTP on that port, with no dashboard behind it: show the link only if it answers.
+                self.dashboard = link if _answers(link) else None
         except Exception:   # noqa: BLE001 - no dashboard to show
             self.dashboard = None
 

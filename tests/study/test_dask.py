@@ -320,3 +320,30 @@ def test_an_unreachable_scheduler_and_a_bad_address_are_named_errors(tmp_path, s
     path.write_text(path.read_text().replace("workers = 2", "workers = 2\nscheduler = 8786"))
     with pytest.raises(st.StudyError, match="study.scheduler must be a Dask scheduler address"):
         st.load(path)
+
+
+def test_the_dashboard_link_is_shown_only_when_it_answers():
+    """A scheduler without a dashboard still serves HTTP on its port (404 on /status): the
+    study prints the link only when a GET succeeds."""
+    import http.server
+    import threading
+    from orchestrator.study import execution
+
+    class Handler(http.server.BaseHTTPRequestHandler):
+        def do_GET(self):
+            self.send_response(200 if self.path == "/status" else 404)
+            self.end_headers()
+
+        def log_message(self, *args):
+            pass
+
+    server = http.server.HTTPServer(("127.0.0.1", 0), Handler)
+    threading.Thread(target=server.serve_forever, daemon=True).start()
+    try:
+        base = f"http://127.0.0.1:{server.server_port}"
+        assert execution._answers(base + "/status")
+        assert not execution._answers(base + "/none")
+    finally:
+        server.shutdown()
+        server.server_close()
+    assert not execution._answers(base + "/status", timeout=0.5)   # nothing listens any more
