@@ -35,7 +35,7 @@ import time
 import uuid
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Dict, List, Optional
+from typing import Any, Callable, Dict, List, Optional, Tuple
 
 from .planning import (Study, StudyError, StudyInterrupted, fmu_content_hash, fmu_names, fmu_source_hash,
                        parse_run, plan, prepare_fmus, run_record, select, task as make_task)
@@ -57,14 +57,28 @@ class StudyOutcome:
         return all(r["status"] in ("ok", "reused") for r in self.runs)
 
 
+def _identity(record: Dict[str, Any]) -> Tuple[str, Dict[str, Any]]:
+    """What makes two runs the same run: the scenario with each FMU named by its file (the
+    study's copies live in its own folder) and the source hashes of the FMUs it uses, so a run
+    copied from another study's folder with the same scenario and FMUs is reusable too."""
+    scenario = json.loads(json.dumps(record.get("scenario")))
+    used = set()
+    for slot in (scenario.get("fmus") or {}).values() if isinstance(scenario, dict) else ():
+        if isinstance(slot, dict) and isinstance(slot.get("fmu"), str):
+            slot["fmu"] = Path(slot["fmu"]).name
+            used.add(Path(slot["fmu"]).stem)
+    hashes = {n: h for n, h in (record.get("fmu_hashes") or {}).items() if n in used}
+    return json.dumps(scenario, sort_keys=True), hashes
+
+
 def _reusable(folder: Path, record: Dict[str, Any]) -> bool:
     try:
         previous = json.loads((folder / "run.json").read_text())
         summary = json.loads((folder / "summary.json").read_text())
     except (OSError, ValueError):
         return False
-    return (summary.get("status") == "ok" and previous.get("scenario") == record["scenario"]
-            and previous.get("fmu_hashes") == record["fmu_hashes"] and (folder / "timeseries.csv").is_file())
+    return (summary.get("status") == "ok" and _identity(previous) == _identity(record)
+            and (folder / "timeseries.csv").is_file())
 
 
 # ---------------------------------------------------------------------------- progress

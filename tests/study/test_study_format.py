@@ -167,6 +167,39 @@ def test_a_failed_run_is_reported_without_losing_the_others_and_ok_runs_are_reus
     assert status["cpd_W9_seed0"] in ("failed", "error")
 
 
+def test_a_run_copied_from_another_studys_folder_is_reused_only_when_it_is_the_same_run(tmp_path, study_fmu_dir):
+    # A sensitivity study shares its baseline arms with the main study: the copied runs are
+    # reused (their FMUs live in the other folder, the other study uses more FMUs); a copied
+    # run of another scenario is run anew.
+    one = f"""
+[study]
+cases = ["W1"]
+seeds = 1
+[study.controllers]
+cpd = "{SCENARIOS}/cpd_{{case}}.toml"
+[study.experiment]
+stop = 3.0
+warmup = 1.0
+"""
+    two = one.replace('cpd = "', 'ff = "' + str(SCENARIOS) + '/ff_{case}.toml"\ncpd = "')
+    first = st.run_study(st.load(write(tmp_path, one, "one.toml")), out_dir=tmp_path / "one",
+                         fmu_dir=study_fmu_dir, quiet=True)
+    assert first.ok, [(r["status"], r["message"]) for r in first.runs]
+    import shutil
+    target = tmp_path / "two"
+    shutil.copytree(tmp_path / "one" / "runs" / "cpd_W1_seed0", target / "runs" / "cpd_W1_seed0")
+    second = st.run_study(st.load(write(tmp_path, two, "two.toml")), out_dir=target,
+                          fmu_dir=study_fmu_dir, quiet=True, reuse=True)
+    status = {r["key"]: r["status"] for r in second.runs}
+    assert status == {"cpd_W1_seed0": "reused", "ff_W1_seed0": "ok"}
+
+    other = tmp_path / "three"
+    shutil.copytree(tmp_path / "one" / "runs" / "cpd_W1_seed0", other / "runs" / "cpd_W1_seed0")
+    third = st.run_study(st.load(write(tmp_path, one.replace("stop = 3.0", "stop = 3.4"), "three.toml")),
+                         out_dir=other, fmu_dir=study_fmu_dir, quiet=True, reuse=True)
+    assert {r["key"]: r["status"] for r in third.runs} == {"cpd_W1_seed0": "ok"}
+
+
 def test_study_error_exits_with_status_2(tmp_path, capsys):
     path = write(tmp_path, "[study]\ncases = ['W1']\n[study.controllers]\na = 'missing_{case}.toml'\n")
     assert cli.main(["run", str(path), "--out", str(tmp_path / "o"), "--quiet"]) == 2
