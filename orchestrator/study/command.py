@@ -27,13 +27,17 @@ def cli_run(path, out=None, quiet=False, fmu_dir=None, algorithm=None, controlle
         raise StudyInterrupted("study interrupted", signum)
 
     main = threading.current_thread() is threading.main_thread()
-    previous = signal.signal(signal.SIGTERM, on_term) if main else None
+    # SIGINT explicitly too: a study started in the background of a script inherits SIGINT
+    # ignored, and `kill -INT` must still stop it as Ctrl-C does (as a single run's master).
+    previous = ({s: signal.signal(s, h) for s, h in ((signal.SIGTERM, on_term),
+                                                    (signal.SIGINT, signal.default_int_handler))}
+                if main else {})
     try:
         return _cli_run(path, out, quiet, fmu_dir, algorithm, controllers, cases, seeds, workers, reuse,
                         experiment, log, received, scheduler)
     finally:
-        if main:
-            signal.signal(signal.SIGTERM, previous if previous is not None else signal.SIG_DFL)
+        for s, old in previous.items():
+            signal.signal(s, old if old is not None else signal.SIG_DFL)
 
 
 def _cli_run(path, out, quiet, fmu_dir, algorithm, controllers, cases, seeds, workers, reuse, experiment,

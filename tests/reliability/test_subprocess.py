@@ -210,7 +210,10 @@ def test_ctrl_c_in_a_study_records_the_runs_in_progress_as_interrupted(tmp_path,
     tmp.mkdir()
     proc = subprocess.Popen([sys.executable, "-m", "orchestrator", "run", str(path), "--out", str(out),
                              "--fmu-dir", str(fmu_dir)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, cwd=ROOT, env={**os.environ, "TMPDIR": str(tmp)}, start_new_session=True)
+                            text=True, cwd=ROOT, env={**os.environ, "TMPDIR": str(tmp)}, start_new_session=True,
+                            # as a background job of a script has it: SIGINT ignored, and still
+                            # `kill -INT` stops the study
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
     _wait_for_a_run(tmp, proc)
     os.killpg(proc.pid, signal.SIGINT)      # Ctrl-C: the whole process group
     _, err = proc.communicate(timeout=300)
