@@ -54,6 +54,16 @@ Preview
     window and its record is full) and ``use_preview``: tau_E,k = tau_pred[k], k = 0..N-1.
     Otherwise the controller runs without preview, tau_E = 0 over the horizon, and says so
     (``preview_used`` = 0).
+Load and the plan's velocity (``load_velocity``)
+    The predicted load is evaluated at the estimate's velocity nu_hat (``components.dswp``),
+    but with the relative physics terms (``components.waves.physics``: Munk and drag on
+    nu - nu_p) the load depends on the vehicle's own velocity, which the plan changes.
+    "linearised" (default): stage k's load is tau_pred[k] + J_k (nu_k - nu_hat) with
+    J_k = ``dtau_dnu[k]`` and nu_k the plan's velocity at the stage's start (``nmpc_ocp``):
+    the model then has the relative Munk moment and drag of its own plan, as the plant has.
+    "held": tau_pred[k] as given, the correction frozen at nu_hat over the horizon. With the
+    paper's absolute forms dtau_dnu = 0 and both are the same problem (the same controls:
+    tested).
 Warm start
     From the previous solution shifted by one step (the last stage repeated), primal and dual:
     the bound and constraint multipliers are shifted the same way and the terminal slack's
@@ -87,6 +97,8 @@ Ports (a contract with the FMU adapter; element order as listed)
                              t_k + k dt, flattened row-major
             "tau_pred"       rows k = 0..M (M >= N - 1) of [X, Z, M], the predicted wave load
                              at t_k + k dt (optional: zero if absent)
+            "dtau_dnu"       rows k = 0..M of d tau_pred[k] / d nu (9 values: rows [X, Z, M],
+                             columns [u, w, q], row-major; optional: zero if absent)
             "preview_valid"  [1.0 | 0.0] (optional: 0.0 if absent)
     outputs "mu"             [surge, heave, pitch] generalised control applied over
                              [t_k, t_k + dt), in [-1, 1]
@@ -110,7 +122,7 @@ Lag compensation (``lag_steps``, default 0: off; ``components.control.lag``)
     model, the NMPC's own past commands and, for each of those steps, row 0 of the
     tau_pred it was given then (without the preview: the load that explains the last step
     of the estimates, ``components.control.lag``); the reference and the preview
-    are taken one row later (rows 1..N + 1 of x_ref_horizon, 1..N of tau_pred: both inputs
+    are taken one row later (rows 1..N + 1 of x_ref_horizon, 1..N of tau_pred and dtau_dnu: the inputs
     must carry N + 2 and N + 1 rows, as the FMU's horizon ports do for N < HORIZON_MAX). The
     previous mu of the delta-mu cost is the command applied over [t_k, t_{k+1}], and the
     fallbacks run on the predicted estimate. One solve per step (under Jacobi the
@@ -144,6 +156,7 @@ RETUNED_WEIGHTS = {"Q": (250.0, 250.0, 5.0e4), "P": (250.0, 250.0, 5.0e4),
                    "R": (1.0, 1.0, 1.0), "R_delta": (1.0, 1.0, 1.0)}
 """Pitch weighted 200 times the paper's (module docstring, "Weights")."""
 TIME_LIMIT_ACTIONS = ("count", "fallback")
+LOAD_VELOCITY = ("linearised", "held")
 STATS_LABELS = ("solve_time", "iterations", "status", "fallback", "fallbacks", "overruns")
 FALLBACK_NONE, FALLBACK_PLAN, FALLBACK_CPD = 0, 1, 2
 
@@ -214,9 +227,11 @@ class NMPC(Component):
                  n_substeps: int = 1, codegen: bool = True, use_preview: bool = True,
                  time_limit: float = 0.0, time_limit_action: str = "count",
                  timing: bool = True, max_horizon: Optional[int] = None, params: BlueROV2 = TABLE_II,
-                 lag_steps: int = 0):
+                 lag_steps: int = 0, load_velocity: str = "linearised"):
         if solver not in SOLVER_DEFAULTS:
             raise ValueError(f"solver must be one of {tuple(SOLVER_DEFAULTS)}, got {solver!r}")
+        if load_velocity not in LOAD_VELOCITY:
+            raise ValueError(f"load_velocity must be one of {LOAD_VELOCITY}, got {load_velocity!r}")
         d = SOLVER_DEFAULTS[solver]
         self.config = OcpConfig(
             N=checks.integer("N", N, minimum=1), dt=checks.positive("dt", dt),
@@ -229,7 +244,8 @@ class NMPC(Component):
             max_iter=d["max_iter"] if max_iter is None else max_iter,
             tol=d["tol"] if tol is None else tol,
             tol_du=d["tol_du"] if tol_du is None else tol_du,
-            n_substeps=n_substeps, codegen=codegen, params=params)
+            n_substeps=n_substeps, codegen=codegen, load_velocity=load_velocity == "linearised",
+            params=params)
         if max_horizon is not None:
             max_horizon = checks.integer("max_horizon", max_horizon, minimum=1)
             if self.config.N > max_horizon:
@@ -339,7 +355,12 @@ class NMPC(Component):
         use = (self.use_preview and tau_pred is not None and valid is not None
                and valid[0] >= 0.5)
         tau_E = tau_pred.reshape(-1, NP)[:N] if use else np.zeros((N, NP))
-        return x_hat, ref, tau_E, use
+        jac = _vector(inputs, "dtau_dnu", minimum=9 * N, required=False)
+        if jac is not None and jac.size % 9:
+            raise ValueError(f"dtau_dnu must hold rows of 9 values, got {jac.size} values")
+        # The load's velocity dependence, with the load it belongs to (module docstring).
+        jac = jac.reshape(-1, 9)[:N] if (use and jac is not None and self.config.load_velocity) else None
+        return x_hat, ref, tau_E, use, jac
 
     def _guess(self, x_hat: np.ndarray):
         """Initial guess: the warm start with its first state replaced by x_hat, or cold."""
@@ -352,12 +373,13 @@ class NMPC(Component):
         return w
 
     def _decide(self, inputs) -> Decision:
-        x_hat, ref, tau_E, use = self._read(inputs)
-        key = (self._generation, x_hat.tobytes(), ref.tobytes(), tau_E.tobytes(), use)
+        x_hat, ref, tau_E, use, jac = self._read(inputs)
+        key = (self._generation, x_hat.tobytes(), ref.tobytes(), tau_E.tobytes(), use,
+               None if jac is None else jac.tobytes())
         if self._cache is not None and self._cache[0] == key:
             return self._cache[1]
         sol = self.ocp.solve(x_hat, ref[1:], tau_E, self._mu_prev, self._guess(x_hat),
-                             self._lam_x, self._lam_g)
+                             self._lam_x, self._lam_g, jac)
         d = Decision()
         d.solution, d.preview_used = sol, use
         d.x_hat, d.ref_now = x_hat, ref[0]        # what _commit steps the C-PD with
@@ -402,7 +424,7 @@ class NMPC(Component):
     def _lag_advance(self, t: float, h: float, inputs) -> None:
         """Lag mode (module docstring): record the command applied over [t_k, t_{k+1}], then
         solve for and hold the one for [t_{k+1}, t_{k+2}]."""
-        x_hat, _, tau_E, use = self._read(inputs)
+        x_hat, _, tau_E, use, _ = self._read(inputs)
         N = self.N
         ref_all = _vector(inputs, "x_ref_horizon", minimum=NP * (N + 2))
         if self._held is None:      # the first step: the command the plain law gave now
@@ -415,6 +437,8 @@ class NMPC(Component):
         if use:
             tau_all = _vector(inputs, "tau_pred", minimum=NP * (N + 1))
             shifted["tau_pred"] = tau_all[NP:]
+            if "dtau_dnu" in inputs:
+                shifted["dtau_dnu"] = _vector(inputs, "dtau_dnu", minimum=9 * (N + 1))[9:]
         if "preview_valid" in inputs:
             shifted["preview_valid"] = inputs["preview_valid"]
         d = self._decide(shifted)

@@ -1,11 +1,12 @@
 """FMU adapter of the NMPC with disturbance preview (:class:`components.control.nmpc.NMPC`)."""
 from components.control import nmpc
 from components.control.cpd_fmu import LAG
-from components.fmi.adapter import (DOF_LABELS, HORIZON_MAX, LOAD_LABELS, LOAD_UNITS, POSE_LABELS, POSE_UNITS,
-                                    STATE_LABELS, STATE_UNITS, ComponentSlave, Param, Port, horizon_port)
+from components.fmi.adapter import (DOF_LABELS, HORIZON_MAX, LOAD_JACOBIAN_LABELS, LOAD_JACOBIAN_UNITS, LOAD_LABELS,
+                                    LOAD_UNITS, POSE_LABELS, POSE_UNITS, STATE_LABELS, STATE_UNITS, ComponentSlave,
+                                    Param, Port, horizon_port)
 from components.fmi.table_ii import rov_from, rov_params
 
-INPUT_NAMES = ("x_hat", "x_ref_horizon", "tau_pred", "preview_valid")
+INPUT_NAMES = ("x_hat", "x_ref_horizon", "tau_pred", "dtau_dnu", "preview_valid")
 
 
 def _default(value, unset):
@@ -40,6 +41,8 @@ class NMPC(ComponentSlave):
         Param("codegen", True, description="evaluate the NLP as compiled C (a disk cache; without a C compiler: "
               "CasADi's virtual machine, with a warning)", kind=bool),
         Param("use_preview", True, description="use tau_pred when preview_valid (false: zero load)", kind=bool),
+        Param("load_velocity", "linearised", description="linearised: stage k's load tau_pred[k] + dtau_dnu[k] "
+              "(nu_k - nu_hat) on the plan's velocity; held: tau_pred[k] as given", kind=str),
         Param("time_limit", 0.0, "s", "solve wall-time limit; 0: none"),
         Param("time_limit_action", "count", description="count: only count overruns; fallback: treat as failed",
               kind=str),
@@ -51,6 +54,8 @@ class NMPC(ComponentSlave):
                      "reference pose at t_k + j dt (row j)", start=(50.0, 8.0, 0.0)),
         horizon_port("tau_pred", "tau_pred", HORIZON_MAX, LOAD_LABELS, LOAD_UNITS,
                      "predicted wave load at t_k + j dt (row j)"),
+        horizon_port("dtau_dnu", "dtau_dnu", HORIZON_MAX, LOAD_JACOBIAN_LABELS, LOAD_JACOBIAN_UNITS,
+                     "d tau_pred / d nu at t_k + j dt (row j), the load's change with the vehicle's velocity"),
         Port("preview_valid", ("value",), "1", "1 when tau_pred is valid over the horizon, else 0",
              names=("preview_valid",)),
     )
@@ -75,4 +80,4 @@ class NMPC(ComponentSlave):
             max_iter=_default(p["max_iter"], -1), tol=_default(p["tol"], 0.0), tol_du=_default(p["tol_du"], 0.0),
             n_substeps=p["n_substeps"], codegen=p["codegen"], use_preview=p["use_preview"], time_limit=p["time_limit"],
             time_limit_action=p["time_limit_action"], timing=p["timing"], max_horizon=HORIZON_MAX,
-            params=rov_from(p), lag_steps=p["lag_steps"])
+            params=rov_from(p), lag_steps=p["lag_steps"], load_velocity=p["load_velocity"])

@@ -13,16 +13,25 @@ x_k = [x, depth, theta, u, w, q] and mu_k = [surge, heave, pitch]; s >= 0 is the
 the softened terminal set (present, and fixed to 0 by its bounds, when the set is hard).
 Parameters::
 
-    p = [x_hat (6), r_1..r_N (3 N), tau_E,0..tau_E,N-1 (3 N), mu_prev (3)]
+    p = [x_hat (6), r_1..r_N (3 N), tau_E,0..tau_E,N-1 (3 N), mu_prev (3)
+         (, J_0..J_{N-1} (9 N) with load_velocity)]
 
 r_k = [x, depth, theta] the reference at t + k dt, tau_E,k the predicted wave load held over
 [t + k dt, t + (k + 1) dt] (zero-order hold, as the vehicle holds it), mu_prev the control
-applied over the previous step.
+applied over the previous step. With ``load_velocity`` the load of stage k is
+tau_E,k + J_k (nu_k - nu_hat): J_k = d tau_E / d nu (3 x 3, row-major; the DSWP's
+``dtau_dnu``) carries the relative physics terms (``components.waves.physics``), which the
+predictor evaluates at the estimate nu_hat, to the velocity nu_k the plan predicts at the
+start of the stage (exact for the relative Munk term, whose dependence on nu is affine; the
+relative drag's slope). It is the plant's own rule, which evaluates the load at the
+vehicle's velocity at t_k and holds it over the step. With the paper's absolute forms J = 0
+and the load is tau_E,k as without it.
 
 Constraints (multiple shooting)::
 
     x_0 = x_hat                                              (initial value embedding)
-    x_{k+1} = F(x_k, B_mu mu_k, tau_E,k),  k = 0..N-1        (RK4, eq. `nmpc_ode`)
+    x_{k+1} = F(x_k, B_mu mu_k, tau_E,k),  k = 0..N-1        (RK4, eq. `nmpc_ode`;
+                                                              load_velocity: the load above)
     |mu_k| <= 1 (element-wise bounds)
     |p_N - r_N,p|^2 <= rho^2 + s                             (terminal set X_f)
 
@@ -145,6 +154,7 @@ class OcpConfig:
     tol_du: float = 1.0e-6
     n_substeps: int = 1
     codegen: bool = True
+    load_velocity: bool = False
     params: BlueROV2 = TABLE_II
 
     def __post_init__(self):
@@ -171,6 +181,8 @@ class OcpConfig:
         checks.integer("n_substeps", self.n_substeps, minimum=1)
         if not isinstance(self.codegen, (bool, np.bool_)):
             raise ValueError(f"codegen must be True or False, got {self.codegen!r}")
+        if not isinstance(self.load_velocity, (bool, np.bool_)):
+            raise ValueError(f"load_velocity must be True or False, got {self.load_velocity!r}")
         if not isinstance(self.params, BlueROV2):
             raise ValueError(f"params must be a BlueROV2, got {self.params!r}")
 
@@ -238,15 +250,25 @@ class Layout:
 
 
 def shooting_step(config: OcpConfig):
-    """x_{k+1} = F(x_k, mu_k, tau_E,k) as a ``casadi.Function`` (RK4 of eq. `nmpc_ode`)."""
+    """x_{k+1} = F(x_k, mu_k, tau_E,k) as a ``casadi.Function`` (RK4 of eq. `nmpc_ode`);
+    with ``load_velocity`` F(x_k, mu_k, tau_E,k, J_k, nu_hat), the load
+    tau_E,k + J_k (nu_k - nu_hat) held over the stage (module docstring)."""
     import casadi
     x = casadi.SX.sym("x", NX)
     mu = casadi.SX.sym("mu", NU)
     tau_E = casadi.SX.sym("tau_E", NP)
     tau = casadi.DM(thrusters.tau_max(config.params)) * mu
+    inputs, names = [x, mu, tau_E], ["x", "mu", "tau_E"]
+    load = tau_E
+    if config.load_velocity:
+        jac = casadi.SX.sym("dtau_dnu", 9)
+        nu_hat = casadi.SX.sym("nu_hat", 3)
+        # Row-major 3 x 3: reshape fills column-major, so transpose.
+        load = tau_E + casadi.mtimes(casadi.reshape(jac, 3, 3).T, x[3:] - nu_hat)
+        inputs, names = inputs + [jac, nu_hat], names + ["dtau_dnu", "nu_hat"]
     x_next = rk4_step(lambda s, a, b: dynamics.rhs(s, a, b, config.params), x, config.dt,
-                      config.n_substeps, tau, tau_E)
-    return casadi.Function("F", [x, mu, tau_E], [x_next], ["x", "mu", "tau_E"], ["x_next"])
+                      config.n_substeps, tau, load)
+    return casadi.Function("F", inputs, [x_next], names, ["x_next"])
 
 
 class TrackingOcp:
@@ -308,20 +330,23 @@ class TrackingOcp:
         ubg[-1] = c.terminal_radius ** 2
         self.bounds = (lbx, ubx, lbg, ubg)
 
-    def parameters(self, x_hat, ref, tau_E, mu_prev) -> np.ndarray:
-        """p from x_hat (6,), ref (N, 3) = r_1..r_N, tau_E (N, 3), mu_prev (3,)."""
+    def parameters(self, x_hat, ref, tau_E, mu_prev, dtau_dnu=None) -> np.ndarray:
+        """p from x_hat (6,), ref (N, 3) = r_1..r_N, tau_E (N, 3), mu_prev (3,) and, with
+        ``load_velocity``, dtau_dnu (N, 3, 3) (None: zero)."""
         N = self.config.N
         p = self._p
         p[:NX] = x_hat
         p[NX:NX + NP * N] = np.ravel(ref)             # column-major (3, N) == row-major (N, 3)
         p[NX + NP * N:NX + 2 * NP * N] = np.ravel(tau_E)
-        p[NX + 2 * NP * N:] = mu_prev
+        p[NX + 2 * NP * N:NX + 2 * NP * N + NU] = mu_prev
+        if self.config.load_velocity:
+            p[NX + 2 * NP * N + NU:] = 0.0 if dtau_dnu is None else np.ravel(dtau_dnu)
         return p
 
-    def solve(self, x_hat, ref, tau_E, mu_prev, w0, lam_x0, lam_g0) -> Solution:
+    def solve(self, x_hat, ref, tau_E, mu_prev, w0, lam_x0, lam_g0, dtau_dnu=None) -> Solution:
         """Solve from the initial guess (w0, lam_x0, lam_g0); never raises on solver failure."""
         lbx, ubx, lbg, ubg = self.bounds
-        p = self.parameters(x_hat, ref, tau_E, mu_prev)
+        p = self.parameters(x_hat, ref, tau_E, mu_prev, dtau_dnu)
         t0 = time.perf_counter()
         # nlpsol inputs: x0, p, lbx, ubx, lbg, ubg, lam_x0, lam_g0
         w, lam_x, lam_g, stats = self._call(w0, p, lbx, ubx, lbg, ubg, lam_x0, lam_g0)
@@ -377,6 +402,11 @@ def _nlp(c: OcpConfig):
     tau_E = casadi.MX.sym("tau_E", NP, N)      # tau_E,0 .. tau_E,N-1
     mu_prev = casadi.MX.sym("mu_prev", NU)
     p = casadi.vertcat(x_hat, casadi.vec(ref), casadi.vec(tau_E), mu_prev)
+    extra = []
+    if c.load_velocity:
+        jac = casadi.MX.sym("dtau_dnu", 9, N)    # column k: J_k row-major
+        p = casadi.vertcat(p, casadi.vec(jac))
+        extra = [jac, casadi.repmat(x_hat[3:], 1, N)]
 
     stages = casadi.reshape(w[:stride * N], stride, N)     # column k: [x_k, mu_k]
     X, U = stages[:NX, :], stages[NX:, :]
@@ -394,7 +424,7 @@ def _nlp(c: OcpConfig):
     e_N = x_N[:2] - ref[:2, N - 1]
     g_term = casadi.dot(e_N, e_N) - s
     F = shooting_step(c).map(N)
-    g = casadi.vertcat(X[:, 0] - x_hat, casadi.vec(X_next - F(X, U, tau_E)), g_term)
+    g = casadi.vertcat(X[:, 0] - x_hat, casadi.vec(X_next - F(X, U, tau_E, *extra)), g_term)
     nlp = {"x": w, "p": p, "f": J, "g": g}
     if c.hessian != "gauss-newton":
         return nlp, None

@@ -1,7 +1,8 @@
 """FMU adapter of the DSWP wave predictor (:class:`components.dswp.predictor.DSWP`)."""
 from components.dswp import predictor
-from components.fmi.adapter import (HORIZON_MAX, LOAD_LABELS, LOAD_UNITS, STATE_LABELS, STATE_UNITS,
-                                    ComponentSlave, Param, Port, horizon_port)
+from components.fmi.adapter import (HORIZON_MAX, LOAD_JACOBIAN_LABELS, LOAD_JACOBIAN_UNITS, LOAD_LABELS,
+                                    LOAD_UNITS, STATE_LABELS, STATE_UNITS, ComponentSlave, Param, Port,
+                                    horizon_port)
 from components.fmi.table_ii import physics_from, physics_params, rov_from, rov_params
 
 FEEDTHROUGH = ("zeta_buoy", "x_hat")
@@ -43,6 +44,9 @@ class DSWP(ComponentSlave):
     OUTPUTS = (
         horizon_port("tau_pred", "tau_pred", HORIZON_MAX, LOAD_LABELS, LOAD_UNITS,
                      "predicted wave load at t_k + j dt (row j), pose held at the estimate", FEEDTHROUGH),
+        horizon_port("dtau_dnu", "dtau_dnu", HORIZON_MAX, LOAD_JACOBIAN_LABELS, LOAD_JACOBIAN_UNITS,
+                     "d tau_pred / d nu at t_k + j dt (row j): the load's change with the vehicle's "
+                     "velocity (relative physics terms; zero with the paper's)", FEEDTHROUGH),
         horizon_port("zeta_pred", "zeta_pred", HORIZON_MAX, ("value",), "m",
                      "predicted surface elevation above the vehicle at t_k + j dt (row j)", FEEDTHROUGH),
         Port("v_p_pred", ("u", "w"), "m/s", "predicted particle velocity at the vehicle now, wave frame (w up)",

@@ -73,6 +73,11 @@ Ports (a contract with the FMU adapter; element order matters)
             "x_hat"     = [x, depth, theta, u, w, q] state estimate (depth positive down)
     outputs "tau_pred"  = rows j = 0..max_horizon of [X, Z, M], flattened row-major; rows
                           beyond N are zero
+            "dtau_dnu"  = rows j = 0..max_horizon of d tau_pred / d nu (3 x 3, rows [X, Z, M],
+                          columns [u, w, q], row-major): how the load's relative terms
+                          (``physics``) change with the vehicle's velocity, for a model that
+                          moves away from the estimate over its horizon (the NMPC); zero
+                          with the paper's absolute forms
             "zeta_pred" = zeta at the vehicle's x at t_k + j dt, j = 0..max_horizon
             "v_p_pred"  = [u_p, w_p] wave-frame particle velocity at the vehicle now (w up)
             "window_start", "window_end" = [s] relative to t_k
@@ -299,7 +304,7 @@ class DSWP(Component):
         est = self.estimate(t, inputs)
         _, x_hat = self._inputs(inputs)
         rows = self.max_horizon + 1
-        out = {"tau_pred": np.zeros(3 * rows), "zeta_pred": np.zeros(rows),
+        out = {"tau_pred": np.zeros(3 * rows), "dtau_dnu": np.zeros(9 * rows), "zeta_pred": np.zeros(rows),
                "v_p_pred": np.zeros(2), "window_start": np.zeros(1), "window_end": np.zeros(1),
                "preview_valid": np.zeros(1), "record_fill": np.array([self.record_fill])}
         if est is None or est.waves is None or x_hat[1] < 0.0:
@@ -309,9 +314,13 @@ class DSWP(Component):
         waves = est.waves
         x, depth, theta = x_hat[0], x_hat[1], x_hat[2]
         times = t + self._lead
-        tau = loads.wave_loads(waves, x, depth, theta, times, self.params, self.n_strips,
-                               nu=x_hat[3:] if self.physics.needs_velocity else None,
-                               physics=self.physics)
+        if self.physics.needs_velocity:
+            tau, jac = loads.wave_loads(waves, x, depth, theta, times, self.params, self.n_strips,
+                                        nu=x_hat[3:], physics=self.physics, jacobian=True)
+            out["dtau_dnu"][:jac.size] = jac.ravel()
+        else:
+            tau = loads.wave_loads(waves, x, depth, theta, times, self.params, self.n_strips,
+                                   physics=self.physics)
         out["tau_pred"][:tau.size] = tau.ravel()
         # The kernels of WaveComponents.elevation / .velocity on points already checked (the
         # load model above refuses a pose outside the water column).

@@ -87,6 +87,10 @@ UNITS: Dict[str, Dict[str, float]] = {
     "rad2/s3": {"rad": 2, "s": -3},
     "N2": {"kg": 2, "m": 2, "s": -4},
     "W": {"kg": 1, "m": 2, "s": -3},
+    "N.s/m": {"kg": 1, "s": -1},
+    "N.s": {"kg": 1, "m": 1, "s": -1},
+    "N.s/rad": {"kg": 1, "m": 1, "s": -1, "rad": -1},
+    "N.m.s/rad": {"kg": 1, "m": 2, "s": -1, "rad": -1},
 }
 
 
@@ -704,3 +708,6 @@ VELOCITY_UNITS = ("m/s", "m/s", "rad/s")
 DOF_LABELS = ("surge", "heave", "pitch")
 LOAD_LABELS = ("X", "Z", "M")
 LOAD_UNITS = ("N", "N", "N.m")
+# d tau_E / d nu, row-major: rows [X, Z, M], columns [u, w, q].
+LOAD_JACOBIAN_LABELS = tuple(f"d{load}_d{v}" for load in LOAD_LABELS for v in VELOCITY_LABELS)
+LOAD_JACOBIAN_UNITS = ("N.s/m", "N.s/m", "N.s/rad", "N.s/m", "N.s/m", "N.s/rad", "N.s", "N.s", "N.m.s/rad")

@@ -112,9 +112,41 @@ def munk_load(nu, nu_px, nu_pz, params: BlueROV2):
     return c_a(u, w, q) - c_a(u - nu_px, w - nu_pz, q)
 
 
+def _drag_slope(v, linear: float, quadratic: float):
+    """d(D(v) v)/dv = linear + 2 quadratic |v|, per DoF."""
+    return linear + 2.0 * quadratic * np.abs(v)
+
+
+def velocity_jacobian(nu, nu_px, nu_pz, offsets, physics: Physics, params: BlueROV2) -> np.ndarray:
+    """d tau_E / d nu (n, 3, 3), rows [X, Z, M], columns [u, w, q]: how the load's relative
+    terms change with the vehicle's own velocity, at nu (n, 3) with the body-frame particle
+    velocity nu_px, nu_pz (n, m) at the centre (column 0) and the strips (``offsets``). Zero
+    for the paper's absolute forms. The Munk part is exact for any nu (the difference of two
+    quadratic forms is affine in nu: C_A(nu) nu - C_A(nu_r) nu_r has the Jacobian of
+    C_A(v) v at v = nu_p); the relative drag's is its slope D'(nu) - D'(nu_r)."""
+    p = params
+    n, m = nu_px.shape
+    jac = np.zeros((n, 3, 3))
+    if physics.drag == "relative":
+        u, w = nu[:, 0], nu[:, 1:2]
+        jac[:, 0, 0] = _drag_slope(u, p.X_u, p.X_uu) - _drag_slope(u - nu_px[:, 0], p.X_u, p.X_uu)
+        dz = _drag_slope(w, p.Z_w, p.Z_ww) - _drag_slope(w - nu_pz, p.Z_w, p.Z_ww)
+        jac[:, 1, 1] = dz[:, 0]
+        jac[:, 2, 1] = (dz[:, 1:] @ offsets[1:]) * (-1.0 / (m - 1))
+    if physics.munk == "relative":
+        px, pz = nu_px[:, 0], nu_pz[:, 0]
+        jac[:, 0, 2] += p.Z_wdot * pz
+        jac[:, 1, 2] += -p.X_udot * px
+        jac[:, 2, 0] += (p.X_udot - p.Z_wdot) * pz
+        jac[:, 2, 1] += (p.X_udot - p.Z_wdot) * px
+        jac[:, 2, 2] += p.X_qdot * pz
+    return jac
+
+
 def _evaluate(waves: WaveComponents, x, depth, theta, t, params: BlueROV2, n_strips: int,
-              physics: Physics, nu, held: bool = False):
-    """tau_E (n, 3) and the wave-frame (u_p, w_p) at the centre (each (n,)).
+              physics: Physics, nu, held: bool = False, jacobian: bool = False):
+    """tau_E (n, 3) and the wave-frame (u_p, w_p) at the centre (each (n,)); with
+    ``jacobian`` also d tau_E / d nu (n, 3, 3) (:func:`velocity_jacobian`).
 
     Inputs already validated: x, depth, theta, t finite 1-D arrays of one length n; nu None
     or finite of shape (n, 3). ``held``: the pose is the same in every row (a pose held over
@@ -164,12 +196,18 @@ def _evaluate(waves: WaveComponents, x, depth, theta, t, params: BlueROV2, n_str
         tau[:, 2] += p.M_udot * nudot_px[:, 0]   # M_A nudot_p, pitch row (qdot_p = 0)
     if physics.munk == "relative":
         tau += munk_load(nu, nu_px[:, 0], nu_pz[:, 0], p)
+    if jacobian:
+        if physics.needs_velocity:
+            jac = velocity_jacobian(nu, nu_px, nu_pz, offsets, physics, p)
+        else:
+            jac = np.zeros((n, 3, 3))
+        return tau, u[:, 0], w[:, 0], jac
     return tau, u[:, 0], w[:, 0]
 
 
 def wave_loads(waves: WaveComponents, x, depth, theta, t, params: BlueROV2 = TABLE_II,
                n_strips: int = DEFAULT_N_STRIPS, relative_velocity: bool | None = None,
-               nu=None, physics: Physics | str | None = None) -> np.ndarray:
+               nu=None, physics: Physics | str | None = None, jacobian: bool = False):
     """tau_E = [X_E, Z_E, M_E] [N, N, N m] on the vehicle, eq. `wave_forces`.
 
     x [m], depth [m, positive down], theta [rad, nose-up], t [s]: scalars, or 1-D arrays of
@@ -177,7 +215,9 @@ def wave_loads(waves: WaveComponents, x, depth, theta, t, params: BlueROV2 = TAB
     shape (3,) for scalar inputs, (n, 3) otherwise. ``nu`` = [u, w, q] (shape (3,) or
     (n, 3)) is needed when ``physics`` has a relative term. ``physics``: a
     ``physics.Physics`` or a preset name (default "paper"); ``relative_velocity=True`` is the
-    older spelling of drag "relative". Conventions: the module docstring.
+    older spelling of drag "relative". Conventions: the module docstring. ``jacobian``: return
+    (tau_E, d tau_E / d nu) with the Jacobian of shape (3, 3) or (n, 3, 3)
+    (:func:`velocity_jacobian`; zero without relative terms).
     """
     if not isinstance(waves, WaveComponents):
         raise ValueError(f"waves must be a WaveComponents, got {type(waves).__name__}")
@@ -205,6 +245,8 @@ def wave_loads(waves: WaveComponents, x, depth, theta, t, params: BlueROV2 = TAB
             raise ValueError(f"nu must have shape (3,) or ({n}, 3), got shape {nu.shape}: {nu!r}")
     # A scalar pose over several times (the predictor's horizon): the separable kernel.
     held = arrays[0].ndim == arrays[1].ndim == arrays[2].ndim == 0 and n > 1
-    tau, _, _ = _evaluate(waves, x, depth, theta, t, params, n_strips,
-                          physics, nu, held)
-    return tau[0] if scalar else tau
+    out = _evaluate(waves, x, depth, theta, t, params, n_strips, physics, nu, held, jacobian)
+    if jacobian:
+        tau, jac = out[0], out[3]
+        return (tau[0], jac[0]) if scalar else (tau, jac)
+    return out[0][0] if scalar else out[0]

@@ -36,8 +36,12 @@ tau_E is thus, under every option, what the sea adds to the calm-water model of 
 The Vehicle's own model (``components.vehicle.dynamics``) is the same under every option:
 the options live entirely in tau_E, which is why the Vehicle, FF and NMPC need no
 parameter of their own. ``nu`` = [u, w, q] enters the load for the relative terms and is
-held over a step (the plant, as the Vehicle holds tau_E over [t_k, t_k + h]) or over the
-horizon (the predictor, at the estimate): the same approximation for both.
+held over a step (the plant, as the Vehicle holds tau_E over [t_k, t_k + h]). The predictor
+evaluates its load at the estimate and gives its Jacobian d tau_E / d nu with it
+(``loads.velocity_jacobian``), so that the NMPC's model carries each stage's load to the
+velocity its plan predicts for that stage (``components.control.nmpc_ocp``): held over the
+horizon instead, the relative correction would leave the model with the absolute Munk
+moment's response to its own velocity.
 
 Presets: "paper" = (absolute, absolute, paper), the printed equations and today's numbers;
 "consistent" = (relative, relative, full). The sea is not part of a preset (``[sea]``

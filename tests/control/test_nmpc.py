@@ -156,6 +156,64 @@ def test_plan_obeys_the_vehicle_and_the_input_bounds():
     np.testing.assert_allclose(out["eta_end"], X[-1, :3], atol=1e-12)
 
 
+@pytest.mark.parametrize("terms", [{"munk": "relative"}, {"drag": "relative"},
+                                   {"munk": "relative", "drag": "relative", "wave_inertia": "full"}])
+def test_the_linearised_load_is_the_load_at_the_plans_velocity(terms):
+    """With load_velocity, stage k's load is the predicted load carried from the estimate's
+    velocity nu_hat to the stage's velocity nu_k by d tau_E / d nu: against the load model
+    evaluated at nu_k itself. Exact (to rounding) for the relative Munk term, which is affine
+    in nu; for the relative drag the error is second order in nu_k - nu_hat."""
+    from components.waves import loads, physics
+    from components.waves.field import WaveField
+    waves = WaveField(sea_state="W2", wave_seed=3, n_components=48).waves
+    ph = physics.Physics(**terms)
+    pose, t = (50.0, 4.0, 0.08), 131.7
+    nu_hat = np.array([0.25, -0.1, 0.04])
+    tau_hat, jac = loads.wave_loads(waves, *pose, t, nu=nu_hat, physics=ph, jacobian=True)
+    F_lin = shooting_step(OcpConfig(load_velocity=True))
+    F_held = shooting_step(OcpConfig())
+    mu = np.array([0.3, -0.2, 0.1])
+    errors, held = [], []
+    for scale in (0.05, 0.025):
+        dnu = scale * np.array([0.5, 0.4, 0.3])
+        x = np.concatenate([pose, nu_hat + dnu])
+        exact = loads.wave_loads(waves, *pose, t, nu=nu_hat + dnu, physics=ph)
+        want = F_held(x, mu, exact).full().ravel()
+        errors.append(np.abs(F_lin(x, mu, tau_hat, jac.ravel(), nu_hat).full().ravel() - want).max())
+        held.append(np.abs(F_held(x, mu, tau_hat).full().ravel() - want).max())
+    if ph.drag == "absolute":
+        assert max(errors) < 1e-12 < held[1]
+    else:   # second order, and far closer than the load held at nu_hat
+        assert errors[0] / errors[1] > 3.5 and errors[1] < 0.25 * held[1]
+    # At the estimate's own velocity the load is the predicted one exactly.
+    x = np.concatenate([pose, nu_hat])
+    np.testing.assert_allclose(F_lin(x, mu, tau_hat, jac.ravel(), nu_hat).full().ravel(),
+                               F_held(x, mu, tau_hat).full().ravel(), rtol=0, atol=1e-13)
+
+
+def test_with_a_zero_load_jacobian_linearised_and_held_give_the_same_controls():
+    """The paper's absolute physics: dtau_dnu = 0, and the linearised problem's controls are
+    the held problem's bit for bit (the paper preset's results do not move); a Jacobian moves
+    only the linearised controller."""
+    rows = np.tile(LOAD, (51, 1))
+    x = X0 + np.array([0.2, -0.1, 0.03, 0.1, -0.05, 0.02])
+    zero = dict(inputs(x_hat=x, tau_pred=rows), dtau_dnu=np.zeros(51 * 9))
+    jac = np.zeros((51, 3, 3))
+    jac[:, 2, 0], jac[:, 2, 1] = 6.0, -4.0          # a Munk-like dM/du, dM/dw
+    given = dict(zero, dtau_dnu=jac.ravel())
+    lin, held = NMPC(timing=False), NMPC(timing=False, load_velocity="held")
+    for k in range(3):
+        a, b = lin.output(0.1 * k, zero), held.output(0.1 * k, zero)
+        for name in a:
+            np.testing.assert_array_equal(a[name], b[name])
+        lin.advance(0.1 * k, 0.1, zero)
+        held.advance(0.1 * k, 0.1, zero)
+    moved = NMPC(timing=False).output(0.0, given)["mu"]
+    still = NMPC(timing=False, load_velocity="held").output(0.0, given)["mu"]
+    np.testing.assert_array_equal(still, NMPC(timing=False, load_velocity="held").output(0.0, zero)["mu"])
+    assert np.abs(moved - still).max() > 1e-4
+
+
 # -- preview, purity, restore ------------------------------------------------------------------
 
 LOAD = np.array([30.0, -40.0, 2.0])
@@ -294,6 +352,7 @@ def test_time_limit_counts_overruns_and_acts_only_when_asked():
     ({"max_iter": -1}, "max_iter"), ({"tol": 0.0}, "tol"), ({"n_substeps": 0}, "n_substeps"),
     ({"use_preview": "yes"}, "use_preview"), ({"time_limit": -1.0}, "time_limit"),
     ({"time_limit_action": "panic"}, "time_limit_action"), ({"params": "BlueROV2"}, "params"),
+    ({"load_velocity": "frozen"}, "load_velocity"),
 ])
 def test_bad_parameters_are_named(kwargs, match):
     with pytest.raises(ValueError, match=match):
@@ -305,6 +364,7 @@ def test_bad_parameters_are_named(kwargs, match):
     ({"x_ref_horizon": horizon(20)}, "x_ref_horizon"), ({"x_ref_horizon": np.zeros(64)}, "x_ref_horizon"),
     ({"tau_pred": np.zeros(30)}, "tau_pred"), ({"tau_pred": np.full(153, np.inf)}, "tau_pred"),
     ({"preview_valid": np.array([1.0, 0.0])}, "preview_valid"),
+    ({"dtau_dnu": np.zeros(9 * 51 - 3)}, "dtau_dnu"), ({"dtau_dnu": np.full(9 * 51, np.nan)}, "dtau_dnu"),
 ])
 def test_bad_inputs_are_named(change, match):
     given = {**inputs(tau_pred=np.zeros((51, 3))), **change}

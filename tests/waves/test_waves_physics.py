@@ -152,3 +152,35 @@ def test_in_calm_water_every_option_gives_no_load(physics):
     calm = WaveComponents.from_omega([0.0], [0.8], [0.0], 54.0)
     tau = loads.wave_loads(calm, 50.0, 3.0, 0.4, 10.0, nu=[0.5, -0.3, 0.2], physics=physics)
     assert np.array_equal(tau, np.zeros(3))
+
+
+@pytest.mark.parametrize("physics", ALL, ids=lambda p: "-".join(p.as_dict().values()))
+@pytest.mark.parametrize("pose", POSES)
+def test_the_velocity_jacobian_of_the_load_equals_its_finite_differences(physics, pose):
+    # d tau_E / d nu, which the NMPC's model uses over its horizon, against central differences
+    # of the load itself (the Munk part is affine in nu, so the differences are exact there).
+    x, depth, theta, t = pose
+    nu = np.array([0.3, -0.15, 0.05])
+    tau, jac = loads.wave_loads(WAVES, x, depth, theta, t, nu=nu, physics=physics, jacobian=True)
+    np.testing.assert_array_equal(tau, loads.wave_loads(WAVES, x, depth, theta, t, nu=nu, physics=physics))
+    h = 1e-6
+    fd = np.empty((3, 3))
+    for j in range(3):
+        step = np.zeros(3)
+        step[j] = h
+        fd[:, j] = (loads.wave_loads(WAVES, x, depth, theta, t, nu=nu + step, physics=physics)
+                    - loads.wave_loads(WAVES, x, depth, theta, t, nu=nu - step, physics=physics)) / (2 * h)
+    np.testing.assert_allclose(jac, fd, rtol=1e-6, atol=1e-6)
+    if not physics.needs_velocity:
+        assert not jac.any()
+
+
+def test_the_jacobian_over_a_horizon_is_the_jacobian_of_each_row():
+    physics = PRESETS["consistent"]
+    t = 100.0 + 0.1 * np.arange(6)
+    nu = np.array([0.2, 0.1, -0.02])
+    tau, jac = loads.wave_loads(WAVES, 50.0, 4.0, 0.05, t, nu=nu, physics=physics, jacobian=True)
+    assert tau.shape == (6, 3) and jac.shape == (6, 3, 3)
+    for k in (0, 5):
+        row = loads.wave_loads(WAVES, 50.0, 4.0, 0.05, t[k], nu=nu, physics=physics, jacobian=True)
+        np.testing.assert_allclose(jac[k], row[1], rtol=1e-12, atol=1e-12)
