@@ -314,13 +314,14 @@ class DSWP(Component):
         waves = est.waves
         x, depth, theta = x_hat[0], x_hat[1], x_hat[2]
         times = t + self._lead
+        # x_hat is checked (finite) by _inputs, the times are the predictor's own grid.
         if self.physics.needs_velocity:
-            tau, jac = loads.wave_loads(waves, x, depth, theta, times, self.params, self.n_strips,
-                                        nu=x_hat[3:], physics=self.physics, jacobian=True)
+            tau, jac = loads.horizon_loads(waves, x, depth, theta, times, self.params, self.n_strips,
+                                           self.physics, nu=x_hat[3:], jacobian=True)
             out["dtau_dnu"][:jac.size] = jac.ravel()
         else:
-            tau = loads.wave_loads(waves, x, depth, theta, times, self.params, self.n_strips,
-                                   physics=self.physics)
+            tau = loads.horizon_loads(waves, x, depth, theta, times, self.params, self.n_strips,
+                                      self.physics)
         out["tau_pred"][:tau.size] = tau.ravel()
         # The kernels of WaveComponents.elevation / .velocity on points already checked (the
         # load model above refuses a pose outside the water column).

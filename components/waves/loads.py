@@ -205,6 +205,20 @@ def _evaluate(waves: WaveComponents, x, depth, theta, t, params: BlueROV2, n_str
     return tau, u[:, 0], w[:, 0]
 
 
+def horizon_loads(waves: WaveComponents, x: float, depth: float, theta: float, times: np.ndarray,
+                  params: BlueROV2, n_strips: int, physics: Physics, nu=None, jacobian: bool = False):
+    """:func:`wave_loads` of one pose held over the times (n,) (the predictor's horizon), for
+    a caller that has checked its inputs already (finite pose and times, ``physics`` a
+    Physics, ``nu`` finite of shape (3,) when it needs one): the same arithmetic, so the same
+    values bit for bit, without the per-call validation. Returns tau (n, 3) or, with
+    ``jacobian``, (tau, d tau / d nu (n, 3, 3))."""
+    n = times.size
+    rows = None if nu is None else np.broadcast_to(nu, (n, 3))
+    out = _evaluate(waves, np.full(n, x), np.full(n, depth), np.full(n, theta), times, params,
+                    n_strips, physics, rows, n > 1, jacobian)
+    return (out[0], out[3]) if jacobian else out[0]
+
+
 def wave_loads(waves: WaveComponents, x, depth, theta, t, params: BlueROV2 = TABLE_II,
                n_strips: int = DEFAULT_N_STRIPS, relative_velocity: bool | None = None,
                nu=None, physics: Physics | str | None = None, jacobian: bool = False):

@@ -184,3 +184,18 @@ def test_the_jacobian_over_a_horizon_is_the_jacobian_of_each_row():
     for k in (0, 5):
         row = loads.wave_loads(WAVES, 50.0, 4.0, 0.05, t[k], nu=nu, physics=physics, jacobian=True)
         np.testing.assert_allclose(jac[k], row[1], rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("physics", ALL, ids=lambda p: "-".join(p.as_dict().values()))
+@pytest.mark.parametrize("n", [1, 21])
+def test_the_predictors_horizon_entry_is_wave_loads_bit_for_bit(physics, n):
+    times = 200.0 + 0.1 * np.arange(n)
+    nu = np.array([0.2, -0.1, 0.03]) if physics.needs_velocity else None
+    want = loads.wave_loads(WAVES, 49.0, 3.5, -0.05, times, nu=nu, physics=physics, jacobian=True)
+    got = loads.horizon_loads(WAVES, 49.0, 3.5, -0.05, times, TABLE_II, loads.DEFAULT_N_STRIPS,
+                              physics, nu=nu, jacobian=True)
+    for a, b in zip(got, want):
+        np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(
+        loads.horizon_loads(WAVES, 49.0, 3.5, -0.05, times, TABLE_II, loads.DEFAULT_N_STRIPS, physics, nu=nu),
+        want[0])
