@@ -62,8 +62,9 @@ Load and the plan's velocity (``load_velocity``)
     J_k = ``dtau_dnu[k]`` and nu_k the plan's velocity at the stage's start (``nmpc_ocp``):
     the model then has the relative Munk moment and drag of its own plan, as the plant has.
     "held": tau_pred[k] as given, the correction frozen at nu_hat over the horizon. With the
-    paper's absolute forms dtau_dnu = 0 and both are the same problem (the same controls:
-    tested).
+    paper's absolute forms dtau_dnu = 0, and a zero dtau_dnu is solved as the held problem
+    (the same problem without the Jacobian's parameters: the same controls, tested, at the
+    held problem's cost).
 Warm start
     From the previous solution shifted by one step (the last stage repeated), primal and dual:
     the bound and constraint multipliers are shifted the same way and the terminal slack's
@@ -137,6 +138,7 @@ continues bit-identically (except the wall-clock ``stats.solve_time``).
 """
 from __future__ import annotations
 
+import dataclasses
 import warnings
 from typing import Any, Dict, Optional
 
@@ -261,11 +263,18 @@ class NMPC(Component):
             raise ValueError(f"time_limit_action must be one of {TIME_LIMIT_ACTIONS}, got "
                              f"{time_limit_action!r}")
         self.time_limit_action = time_limit_action
-        self.ocp = nmpc_ocp.tracking_ocp(self.config)
-        if self.ocp.codegen_error:
-            # Every instance says so (the problem is shared per process, built once).
-            warnings.warn(f"NMPC: the NLP runs in CasADi's virtual machine (slower): "
-                          f"{self.ocp.codegen_error}", RuntimeWarning, stacklevel=2)
+        # The held problem, and with load_velocity the linearised one beside it: a zero
+        # dtau_dnu (the paper's physics, or no preview) solves the held problem, the same
+        # problem without the Jacobian's parameters and terms, so those runs neither pay
+        # for it nor change (the two have the same variables, so the warm start carries over).
+        self.ocp = nmpc_ocp.tracking_ocp(dataclasses.replace(self.config, load_velocity=False))
+        self._ocp_linearised = (nmpc_ocp.tracking_ocp(self.config) if self.config.load_velocity
+                                else None)
+        for ocp in (self.ocp, self._ocp_linearised):
+            if ocp is not None and ocp.codegen_error:
+                # Every instance says so (the problem is shared per process, built once).
+                warnings.warn(f"NMPC: the NLP runs in CasADi's virtual machine (slower): "
+                              f"{ocp.codegen_error}", RuntimeWarning, stacklevel=2)
         self.layout = self.ocp.layout
         self.N = self.config.N
         self.dt = self.config.dt
@@ -378,8 +387,12 @@ class NMPC(Component):
                None if jac is None else jac.tobytes())
         if self._cache is not None and self._cache[0] == key:
             return self._cache[1]
-        sol = self.ocp.solve(x_hat, ref[1:], tau_E, self._mu_prev, self._guess(x_hat),
-                             self._lam_x, self._lam_g, jac)
+        if jac is not None and jac.any():
+            sol = self._ocp_linearised.solve(x_hat, ref[1:], tau_E, self._mu_prev, self._guess(x_hat),
+                                             self._lam_x, self._lam_g, jac)
+        else:
+            sol = self.ocp.solve(x_hat, ref[1:], tau_E, self._mu_prev, self._guess(x_hat),
+                                 self._lam_x, self._lam_g)
         d = Decision()
         d.solution, d.preview_used = sol, use
         d.x_hat, d.ref_now = x_hat, ref[0]        # what _commit steps the C-PD with
