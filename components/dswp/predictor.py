@@ -9,10 +9,12 @@ thresholds, propagates them to the vehicle's estimated position with the dispers
 relation (a ``WaveComponents`` sea: theta_n = k_n x - omega_n t + eps_n) and predicts, for
 now and each of the next N steps t_k + j dt, j = 0..N:
 
-* the wave load tau_E on the vehicle, by ``components.waves.loads.wave_loads`` (the one load
-  model, eq. `wave_forces`, the same code the true sea uses, with the same physics options
-  ``munk``, ``drag``, ``wave_inertia`` of ``components.waves.physics``; the relative terms
-  use the estimated velocity x_hat[3:], held over the horizon), with the pose held at the
+* the wave load tau_E on the vehicle, by ``components.waves.loads`` (``horizon_loads``: the
+  one load model, eq. `wave_forces`, the same code the true sea uses, with the same physics
+  options ``munk``, ``drag``, ``wave_inertia`` of ``components.waves.physics``; the relative
+  terms use the estimated velocity x_hat[3:], and ``dtau_dnu`` gives their Jacobian in nu, so
+  that a model whose velocity departs from the estimate, the NMPC's plan, can follow them),
+  with the pose held at the
   current estimate over the horizon: the preview is of the disturbance at the point the
   vehicle is at, not along a trajectory the predictor would have to guess (a controller that
   plans a trajectory, the NMPC, can re-evaluate the same components along it);
