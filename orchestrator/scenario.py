@@ -238,6 +238,8 @@ def physics_of(data: Mapping[str, Any], predictor: bool = False):
 # The FMU whose load is the predicted one (DSWP: its tau_pred feeds the FF and the NMPC);
 # ``[physics.predictor]`` applies to its instances only.
 PREDICTOR_FMU = "DSWP"
+# The FMU of the square mission, whose duration must be a whole number of 4 dt.
+REFERENCE_FMU = "Reference"
 
 
 # ---------------------------------------------------------------------------- bindings
@@ -330,6 +332,15 @@ def resolve_parameters(scenario: Scenario, instance: str, declared: Mapping[str,
                 raise ScenarioError(
                     f"{where}.{target} = {values[target]!r} contradicts {binding.source} = {value!r} "
                     f"(from [physics]): set it in [physics] so that every model uses it")
+    if label == REFERENCE_FMU and "mission_duration" in values and "dt" in values:
+        # The square's corners on the sample grid: refused here, before any FMU is loaded
+        # (a study checks every run's scenario before the first one starts).
+        from components.reference.square import leg_steps
+        try:
+            leg_steps(values["mission_duration"], values["dt"])
+        except ValueError as exc:
+            raise ScenarioError(f"fmus.{instance}: {exc} (mission_duration is experiment.stop - "
+                                f"experiment.warmup unless set on the instance)") from None
     return values
 
 

@@ -42,6 +42,18 @@ from ..component import Component
 _GRID_TOL = 1e-6
 
 
+def leg_steps(mission_duration: float, dt: float) -> int:
+    """The steps of each of the four legs; raise unless ``mission_duration`` is a positive
+    whole number of ``4 dt`` (the corners on the sample grid, module docstring)."""
+    legs = mission_duration / (4.0 * dt)
+    steps = int(round(legs))
+    if steps < 1 or abs(legs - steps) > 1e-9 * max(1.0, legs):
+        raise ValueError(
+            f"mission_duration must be a positive multiple of 4*dt = {4.0 * dt!r}, got "
+            f"mission_duration={mission_duration!r}")
+    return steps
+
+
 class SquareMission:
     """Precomputed square mission: ``reference(t) -> [x, depth, theta]`` and
     ``horizon(t) -> (N + 1, 3)`` (paper, Section "Scenario Configuration")."""
@@ -60,13 +72,7 @@ class SquareMission:
             raise ValueError(
                 f"start_depth - side must be > 0 (the ascent would leave the water), got "
                 f"start_depth={self.start_depth!r}, side={self.side!r}")
-        legs = self.mission_duration / (4.0 * self.dt)
-        steps_per_leg = int(round(legs))
-        if steps_per_leg < 1 or abs(legs - steps_per_leg) > 1e-9 * max(1.0, legs):
-            raise ValueError(
-                f"mission_duration must be a positive multiple of 4*dt = {4.0 * self.dt!r}, got "
-                f"mission_duration={self.mission_duration!r}")
-        self.steps_per_leg = steps_per_leg
+        self.steps_per_leg = steps_per_leg = leg_steps(self.mission_duration, self.dt)
         self.K = 4 * steps_per_leg
 
         x0, d0, a = self.start_x, self.start_depth, self.side

@@ -143,6 +143,22 @@ def test_parameter_names_and_types_are_checked(params, declared, culprit):
         sc.resolve_parameters(s, "a", declared, "Probe")
 
 
+@pytest.mark.parametrize("experiment, ok", [("stop = 20.0\nwarmup = 8.0", True),      # 12 s = 30 x 0.4 s
+                                            ("stop = 20.5\nwarmup = 8.0", False),     # 12.5 s
+                                            ("stop = 8.2\nwarmup = 8.0", False)])     # shorter than 4 dt
+def test_a_mission_that_is_not_a_whole_number_of_four_steps_is_refused_before_any_fmu(experiment, ok):
+    # The square's corners lie on the sample grid; the Reference FMU would refuse it at t = 0.
+    s = sc.loads(FULL.replace("stop = 1.0", experiment))
+    declared = {"mission_start": "Real", "mission_duration": "Real", "dt": "Real"}
+    assert "mission_duration" in sc.resolve_parameters(s, "a", declared, "Probe")   # not the Reference
+    if ok:
+        assert sc.resolve_parameters(s, "a", declared, "Reference")["mission_duration"] == 12.0
+    else:
+        with pytest.raises(ValueError, match=r"fmus.a: mission_duration must be a positive multiple of "
+                                             r"4\*dt = 0.4.*experiment.stop - experiment.warmup"):
+            sc.resolve_parameters(s, "a", declared, "Reference")
+
+
 def test_a_binding_of_the_wrong_type_names_the_binding():
     s = sc.loads(FULL)
     with pytest.raises(ValueError, match="sea.state bound to instance a: parameter sea_state is of type Real"):
