@@ -489,11 +489,8 @@ def prepare_fmus(names: Sequence[str], out_dir: Path, fmu_dir=None,
 
 def fmu_content_hash(path: Path) -> str:
     """SHA-256 of an FMU file's bytes: the key under which workers cache it."""
-    h = hashlib.sha256()
     with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
+        return hashlib.file_digest(f, "sha256").hexdigest()
 
 
 def run_record(spec: RunSpec, scenario: sc.Scenario, hashes: Dict[str, Optional[str]]) -> Dict[str, Any]:

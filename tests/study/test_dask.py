@@ -219,13 +219,19 @@ def test_signal_stops_at_once_and_keeps_finished_runs(tmp_path, study_fmu_dir, s
         assert not (out / "runs" / key).exists(), key    # nothing half-written is kept
 
 
-def test_a_killed_run_process_is_retried_once(tmp_path, study_fmu_dir, scratch):
+def _a_study_with_a_run_in_progress(tmp_path, study_fmu_dir, scratch):
+    """A 2-seed study started as a client process, once one of its runs is going: (the
+    client, its output folder, the mark of its processes, the pid of that run)."""
     mark = uuid.uuid4().hex
     path = study_file(tmp_path, stop=40.0, seeds=2)
     out = tmp_path / "out"
     proc = start_study(path, out, study_fmu_dir, mark, scratch)
     assert wait_until(lambda: len(run_children(mark)) >= 1, timeout=90)
-    victim = run_children(mark)[0]
+    return proc, out, mark, run_children(mark)[0]
+
+
+def test_a_killed_run_process_is_retried_once(tmp_path, study_fmu_dir, scratch):
+    proc, out, mark, victim = _a_study_with_a_run_in_progress(tmp_path, study_fmu_dir, scratch)
     os.kill(victim, signal.SIGKILL)      # the run's process dies without a result
     _, err = proc.communicate(timeout=300)
     text = err.decode()
@@ -236,12 +242,7 @@ def test_a_killed_run_process_is_retried_once(tmp_path, study_fmu_dir, scratch):
 
 
 def test_a_lost_worker_costs_only_a_rerun_of_its_run(tmp_path, study_fmu_dir, scratch):
-    mark = uuid.uuid4().hex
-    path = study_file(tmp_path, stop=40.0, seeds=2)
-    out = tmp_path / "out"
-    proc = start_study(path, out, study_fmu_dir, mark, scratch)
-    assert wait_until(lambda: len(run_children(mark)) >= 1, timeout=90)
-    child = run_children(mark)[0]
+    proc, out, mark, child = _a_study_with_a_run_in_progress(tmp_path, study_fmu_dir, scratch)
     worker = int(Path(f"/proc/{child}/stat").read_text().rsplit(")", 1)[1].split()[1])   # its parent
     assert b"spawn_main" in Path(f"/proc/{worker}/cmdline").read_bytes()           # a Dask worker process
     os.kill(worker, signal.SIGKILL)
