@@ -177,7 +177,7 @@ SOLVER_DEFAULTS = {
 
 
 def _vector(inputs, name: str, size: Optional[int] = None, minimum: int = 0,
-            required: bool = True) -> Optional[np.ndarray]:
+            required: bool = True, width: int = 3) -> Optional[np.ndarray]:
     if inputs is None or name not in inputs:
         if required:
             raise ValueError(f"input port {name!r} is missing")
@@ -185,8 +185,8 @@ def _vector(inputs, name: str, size: Optional[int] = None, minimum: int = 0,
     arr = checks.finite(name, np.ravel(np.asarray(inputs[name], dtype=float)))
     if size is not None and arr.shape != (size,):
         raise ValueError(f"{name} must have {size} elements, got shape {arr.shape}: {arr.tolist()!r}")
-    if size is None and (arr.size % 3 or arr.size < minimum):
-        raise ValueError(f"{name} must hold rows of 3 values, at least {minimum // 3} rows, got "
+    if size is None and (arr.size % width or arr.size < minimum):
+        raise ValueError(f"{name} must hold rows of {width} values, at least {minimum // width} rows, got "
                          f"{arr.size} values")
     return arr
 
@@ -364,9 +364,7 @@ class NMPC(Component):
         use = (self.use_preview and tau_pred is not None and valid is not None
                and valid[0] >= 0.5)
         tau_E = tau_pred.reshape(-1, NP)[:N] if use else np.zeros((N, NP))
-        jac = _vector(inputs, "dtau_dnu", minimum=9 * N, required=False)
-        if jac is not None and jac.size % 9:
-            raise ValueError(f"dtau_dnu must hold rows of 9 values, got {jac.size} values")
+        jac = _vector(inputs, "dtau_dnu", minimum=9 * N, required=False, width=9)
         # The load's velocity dependence, with the load it belongs to (module docstring).
         jac = jac.reshape(-1, 9)[:N] if (use and jac is not None and self.config.load_velocity) else None
         return x_hat, ref, tau_E, use, jac
@@ -451,7 +449,7 @@ class NMPC(Component):
             tau_all = _vector(inputs, "tau_pred", minimum=NP * (N + 1))
             shifted["tau_pred"] = tau_all[NP:]
             if "dtau_dnu" in inputs:
-                shifted["dtau_dnu"] = _vector(inputs, "dtau_dnu", minimum=9 * (N + 1))[9:]
+                shifted["dtau_dnu"] = _vector(inputs, "dtau_dnu", minimum=9 * (N + 1), width=9)[9:]
         if "preview_valid" in inputs:
             shifted["preview_valid"] = inputs["preview_valid"]
         d = self._decide(shifted)

@@ -191,26 +191,32 @@ def test_the_linearised_load_is_the_load_at_the_plans_velocity(terms):
                                F_held(x, mu, tau_hat).full().ravel(), rtol=0, atol=1e-13)
 
 
-def test_with_a_zero_load_jacobian_linearised_and_held_give_the_same_controls():
-    """The paper's absolute physics: dtau_dnu = 0, and the linearised problem's controls are
-    the held problem's bit for bit (the paper preset's results do not move); a Jacobian moves
-    only the linearised controller."""
-    rows = np.tile(LOAD, (51, 1))
+def test_with_a_zero_load_jacobian_the_linearised_problem_is_the_held_one():
+    """The paper's absolute physics: dtau_dnu = 0. The linearised problem solved with a zero
+    Jacobian gives the held problem's solution (which the controller then solves instead, so
+    the paper preset's results do not move); a Jacobian moves only a linearised controller."""
+    config = OcpConfig()
+    held, lin = nmpc_ocp.tracking_ocp(config), nmpc_ocp.tracking_ocp(OcpConfig(load_velocity=True))
+    lay = Layout(config.N)
     x = X0 + np.array([0.2, -0.1, 0.03, 0.1, -0.05, 0.02])
+    ref = np.tile(X0[:3], (config.N, 1))
+    tau = np.tile(LOAD, (config.N, 1))
+    w0 = lay.pack(np.repeat(x[None, :], config.N + 1, axis=0), np.zeros((config.N, 3)))
+    guess = (w0, np.zeros(config.n_w), np.zeros(config.n_g))
+    a = held.solve(x, ref, tau, np.zeros(3), *guess)
+    b = lin.solve(x, ref, tau, np.zeros(3), *guess, np.zeros((config.N, 3, 3)))
+    assert a.success and b.success
+    np.testing.assert_allclose(b.w, a.w, rtol=0, atol=1e-9)
+
+    rows = np.tile(LOAD, (51, 1))
     zero = dict(inputs(x_hat=x, tau_pred=rows), dtau_dnu=np.zeros(51 * 9))
     jac = np.zeros((51, 3, 3))
     jac[:, 2, 0], jac[:, 2, 1] = 6.0, -4.0          # a Munk-like dM/du, dM/dw
     given = dict(zero, dtau_dnu=jac.ravel())
-    lin, held = NMPC(timing=False), NMPC(timing=False, load_velocity="held")
-    for k in range(3):
-        a, b = lin.output(0.1 * k, zero), held.output(0.1 * k, zero)
-        for name in a:
-            np.testing.assert_array_equal(a[name], b[name])
-        lin.advance(0.1 * k, 0.1, zero)
-        held.advance(0.1 * k, 0.1, zero)
     moved = NMPC(timing=False).output(0.0, given)["mu"]
     still = NMPC(timing=False, load_velocity="held").output(0.0, given)["mu"]
     np.testing.assert_array_equal(still, NMPC(timing=False, load_velocity="held").output(0.0, zero)["mu"])
+    np.testing.assert_array_equal(NMPC(timing=False).output(0.0, zero)["mu"], still)
     assert np.abs(moved - still).max() > 1e-4
 
 
@@ -364,7 +370,8 @@ def test_bad_parameters_are_named(kwargs, match):
     ({"x_ref_horizon": horizon(20)}, "x_ref_horizon"), ({"x_ref_horizon": np.zeros(64)}, "x_ref_horizon"),
     ({"tau_pred": np.zeros(30)}, "tau_pred"), ({"tau_pred": np.full(153, np.inf)}, "tau_pred"),
     ({"preview_valid": np.array([1.0, 0.0])}, "preview_valid"),
-    ({"dtau_dnu": np.zeros(9 * 51 - 3)}, "dtau_dnu"), ({"dtau_dnu": np.full(9 * 51, np.nan)}, "dtau_dnu"),
+    ({"dtau_dnu": np.zeros(9 * 51 - 3)}, "dtau_dnu must hold rows of 9 values"),
+    ({"dtau_dnu": np.zeros(9 * 10)}, "at least 20 rows"), ({"dtau_dnu": np.full(9 * 51, np.nan)}, "dtau_dnu"),
 ])
 def test_bad_inputs_are_named(change, match):
     given = {**inputs(tau_pred=np.zeros((51, 3))), **change}

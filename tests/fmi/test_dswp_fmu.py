@@ -16,7 +16,8 @@ SHORT = {"record_length": 2.0, "f_min": 0.4, "f_max": 1.0, "buoy_x": 48.5, "N": 
 
 
 class TestDswpFmu(FmuContract):
-    case = FmuCase("DSWP", params=SHORT, inputs=buoy_and_estimate, n_steps=30, t0=10.0)
+    # The relative Munk term: dtau_dnu is not zero, through FMI too.
+    case = FmuCase("DSWP", params={**SHORT, "munk": "relative"}, inputs=buoy_and_estimate, n_steps=30, t0=10.0)
     other_params = {"estimator": "fft", "update_interval": 4, "noise_std": 0.01}
 
 

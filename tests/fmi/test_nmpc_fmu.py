@@ -24,6 +24,10 @@ def estimate_reference_preview(k, t):
         values[f"tau_pred[{j}].X"] = 20.0 * np.sin(0.6 * (t + 0.1 * j))
         values[f"tau_pred[{j}].Z"] = -15.0 * np.cos(0.6 * (t + 0.1 * j))
         values[f"tau_pred[{j}].M"] = 0.5
+        # A Munk-like load Jacobian (the consistent physics): the linearised problem through FMI.
+        values[f"dtau_dnu[{j}].dM_du"] = 6.0 * np.cos(0.6 * (t + 0.1 * j))
+        values[f"dtau_dnu[{j}].dM_dw"] = -4.0
+        values[f"dtau_dnu[{j}].dX_dq"] = 1.5
     return values
 
 
