@@ -249,20 +249,27 @@ def run_study(study: Study, out_dir=None, fmu_dir=None, reuse: bool = False, qui
     from ..run import check_folder
     from ..system import build_system
 
+    created = [p for p in (out, out / "fmus") if not p.exists()]
     check_folder(out, "study folder", StudyError)
-    fmu_paths = prepare_fmus(names, out, fmu_dir, log=say)
-    hashes = {n: fmu_source_hash(p) for n, p in fmu_paths.items()}
-    content = {n: fmu_content_hash(p) for n, p in fmu_paths.items()}
+    try:
+        fmu_paths = prepare_fmus(names, out, fmu_dir, log=say)
+        hashes = {n: fmu_source_hash(p) for n, p in fmu_paths.items()}
+        content = {n: fmu_content_hash(p) for n, p in fmu_paths.items()}
 
-    checked = set()
-    entries = []                                   # (spec, record, task)
-    for spec in runs:
-        t = make_task(study, spec, fmu_paths, out / "runs" / spec.key)
-        scenario = parse_run(spec, t["data"])
-        if (spec.controller, spec.case) not in checked:
-            build_system(scenario, log=None)       # every scenario checked before any run starts
-            checked.add((spec.controller, spec.case))
-        entries.append((spec, run_record(spec, scenario, hashes), t))
+        checked = set()
+        entries = []                               # (spec, record, task)
+        for spec in runs:
+            t = make_task(study, spec, fmu_paths, out / "runs" / spec.key)
+            scenario = parse_run(spec, t["data"])
+            if (spec.controller, spec.case) not in checked:
+                build_system(scenario, log=None)   # every scenario checked before any run starts
+                checked.add((spec.controller, spec.case))
+            entries.append((spec, run_record(spec, scenario, hashes), t))
+    except BaseException:
+        # A study refused before its first run leaves no folder (or FMU copies) of its own.
+        if created:
+            shutil.rmtree(created[0], ignore_errors=True)
+        raise
 
     results: Dict[str, Dict[str, Any]] = {}
     todo = []

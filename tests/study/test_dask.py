@@ -348,3 +348,20 @@ def test_the_dashboard_link_is_shown_only_when_it_answers():
         server.shutdown()
         server.server_close()
     assert not execution._answers(base + "/status", timeout=0.5)   # nothing listens any more
+
+
+def test_a_study_refused_before_its_first_run_leaves_no_folder_behind(tmp_path, study_fmu_dir):
+    """A mission the Reference FMU cannot fly (stop - warmup = 0.9 s, not a multiple of
+    4 dt) is refused before any run: no study folder and no FMU copies are left; in a
+    folder that held files already, only what the refused study added goes."""
+    path = study_file(tmp_path, stop=2.9, seeds=1, controllers=("cpd",))
+    out = tmp_path / "new"
+    with pytest.raises(ValueError, match="mission_duration must be a positive multiple"):
+        st.run_study(st.load(path), out_dir=out, fmu_dir=study_fmu_dir)
+    assert not out.exists()
+    kept = tmp_path / "kept"
+    kept.mkdir()
+    (kept / "notes.txt").write_text("mine")
+    with pytest.raises(ValueError, match="mission_duration must be a positive multiple"):
+        st.run_study(st.load(path), out_dir=kept, fmu_dir=study_fmu_dir)
+    assert sorted(p.name for p in kept.iterdir()) == ["notes.txt"]
