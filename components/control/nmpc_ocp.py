@@ -271,6 +271,14 @@ def shooting_step(config: OcpConfig):
     return casadi.Function("F", inputs, [x_next], names, ["x_next"])
 
 
+def ipopt_options(c: OcpConfig) -> Dict:
+    """IPOPT's options for ``c``: silent, ``c``'s iteration cap and tolerance, and the warm
+    start from the shifted previous primal-dual solution (module ``nmpc``)."""
+    return {"print_level": 0, "sb": "yes", "max_iter": c.max_iter, "tol": c.tol,
+            "warm_start_init_point": "yes", "warm_start_bound_push": 1e-6,
+            "warm_start_bound_frac": 1e-6, "warm_start_mult_bound_push": 1e-6, "mu_init": 1e-3}
+
+
 class TrackingOcp:
     """The NLP of the module docstring and its solver, for one :class:`OcpConfig`.
 
@@ -288,13 +296,7 @@ class TrackingOcp:
         # (a failed solve is reported through the status instead).
         opts: Dict = {"print_time": False, "error_on_fail": False, "show_eval_warnings": False}
         if c.solver == "ipopt":
-            opts["ipopt"] = {
-                "print_level": 0, "sb": "yes", "max_iter": c.max_iter, "tol": c.tol,
-                # Warm start from the shifted previous primal-dual solution (module ``nmpc``).
-                "warm_start_init_point": "yes", "warm_start_bound_push": 1e-6,
-                "warm_start_bound_frac": 1e-6, "warm_start_mult_bound_push": 1e-6,
-                "mu_init": 1e-3,
-            }
+            opts["ipopt"] = ipopt_options(c)
         else:
             opts.update({
                 "qpsol": c.qp_solver, "max_iter": c.max_iter, "tol_pr": c.tol, "tol_du": c.tol_du,
