@@ -667,12 +667,18 @@ class ComponentSlave(Fmi2Slave):
 
         index = {}
         port_of = {}
+        by_name = {v.name: v for v in self.vars.values()}
         for i, sv in enumerate(root.find("ModelVariables")):
             name = sv.get("name")
             index[name] = i + 1
             unit, _ = self._meta[name]
             if unit is not None:
                 sv[0].set("unit", unit)
+            if sv[0].tag == "Real" and sv[0].get("start") is not None:
+                # pythonfmu writes 16 significant digits, which do not always give the double
+                # back (0.1**2 is written 0.01): a master applying the start values would move
+                # the FMU off its own defaults. repr is the shortest exact form.
+                sv[0].set("start", repr(float(by_name[name].start)))
         for port in self.INPUTS:
             port_of[port.name] = [index[n] for n in port.fmi_names()]
         outputs = root.find("ModelStructure/Outputs")

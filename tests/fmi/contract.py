@@ -2,6 +2,7 @@
 :class:`FmuContract` with its own :class:`FmuCase`."""
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -71,6 +72,61 @@ class FmuContract:
         assert np.array_equal(np.array(rows_a), alone)
         a.close()
         b.close()
+
+    def test_start_values_are_the_values_a_fresh_instance_reads(self, fmu):
+        """A master that applies the model description's start values (FMPy's
+        ``apply_default_start_values``, an SSP's defaults, libcosim's initial values) leaves
+        the FMU where it was: every Real, Integer and Boolean start value is, bit for bit, what
+        a fresh instance reads in Initialization Mode."""
+        inst = Instance(fmu, "starts", {}, self.case.t0, initialise=False)
+        read = {"Real": inst.fmu.getReal, "Integer": inst.fmu.getInteger, "Boolean": inst.fmu.getBoolean}
+        checked = 0
+        for v in inst.md.modelVariables:
+            if v.start is None or v.type not in read or v.causality not in ("parameter", "input"):
+                continue
+            got = read[v.type]([v.valueReference])[0]
+            if v.type == "Boolean":            # fmi2Boolean is an int
+                got, declared = bool(got), v.start in (True, "true", "1")
+            else:
+                declared = float(v.start) if v.type == "Real" else int(v.start)
+            assert repr(got) == repr(declared), f"{v.name}: declared start {v.start!r}, the FMU reads {got!r}"
+            checked += 1
+        assert checked > 0
+        inst.fmu.exitInitializationMode()
+        inst.close()
+
+    def test_reset_returns_the_instance_to_its_state_after_instantiate(self, fmu):
+        """fmi2Reset, as a master that reuses an instance for another run calls it (FMI 2.0:
+        the FMU goes into the state it had after fmi2Instantiate): reset mid-run, the second
+        parameter set gives what a fresh instance with it gives; reset after fmi2Terminate, the
+        first run again bit for bit; and after a reset every parameter reads its start value."""
+        inst = Instance(fmu, "reset", self.case.params, self.case.t0)
+        first = run_fmu(fmu, self.case, inst=inst)
+
+        def restart(params):
+            inst.fmu.setupExperiment(startTime=self.case.t0)
+            inst.fmu.enterInitializationMode()
+            for name, value in params.items():
+                inst.set(name, value)
+            inst.fmu.exitInitializationMode()
+
+        other = dataclasses.replace(self.case, params={**self.case.params, **self.other_params})
+        inst.fmu.reset()                               # mid-run, without fmi2Terminate
+        restart(other.params)
+        np.testing.assert_array_equal(run_fmu(fmu, other, inst=inst), run_fmu(fmu, other))
+        inst.fmu.terminate()
+        inst.fmu.reset()
+        getters = {"Real": inst.fmu.getReal, "Integer": inst.fmu.getInteger, "Boolean": inst.fmu.getBoolean,
+                   "String": inst.fmu.getString}
+        for name in other.params:
+            v = inst.vars[name]
+            got = getters[v.type]([v.valueReference])[0]
+            start = {"Real": float, "Integer": int, "String": str}.get(v.type, lambda x: x in (True, "true"))(v.start)
+            got = got.decode() if isinstance(got, bytes) else got
+            assert got == start, f"{name} reads {got!r} after fmi2Reset, its start value is {start!r}"
+        restart(self.case.params)
+        np.testing.assert_array_equal(run_fmu(fmu, self.case, inst=inst), first)
+        inst.close()
 
     def test_runs_where_project_is_not_importable(self, fmu, tmp_path):
         n = min(5, self.case.n_steps)
