@@ -47,7 +47,10 @@ def test_each_defect_fails_exactly_its_check(verdict, defect):
     assert {"exit-c": "did not exit 0", "variable-step": "differ from one of",
             "tunable-parameter": "no output changed", "instances": "differs from its run alone",
             "nan-input": "Fatal", "dependencies": "y moved when u",
-            "fixed-parameter": "accepted with status OK, reads back 0.6"}[expected] in evidence, evidence
+            "fixed-parameter": "accepted with status OK, reads back 0.6",
+            "reset": "after fmi2Reset mid-run, parameter gain reads 2.02",
+            "start-values": "x0: the model description says 0.01, a fresh instance reads 0.010000000000000002",
+            }[expected] in evidence, evidence
 
 
 def test_each_line_says_pass_fail_or_skip(verdict):

@@ -19,6 +19,8 @@ VARIANTS: Dict[str, str] = {
     "nan_raise": "nan-input",
     "undeclared": "dependencies",
     "fixed_accepted": "fixed-parameter",
+    "reset_kept": "reset",
+    "start_rounded": "start-values",
 }
 
 

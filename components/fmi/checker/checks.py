@@ -408,6 +408,17 @@ def check_state(ctx: Context) -> Result:
                                  f"bit-identical: {how}{ctx.noisy_note()}")
 
 
+def moved_parameters(ctx: Context) -> Dict[str, float]:
+    """The Real parameters moved by 1 %, as a second setting of the FMU. Kept as they are: a
+    parameter equal to the step size (likely a sample time the FMU insists on) and one at 0
+    (often a switch: a time limit or a noise level that is off)."""
+    params = {v.name: nudge(v, start_value(v), 0.01) for v in ctx.md.modelVariables
+              if v.causality == "parameter" and v.variability in ("fixed", "tunable") and v.type == "Real"
+              and v.start is not None and math.isfinite(float(v.start))}
+    return {k: x for k, x in params.items()
+            if x != start_value(ctx.vars[k]) and start_value(ctx.vars[k]) not in (0.0, ctx.h)}
+
+
 def check_instances(ctx: Context) -> Result:
     if not ctx.outputs:
         return Result("instances", SKIP, "no outputs to compare")
@@ -417,13 +428,7 @@ def check_instances(ctx: Context) -> Result:
         alone_a = ctx.rows_of(ctx.base(), "instance A alone")
     except NotRun as e:
         return Result("instances", FAIL, str(e))
-    params = {v.name: nudge(v, start_value(v), 0.01) for v in ctx.md.modelVariables
-              if v.causality == "parameter" and v.variability in ("fixed", "tunable") and v.type == "Real"
-              and v.start is not None and math.isfinite(float(v.start))}
-    # Kept as they are: a parameter equal to the step size (likely a sample time the FMU
-    # insists on) and one at 0 (often a switch: a time limit or a noise level that is off).
-    params = {k: x for k, x in params.items()
-              if x != start_value(ctx.vars[k]) and start_value(ctx.vars[k]) not in (0.0, ctx.h)}
+    params = moved_parameters(ctx)
     overrides = {v.name: nudge(v, start_value(v), 0.01) for v in ctx.real_inputs}
     variants = []
     if params and overrides:
@@ -463,6 +468,80 @@ def check_instances(ctx: Context) -> Result:
                                              f"from its run alone, {diff}{notes}", details)
     return Result("instances", PASS, f"{setting} stepped alternately in one process: each bit-identical to "
                                      f"its run alone{notes}", details)
+
+
+def check_reset(ctx: Context) -> Result:
+    """fmi2Reset puts the instance back in its state after fmi2Instantiate (FMI 2.0: every
+    variable at its start value), mid-run and after fmi2Terminate."""
+    if not ctx.outputs:
+        return Result("reset", SKIP, "no outputs to compare")
+    schedule = [ctx.h] * ctx.n_short
+    times = ctx.times(schedule)
+    try:
+        fresh = ctx.rows_of(ctx.base(), "a fresh instance with start values")
+    except NotRun as e:
+        return Result("reset", FAIL, str(e))
+    params = moved_parameters(ctx)
+    second = not ctx.cs.canBeInstantiatedOnlyOncePerProcess
+    child = ctx.probe("reset", schedule=schedule, params=params, fresh_instance=second)
+    a = child.answer
+    note = ""
+    if a is not None and a.get("failed") and "first" not in a and params:
+        # The FMU refuses to run with its parameters moved (a sample time, a mission that must
+        # fit the step): the check with start values only.
+        note = f"; with {plural(len(params), 'parameter')} moved by 1 % it does not run ({ctx.failure(a)})"
+        params = {}
+        child = ctx.probe("reset", schedule=schedule, params=params, fresh_instance=second)
+        a = child.answer
+    if a is None:
+        return Result("reset", FAIL, child.died() + note)
+    if a.get("failed"):
+        return Result("reset", FAIL, ctx.failure(a) + note)
+    for name, value in a["params_after_reset"].items():
+        # Against what a fresh instance reads (the start-values check compares that with the
+        # model description), else against the declared start value.
+        expected = a.get("params_fresh", {}).get(name, start_value(ctx.vars[name]))
+        if _differ(float(value), float(expected), None):
+            return Result("reset", FAIL, f"after fmi2Reset mid-run, parameter {name} reads {value!r} in "
+                                         f"Initialization Mode, a fresh instance {expected!r}{note}")
+    if not same_rows(ctx, a["defaults"], fresh):
+        diff = first_difference(ctx, a["defaults"], fresh, times)
+        return Result("reset", FAIL, f"after fmi2Reset mid-run, the run with start values differs from a "
+                                     f"fresh instance's: {diff}{ctx.noisy_note()}")
+    if not same_rows(ctx, a["again"], a["first"]):
+        diff = first_difference(ctx, a["again"], a["first"], times)
+        return Result("reset", FAIL, f"after fmi2Terminate and fmi2Reset, the run with the same "
+                                     f"{plural(len(params), 'parameter')} differs from the first: {diff}"
+                                     f"{ctx.noisy_note()}")
+    moved = (f"{plural(len(params), 'parameter')} moved by 1 % before, read as a fresh instance's after"
+             if params else "no parameter moved")
+    return Result("reset", PASS, f"reset mid-run: {ctx.n_short} steps bit-identical to a fresh instance's "
+                                 f"({moved}); reset after fmi2Terminate: the first run again, bit-identical"
+                                 f"{note}{ctx.noisy_note()}")
+
+
+def check_start_values(ctx: Context) -> Result:
+    """The declared start values are the FMU's own: a master that applies them (FMPy's
+    ``apply_default_start_values``, an SSP's defaults) leaves the FMU where it was."""
+    declared = [v for v in ctx.md.modelVariables if v.start is not None and v.causality in ("parameter", "input")
+                and v.type in ("Real", "Integer", "Boolean", "Enumeration")]
+    if not declared:
+        return Result("start-values", SKIP, "no parameter or input declares a start value")
+    child = ctx.probe("starts")
+    a = child.answer
+    if a is None:
+        return Result("start-values", FAIL, child.died())
+    if a.get("failed"):
+        return Result("start-values", FAIL, ctx.failure(a))
+    for v in declared:
+        got, start = a["values"][v.name], start_value(v)
+        if _differ(float(got), float(start), None):
+            hint = (" (16 significant digits do not always give a double back; 17 do)"
+                    if v.type == "Real" and f"{got:.16g}" == v.start else "")
+            return Result("start-values", FAIL, f"{v.name}: the model description says {v.start}, a fresh "
+                                                f"instance reads {got!r} in Initialization Mode{hint}")
+    return Result("start-values", PASS, f"{plural(len(declared), 'start value')} of parameters and inputs read "
+                                        f"back bit for bit in Initialization Mode")
 
 
 def check_variable_step(ctx: Context) -> Result:
@@ -679,6 +758,8 @@ CHECKS: Dict[str, Tuple[Callable[[Context], Result], str]] = {
     "exit-c": (check_exit_c, "a plain C host exits 0 after terminate, free and dlclose"),
     "state": (check_state, "a run restored from a saved (and serialised) state is bit-identical"),
     "instances": (check_instances, "two instances in one process are independent"),
+    "reset": (check_reset, "fmi2Reset returns an instance to its state after instantiation"),
+    "start-values": (check_start_values, "the declared start values are what a fresh instance reads"),
     "variable-step": (check_variable_step, "a half step is accepted (equal to one full step) or refused, as declared"),
     "fixed-parameter": (check_fixed_parameter, "a fixed parameter set after initialisation is refused"),
     "tunable-parameter": (check_tunable_parameter, "a tunable parameter set after initialisation is applied"),

@@ -306,6 +306,75 @@ def probe_state(req, md):
     return res
 
 
+def probe_reset(req, md):
+    """fmi2Reset as a master that reuses an instance calls it: a run with ``params``; reset
+    mid-run, then initialised with nothing set: the parameters' values in Initialization
+    Mode and a run; fmi2Terminate and reset again, then the run with ``params`` again."""
+    res: Dict[str, Any] = {}
+    schedule, params, t0 = req["schedule"], req.get("params", {}), req["t0"]
+    readable = [n for n in params if _kind(md_vars(md)[n]) in ("Real", "Integer", "Boolean")]
+    try:
+        if req.get("fresh_instance") and readable:
+            # What a fresh instance reads, for comparison with what a reset one reads.
+            fresh = Instance(req, md, "fresh")
+            fresh.setup(t0)
+            fresh.enter_init()
+            res["params_fresh"] = dict(zip(readable, fresh.get(readable, t0)))
+            fresh.exit_init()
+            fresh.terminate()
+        inst = start(req, md, "reset", params)["inst"]
+        res["log"] = inst.log
+        first: List = []
+        run_steps(inst, req, schedule, t0, first)
+        res["first"] = first
+        progress("fmi2Reset mid-run")
+        inst.check("fmi2Reset (mid-run)", _status_of(inst.fmu.fmi2Reset, inst.c), t0)
+        inst.setup(t0)
+        inst.enter_init()
+        res["params_after_reset"] = dict(zip(readable, inst.get(readable, t0))) if readable else {}
+        inst.exit_init()
+        defaults: List = []
+        run_steps(inst, req, schedule, t0, defaults)
+        res["defaults"] = defaults
+        inst.terminate()
+        progress("fmi2Reset after fmi2Terminate")
+        inst.check("fmi2Reset (after fmi2Terminate)", _status_of(inst.fmu.fmi2Reset, inst.c), t0)
+        inst.setup(t0)
+        for pname, value in params.items():
+            inst.set(pname, value, t0)
+        inst.enter_init()
+        inst.exit_init()
+        again: List = []
+        run_steps(inst, req, schedule, t0, again)
+        res["again"] = again
+    except Stop as e:
+        res["failed"] = e.info
+        res.setdefault("log", e.log)
+    return res
+
+
+def md_vars(md) -> Dict[str, Any]:
+    return {v.name: v for v in md.modelVariables}
+
+
+def probe_starts(req, md):
+    """A fresh instance in Initialization Mode: the values of every parameter and input of
+    type Real, Integer or Boolean that declares a start value."""
+    res: Dict[str, Any] = {}
+    names = [v.name for v in md.modelVariables if v.start is not None and v.causality in ("parameter", "input")
+             and _kind(v) in ("Real", "Integer", "Boolean")]
+    try:
+        inst = Instance(req, md, "starts")
+        res["log"] = inst.log
+        inst.setup(req["t0"])
+        inst.enter_init()
+        res["values"] = dict(zip(names, inst.get(names, req["t0"]))) if names else {}
+    except Stop as e:
+        res["failed"] = e.info
+        res.setdefault("log", e.log)
+    return res
+
+
 def probe_pair(req, md):
     """Two instances stepped alternately in this process: A with ``a``, B with ``b``
     (each {"params", "overrides"})."""

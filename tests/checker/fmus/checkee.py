@@ -26,6 +26,9 @@ Defects (one per variant):
 ``undeclared``     y reads u but ModelStructure declares no dependency
 ``fixed_accepted`` takes a fixed parameter set after initialisation, silently
 ``abort_late``     aborts the process in the step from t = 0.5 s (a crash the checker reports)
+``reset_kept``     keeps the last ``gain`` set in a module global that a new instance starts from,
+                   so it survives fmi2Reset (which makes a new instance of the class)
+``start_rounded``  x0 = 0.1**2, which pythonfmu's 16 significant digits write as 0.01
 """
 import math
 
@@ -36,6 +39,7 @@ DEFECT = "none"
 FIXED_STEP = 0.1
 
 _SHARED = {"x": 0.0}  # the state, for the "shared_global" defect only
+_KEPT = {}            # the last gain set, for the "reset_kept" defect only
 _RELEASE_REGISTERED = []
 
 
@@ -74,8 +78,8 @@ class Checkee(Fmi2Slave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        self.x0 = 0.5
-        self.gain = 2.0
+        self.x0 = 0.1 ** 2 if DEFECT == "start_rounded" else 0.5
+        self.gain = _KEPT.get("gain", 2.0) if DEFECT == "reset_kept" else 2.0
         self.u = 0.0
         self._gain_used = self.gain
         self._x = self.x0
@@ -132,6 +136,8 @@ class Checkee(Fmi2Slave):
 
     def _set_gain(self, value):
         self.gain = float(value)
+        if DEFECT == "reset_kept":
+            _KEPT["gain"] = self.gain
 
     def _set_u(self, value):
         value = float(value)
