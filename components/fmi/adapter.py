@@ -677,8 +677,10 @@ class ComponentSlave(Fmi2Slave):
             if sv[0].tag == "Real" and sv[0].get("start") is not None:
                 # pythonfmu writes 16 significant digits, which do not always give the double
                 # back (0.1**2 is written 0.01): a master applying the start values would move
-                # the FMU off its own defaults. repr is the shortest exact form.
-                sv[0].set("start", repr(float(by_name[name].start)))
+                # the FMU off its own defaults. Then repr, the shortest exact form.
+                value = float(by_name[name].start)
+                if not float(sv[0].get("start")) == value and not math.isnan(value):
+                    sv[0].set("start", repr(value))
         for port in self.INPUTS:
             port_of[port.name] = [index[n] for n in port.fmi_names()]
         outputs = root.find("ModelStructure/Outputs")
