@@ -157,13 +157,42 @@ def _bundle_package(dest: Path, package: str) -> Path:
     return pkg
 
 
+def _builder_has_binaries() -> bool:
+    """Whether the ``pythonfmu`` this process builds with carries the native wrapper (an FMU's
+    bundled copy does not)."""
+    import sys
+    root = Path(sys.modules[FmuBuilder.__module__].__file__).resolve().parent
+    return any(p.suffix in (".so", ".dll", ".dylib") for p in (root / "resources" / "binaries").rglob("*"))
+
+
+def _build_in_fresh_process(name: str, dest: Path) -> Path:
+    """``python -m fmus build NAME --force --out DEST`` in a new process, whose ``pythonfmu``
+    is the installed one."""
+    import subprocess
+    import sys
+    root = PACKAGE_DIR.parent
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(root), *filter(None, [os.environ.get("PYTHONPATH")])]))
+    proc = subprocess.run([sys.executable, "-m", "fmus", "build", name, "--force", "--out", str(dest)],
+                          cwd=root, env=env, capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise RuntimeError(f"building {name}.fmu in a fresh process failed (exit {proc.returncode}): "
+                           f"{(proc.stderr or proc.stdout).strip()[-2000:]}")
+    return dest / f"{name}.fmu"
+
+
 def build(name: str, dest: Optional[Path] = None, sources: Optional[Dict[str, FmuSource]] = None) -> Path:
-    """Build one FMU into ``dest`` (default :func:`default_fmu_dir`) and return its path."""
-    sources = sources or discover()
+    """Build one FMU into ``dest`` (default :func:`default_fmu_dir`) and return its path.
+
+    In a process that loaded a pythonfmu FMU before this module (its bundled ``pythonfmu``,
+    without binaries, is then the one imported), a project FMU is built in a fresh process."""
+    known = discover()
+    sources = sources or known
     if name not in sources:
         raise ValueError(f"unknown FMU {name!r}; known: {sorted(sources)}")
     dest = Path(dest or default_fmu_dir())
     dest.mkdir(parents=True, exist_ok=True)
+    if not _builder_has_binaries() and sources.get(name) == known.get(name):
+        return _build_in_fresh_process(name, dest)
     src = sources[name]
     digest = source_hash()
     package = bundle_name(digest)

@@ -66,3 +66,38 @@ def test_rewrite_imports(source, expected):
 def test_a_dotted_import_of_the_package_is_refused():
     with pytest.raises(ValueError, match="instead of 'import components.waves'"):
         fmi_build.rewrite_imports("import components.waves\n", "pkg")
+
+
+CHILD = """
+import sys, zipfile
+from pathlib import Path
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+loaded, dest = Path(sys.argv[1]), Path(sys.argv[2])
+md = read_model_description(str(loaded))
+fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(loaded)), modelIdentifier=md.coSimulation.modelIdentifier,
+                instanceName="first")
+fmu.instantiate()
+import pythonfmu
+print("pythonfmu:", pythonfmu.__file__)
+from components.fmi import build
+out = build.build("Reference", dest)
+print("binaries:", any(n.startswith("binaries/") for n in zipfile.ZipFile(out).namelist()))
+"""
+
+
+def test_a_build_after_a_loaded_fmu_is_made_in_a_fresh_process(tmp_path):
+    """A process that instantiated a pythonfmu FMU before importing the build (a notebook that
+    tried an FMU with FMPy, then runs a scenario whose FMUs are stale) imports the FMU's
+    bundled pythonfmu, which has no binaries: the build is made in a fresh process and the
+    FMU has its binaries."""
+    import os
+    import subprocess
+    import sys
+    loaded = fmi_build.ensure_built(["Vehicle"], log=None)["Vehicle"]
+    proc = subprocess.run([sys.executable, "-c", CHILD, str(loaded), str(tmp_path)], cwd=tmp_path,
+                          env=dict(os.environ, PYTHONPATH=str(ROOT)), capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "/resources/pythonfmu/" in proc.stdout      # the bundled copy was the one imported
+    assert "binaries: True" in proc.stdout
+    assert fmi_build.is_current(tmp_path / "Reference.fmu")
