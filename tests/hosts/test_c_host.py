@@ -2,7 +2,9 @@
 FMU): the C-PD loop of ``scenarios/cpd_W1.toml`` (20 s) gives the project's master's time
 series to 1e-9 from t = 0 on, the host reads the t = 0 outputs already in Initialization Mode,
 every run exits with code 0, and an FMU error ends the run with a message and exit code 1;
-3 s of the NMPC loop (``scenarios/nmpc_W1.toml``) give the master's time series too.
+3 s of the NMPC loop (``scenarios/nmpc_W1.toml``) give the master's time series too, and so
+does its consistent-physics version with the preview valid, whose load Jacobian ``dtau_dnu``
+is not zero.
 
 Needs a C compiler (``cc``, or ``$CC``) and a shared libpython; skipped, saying which is
 missing, without them. ``HOSTS_EXIT_RUNS`` sets how many runs must exit 0 (default 3;
@@ -126,3 +128,35 @@ def test_c_host_runs_the_nmpc_loop(host, tmp_path):
     k, j = np.unravel_index(np.argmax(err), err.shape)
     assert err.max() <= TOL, (f"{header[1 + keep[j]]} at t = {times[k]:g} s: C host "
                               f"{data[k, 1 + keep[j]]!r}, master {ref[k, keep[j]]!r}")
+
+
+def test_c_host_runs_the_consistent_nmpc_loop_with_its_load_jacobian(host, tmp_path):
+    """The NMPC loop in the consistent physics, where the DSWP's preview carries a non-zero
+    ``dtau_dnu`` (459 values a step) that the NMPC's linearised load takes: 28 s of
+    ``scenarios/nmpc_W1.toml`` with the vehicle 10 m from the buoy and a 20 s record (the
+    predictable window of 0.4-1 Hz then covers the 2 s horizon once the record is full); the
+    states, controls, the preview's flag and its Jacobian equal the master's."""
+    from orchestrator import scenario as sc
+    path = w.ROOT / "scenarios" / "nmpc_W1.toml"
+    data = sc.read_toml(path)
+    data["physics"] = {"preset": "consistent"}
+    dswp = dict(data["fmus"]["dswp"])
+    dswp["parameters"] = {**dswp.get("parameters", {}), "record_length": 20.0, "f_min": 0.4, "f_max": 1.0}
+    data["fmus"] = {**data["fmus"], "dswp": dswp}
+    data["geometry"] = {**data["geometry"], "buoy_distance": 10.0}
+    data["experiment"] = {**data["experiment"], "stop": 28.0, "warmup": 20.0}
+    data["output"] = {"record": ["vehicle.eta", "vehicle.nu", "controller.mu", "dswp.preview_valid",
+                                 "dswp.dtau_dnu"]}
+    system = w.system_of(sc.parse(data, default_name="nmpc_consistent_short", base_dir=path.parent, source=path))
+    times, ref, result = w.master_series(system)
+    assert result.status == "ok", result.message
+    names = [v.full for v in system.record]
+    jac = [j for j, n in enumerate(names) if n.startswith("dswp.dtau_dnu")]
+    assert len(jac) == 9 * 51 and np.abs(ref[:, jac]).max() > 0.1     # the Jacobian is in play
+    assert ref[:, names.index("dswp.preview_valid")].sum() >= 60        # the NMPC takes it for 6 s
+    header, out = _run(host, w.write_wiring(system, tmp_path / "nmpc_consistent"), tmp_path / "out.csv")
+    assert header == ["time"] + names
+    np.testing.assert_array_equal(out[:, 0], times)
+    err = np.abs(out[:, 1:] - ref)
+    k, j = np.unravel_index(np.argmax(err), err.shape)
+    assert err.max() <= TOL, f"{names[j]} at t = {times[k]:g} s: C host {out[k, 1 + j]!r}, master {ref[k, j]!r}"
