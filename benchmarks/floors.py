@@ -198,15 +198,14 @@ def record_problems(steps: int):
 
 
 def solver_variant(ocp, ipopt=None):
-    """The NMPC's compiled IPOPT solver (as ``TrackingOcp`` builds it) with some IPOPT
-    options changed."""
+    """The NMPC's solver call, as ``TrackingOcp`` builds it, with some IPOPT options changed."""
     from components.control import nmpc_ocp
 
-    c = ocp.config
-    opts = {"print_time": False, "error_on_fail": False, "show_eval_warnings": False,
-            "ipopt": {**nmpc_ocp.ipopt_options(c), **(ipopt or {})}}
-    nlp, hess_lag = nmpc_ocp._nlp(c)
-    return nmpc_ocp._SolverCall(nmpc_ocp._compiled_solver(c, nlp, hess_lag, opts))
+    variant = nmpc_ocp.TrackingOcp(ocp.config, ipopt=ipopt)
+    if variant.compiled != ocp.compiled:
+        raise SystemExit(f"the variant's NLP is {'' if variant.compiled else 'not '}compiled, the NMPC's is "
+                         f"{'' if ocp.compiled else 'not'}: {variant.codegen_error or ocp.codegen_error}")
+    return variant._call
 
 
 def solve_all(call, problems):
@@ -246,8 +245,8 @@ def measured(folder: Path):
 
 
 def fmu_part() -> None:
-    # The schedules first: building a stale project FMU must not see the no-op FMU's
-    # pythonfmu, which its instance puts on sys.path.
+    # The schedules first, so that a stale project FMU is built here: once the no-op FMU is
+    # loaded, its bundled pythonfmu (no binaries) is on sys.path and builds go to a fresh process.
     schedules = {name: schedule_calls(ROOT / "scenarios" / f"{name}.toml") for name in ("cpd_W1", "nmpc_W1")}
     with tempfile.TemporaryDirectory(prefix="floors_", ignore_cleanup_errors=True) as tmp:
         noop = NoopFmu(Path(tmp))

@@ -91,7 +91,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
-from typing import Dict, Tuple
+from typing import Dict, Optional, Tuple
 
 import numpy as np
 
@@ -287,7 +287,9 @@ class TrackingOcp:
     (the NMPC warns about it, every time it is built).
     """
 
-    def __init__(self, config: OcpConfig):
+    def __init__(self, config: OcpConfig, ipopt: Optional[Dict] = None):
+        """``ipopt``: IPOPT options over :func:`ipopt_options` (for measurements; the NMPC
+        uses none)."""
         import casadi
         self.config = c = config
         self.layout = Layout(c.N)
@@ -296,7 +298,7 @@ class TrackingOcp:
         # (a failed solve is reported through the status instead).
         opts: Dict = {"print_time": False, "error_on_fail": False, "show_eval_warnings": False}
         if c.solver == "ipopt":
-            opts["ipopt"] = ipopt_options(c)
+            opts["ipopt"] = {**ipopt_options(c), **(ipopt or {})}
         else:
             opts.update({
                 "qpsol": c.qp_solver, "max_iter": c.max_iter, "tol_pr": c.tol, "tol_du": c.tol_du,

@@ -312,7 +312,8 @@ def probe_reset(req, md):
     Mode and a run; fmi2Terminate and reset again, then the run with ``params`` again."""
     res: Dict[str, Any] = {}
     schedule, params, t0 = req["schedule"], req.get("params", {}), req["t0"]
-    readable = [n for n in params if _kind(md_vars(md)[n]) in ("Real", "Integer", "Boolean")]
+    by_name = {v.name: v for v in md.modelVariables}
+    readable = [n for n in params if _kind(by_name[n]) in ("Real", "Integer", "Boolean")]
     try:
         if req.get("fresh_instance") and readable:
             # What a fresh instance reads, for comparison with what a reset one reads.
@@ -351,10 +352,6 @@ def probe_reset(req, md):
         res["failed"] = e.info
         res.setdefault("log", e.log)
     return res
-
-
-def md_vars(md) -> Dict[str, Any]:
-    return {v.name: v for v in md.modelVariables}
 
 
 def probe_starts(req, md):
