@@ -79,7 +79,7 @@ added mass, less the drag's share within the step). That load refers to the step
 the first one predicted, so over the lag it is extrapolated linearly from its previous
 value (tau_u + j (tau_u - tau_u') for the j-th step predicted, j = 1..L). In still water
 and without noise tau_u is exactly zero. With it the compensated C-PD under Jacobi is
-within 0-5 % of its Gauss-Seidel RMSE in W1-W3 (README, "Jacobi masters"). The FF and the
+within 0-5 % of its Gauss-Seidel RMSE in W1-W3 (docs/fmi/jacobi.md). The FF and the
 NMPC use the DSWP's load instead (adding the observer on top changed the FF's W1 RMSE by
 1-4 %, not all for the better: surge +1.4 %, heave -1.4 %, pitch +4.4 %). The price is busier commands: the
 estimate is a difference of noisy estimates, extrapolated (C-PD, W1: the RMS step-to-step
