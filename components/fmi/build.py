@@ -12,13 +12,25 @@ every FMU in the process (the first one loaded would supply the code for all) an
 with any host module of that name. So each FMU bundles the package under a name derived from
 its sources' hash, ``wave_preview_<hash>`` (:func:`bundle_name`), with the package's absolute
 imports rewritten to it, and its entry module (the script, rewritten the same way) is
-``<script>_<hash>``. Two FMUs built from the same sources share the package; FMUs of different
-builds never do.
+``<script>_<hash>``. FMUs of different sources never share code.
+
+What an FMU carries, and when it is rebuilt: each FMU bundles only the package modules its
+script imports, directly or through other modules (:func:`bundled_files`: the import
+statements found by reading the sources, each package's ``__init__.py`` on the way, and the
+package data files, ``.csv``/``.txt``/``.json``, whose path relative to the package one of
+those modules names, e.g. ``"data/buoy_spectra.csv"``). Its :func:`source_hash` is the hash of
+those files, its script and this build recipe, so an FMU is rebuilt exactly when the code it
+contains changed: adding a controller under ``components/control/`` builds that FMU alone
+(unless the new code is also imported by the others, e.g. from ``control/__init__.py``), and
+editing ``components/reference/square.py`` rebuilds the Reference FMU alone. Module-level
+imports and those inside functions are both followed; a module imported by a computed name
+(``importlib.import_module(name)``) is not, and the build refuses no such module: keep
+imports static.
 
 Each FMU also carries a ``requirements.txt`` with its third-party packages as loose as the
 project's own dependencies (``pythonfmu deploy`` installs them) and a ``source_hash.txt``
-recording the sources it was built from: :func:`ensure_built` rebuilds an FMU whose sources
-changed. Archives are deflated.
+recording its source hash: :func:`ensure_built` rebuilds an FMU whose sources changed.
+Archives are deflated.
 """
 from __future__ import annotations
 
@@ -32,7 +44,7 @@ import zipfile
 from dataclasses import dataclass
 from importlib import metadata
 from pathlib import Path
-from typing import Dict, Iterable, List, Optional
+from typing import Dict, Iterable, List, Optional, Sequence, Tuple
 
 import components
 # Imported here, before this process loads any FMU: a loaded pythonfmu FMU puts its resources
@@ -43,8 +55,11 @@ from pythonfmu.builder import FmuBuilder
 PACKAGE_DIR = Path(components.__file__).resolve().parent
 REQUIREMENTS = ("numpy", "scipy", "casadi")
 DISTRIBUTION = "wave-preview-nmpc"
-# Tools that build and check FMUs, not needed inside one: left out of the bundle and its hash.
+PACKAGE = "components"
+# Tools that build and check FMUs, not needed inside one: never bundled.
 BUILD_ONLY = ("checker",)
+# Package data an FMU carries when one of its modules names the file (bundled_files).
+DATA_SUFFIXES = (".csv", ".txt", ".json")
 # The model options every FMU declares; canHandleVariableCommunicationStepSize comes from the
 # slave class (ComponentSlave.FIXED_STEP).
 MODEL_OPTIONS = dict(canGetAndSetFMUstate=True, canSerializeFMUstate=True, needsExecutionTool=True)
@@ -71,10 +86,11 @@ def default_fmu_dir() -> Path:
     return Path.cwd() / "fmus"
 
 
-def discover() -> Dict[str, FmuSource]:
-    """All FMU scripts in the package, by model identifier (found without importing them)."""
+def discover(package_dir: Optional[Path] = None) -> Dict[str, FmuSource]:
+    """All FMU scripts in the package (or another copy of it, ``package_dir``), by model
+    identifier (found without importing them)."""
     found: Dict[str, FmuSource] = {}
-    for script in sorted(PACKAGE_DIR.rglob("*_fmu.py")):
+    for script in sorted(Path(package_dir or PACKAGE_DIR).rglob("*_fmu.py")):
         tree = ast.parse(script.read_text())
         for node in tree.body:
             if isinstance(node, ast.ClassDef) and any(
@@ -89,20 +105,124 @@ def discover() -> Dict[str, FmuSource]:
     return found
 
 
-def source_hash() -> str:
-    """Hash of every file bundled into the FMUs (the components package)."""
-    h = hashlib.sha256()
-    for f in sorted(_bundled_files()):
-        h.update(str(f.relative_to(PACKAGE_DIR)).encode())
-        h.update(f.read_bytes())
-    return h.hexdigest()
+def _module_file(parts: Sequence[str], package_dir: Path) -> Optional[Path]:
+    """The file of the package's module ``components.<parts>`` (``()``: the package), or None."""
+    base = package_dir.joinpath(*parts)
+    if (base / "__init__.py").is_file():
+        return base / "__init__.py"
+    if parts and base.with_suffix(".py").is_file():
+        return base.with_suffix(".py")
+    return None
 
 
-def _bundled_files() -> Iterable[Path]:
-    for f in PACKAGE_DIR.rglob("*"):
-        if (f.is_file() and "__pycache__" not in f.parts and not set(BUILD_ONLY) & set(f.parts)
-                and f.suffix in (".py", ".csv", ".txt", ".json")):
+_IMPORTS: Dict[Tuple[str, int, int], list] = {}   # (path, mtime, size) -> its import statements
+
+
+def _import_statements(path: Path) -> list:
+    """The import statements of a source file, at any depth of its statements (also those
+    inside functions), parsed once per file version."""
+    st = path.stat()
+    key = (str(path), st.st_mtime_ns, st.st_size)
+    if key not in _IMPORTS:
+        found, todo = [], list(ast.parse(path.read_text(), filename=str(path)).body)
+        while todo:
+            node = todo.pop()
+            if isinstance(node, (ast.Import, ast.ImportFrom)):
+                found.append(node)
+                continue
+            for name in ("body", "orelse", "finalbody", "handlers", "cases"):
+                todo.extend(n for n in getattr(node, name, ()) if isinstance(n, (ast.stmt, ast.excepthandler,
+                                                                                  getattr(ast, "match_case", ()))))
+        _IMPORTS[key] = found
+    return _IMPORTS[key]
+
+
+def _imported_modules(path: Path, module: Optional[Tuple[str, ...]]):
+    """The package modules (as name parts after ``components``) that the source at ``path``
+    imports; ``module`` is its own name parts (None for a script outside the package, whose
+    imports are absolute). ``from X import y`` yields X and, when it is one, the submodule X.y."""
+    for node in _import_statements(path):
+        if isinstance(node, ast.Import):
+            for alias in node.names:
+                top, *rest = alias.name.split(".")
+                if top == PACKAGE:
+                    yield tuple(rest), ()
+        elif node.level == 0:
+            top, *rest = (node.module or "").split(".")
+            if top == PACKAGE:
+                yield tuple(rest), tuple(a.name for a in node.names)
+        elif module is not None:
+            package = module if path.name == "__init__.py" else module[:-1]
+            if node.level - 1 > len(package):
+                raise ValueError(f"{path}: relative import beyond the package, line {node.lineno}")
+            base = package[:len(package) - (node.level - 1)] + (tuple(node.module.split(".")) if node.module else ())
+            yield base, tuple(a.name for a in node.names)
+
+
+def bundled_files(source: "FmuSource", package_dir: Optional[Path] = None) -> List[Path]:
+    """The package files the FMU of ``source`` carries (module docstring, "What an FMU
+    carries"), sorted."""
+    package_dir = Path(package_dir or PACKAGE_DIR)
+    found: Dict[Path, Optional[Tuple[str, ...]]] = {}
+    todo: List[Tuple[Path, Optional[Tuple[str, ...]]]] = [(Path(source.script), None)]
+
+    files: Dict[Tuple[str, ...], Optional[Path]] = {}
+
+    def module_file(parts: Tuple[str, ...]) -> Optional[Path]:
+        if parts not in files:
+            files[parts] = _module_file(parts, package_dir)
+        return files[parts]
+
+    def add(parts: Tuple[str, ...]) -> bool:
+        if module_file(parts) is None:
+            return False
+        for i in range(len(parts) + 1):           # importing a.b.c runs a/__init__, a/b/__init__
+            g = module_file(parts[:i])
+            if g is not None and g not in found and set(BUILD_ONLY).isdisjoint(parts[:i]):
+                found[g] = parts[:i]
+                todo.append((g, parts[:i]))
+        return True
+
+    while todo:
+        path, module = todo.pop()
+        for base, names in _imported_modules(path, module):
+            if not add(base):
+                raise ValueError(f"{path}: imports {'.'.join((PACKAGE,) + base)}, which is not a module of "
+                                 f"{package_dir}")
+            for name in names:
+                add(base + (name,))
+    texts = "\n".join(f.read_text() for f in list(found) + [Path(source.script)])
+    for f in _data_files(package_dir):
+        if f.relative_to(package_dir).as_posix() in texts:
+            found[f] = None
+    return sorted(found)
+
+
+def _data_files(package_dir: Path) -> Iterable[Path]:
+    for f in sorted(package_dir.rglob("*")):
+        if (f.is_file() and f.suffix in DATA_SUFFIXES and "__pycache__" not in f.parts
+                and set(BUILD_ONLY).isdisjoint(f.relative_to(package_dir).parts)):
             yield f
+
+
+def source_hash(source: "FmuSource", package_dir: Optional[Path] = None) -> str:
+    """Hash of what the FMU of ``source`` is built from: its bundled files
+    (:func:`bundled_files`), its script and this build module."""
+    package_dir = Path(package_dir or PACKAGE_DIR)
+    return _digest([f.relative_to(package_dir).as_posix() for f in bundled_files(source, package_dir)],
+                   Path(source.script), package_dir)
+
+
+def _digest(files: Iterable[str], script: Path, package_dir: Path) -> str:
+    """SHA-256 of the package files ``files`` (paths relative to the package), the script and
+    this build module; raises FileNotFoundError when one of the files is gone."""
+    h = hashlib.sha256()
+    for rel in sorted(files):
+        h.update(rel.encode() + b"\0")
+        h.update((package_dir / rel).read_bytes())
+    h.update(b"script\0" + script.read_bytes())
+    h.update(b"build\0" + Path(__file__).read_bytes())
+    return h.hexdigest()
 
 
 def requirements_text() -> str:
@@ -120,9 +240,9 @@ def requirements_text() -> str:
     return "\n".join(lines) + "\n"
 
 
-def bundle_name(digest: Optional[str] = None) -> str:
-    """The top-level name the package is bundled under in an FMU of these sources."""
-    return f"wave_preview_{(digest or source_hash())[:16]}"
+def bundle_name(digest: str) -> str:
+    """The top-level name the package is bundled under in an FMU of source hash ``digest``."""
+    return f"wave_preview_{digest[:16]}"
 
 
 _IMPORT = re.compile(r"^(\s*)(from|import)\s+components(?=[\s.])", re.M)
@@ -148,12 +268,17 @@ def rewrite_imports(source: str, package: str) -> str:
     return out
 
 
-def _bundle_package(dest: Path, package: str) -> Path:
-    """Copy the package to ``dest/package`` with its imports rewritten."""
+def _bundle_package(dest: Path, package: str, files: Iterable[Path]) -> Path:
+    """Copy ``files`` (of the package) to ``dest/package`` with their imports rewritten."""
     pkg = dest / package
-    shutil.copytree(PACKAGE_DIR, pkg, ignore=shutil.ignore_patterns("__pycache__", "*.pyc", *BUILD_ONLY))
-    for f in pkg.rglob("*.py"):
-        f.write_text(rewrite_imports(f.read_text(), package))
+    pkg.mkdir()
+    for f in files:
+        target = pkg / f.relative_to(PACKAGE_DIR)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        if f.suffix == ".py":
+            target.write_text(rewrite_imports(f.read_text(), package))
+        else:
+            shutil.copyfile(f, target)
     return pkg
 
 
@@ -194,15 +319,15 @@ def build(name: str, dest: Optional[Path] = None, sources: Optional[Dict[str, Fm
     if not _builder_has_binaries() and sources.get(name) == known.get(name):
         return _build_in_fresh_process(name, dest)
     src = sources[name]
-    digest = source_hash()
+    digest = source_hash(src)
     package = bundle_name(digest)
     script_text = src.script.read_text()
-    entry_module = f"{src.script.stem}_{hashlib.sha256((digest + script_text).encode()).hexdigest()[:12]}"
+    entry_module = f"{src.script.stem}_{digest[:12]}"
     with tempfile.TemporaryDirectory(prefix="wave_nmpc_fmu_") as tmp:
         tmp = Path(tmp)
         stage = tmp / "src"
         stage.mkdir()
-        pkg = _bundle_package(stage, package)
+        pkg = _bundle_package(stage, package, bundled_files(src))
         entry = stage / f"{entry_module}.py"
         entry.write_text(rewrite_imports(script_text, package))
         (stage / "requirements.txt").write_text(requirements_text())
@@ -284,29 +409,45 @@ def _check_binaries(path: Path) -> None:
                                f"({pythonfmu.__file__}) has none; build in a fresh process")
 
 
-def is_current(path: Path, digest: Optional[str] = None) -> bool:
-    """True when the FMU at ``path`` exists and was built from the current sources."""
+def is_current(path: Path, source: Optional[FmuSource] = None) -> bool:
+    """True when the FMU at ``path`` exists and was built from the current sources of
+    ``source`` (default: the FMU of this package the file is named after).
+
+    The files an FMU carries are a function of their own contents (their imports), so it is
+    current when the hash of the current versions of the files it carries, its script and
+    this module equals the hash it recorded: no import needs to be read again (fast enough
+    for every run's start)."""
+    path = Path(path)
     if not path.exists():
         return False
+    if source is None:
+        source = discover().get(path.stem)
+        if source is None:
+            return False
     try:
         with zipfile.ZipFile(path) as z:
             built = z.read("resources/source_hash.txt").decode().strip()
-    except (KeyError, zipfile.BadZipFile):
+            prefix = f"resources/{bundle_name(built)}/"
+            files = [n[len(prefix):] for n in z.namelist() if n.startswith(prefix) and not n.endswith("/")]
+    except (OSError, KeyError, zipfile.BadZipFile):
         return False
-    return built == (digest or source_hash())
+    try:
+        return _digest(files, Path(source.script), PACKAGE_DIR) == built
+    except OSError:     # a file it carries is gone from the package
+        return False
 
 
 def ensure_built(names: Optional[Iterable[str]] = None, dest: Optional[Path] = None,
                  log=print) -> Dict[str, Path]:
-    """Build the named FMUs (default: all) that are missing or stale; return name -> path."""
+    """Build the named FMUs (default: all) that are missing or stale, each judged by its own
+    sources (:func:`source_hash`); return name -> path."""
     sources = discover()
     names = list(names) if names is not None else sorted(sources)
     dest = Path(dest or default_fmu_dir())
-    digest = source_hash()
     paths = {}
     for name in names:
         path = dest / f"{name}.fmu"
-        if not is_current(path, digest):
+        if not is_current(path, sources[name]):
             if log:
                 log(f"building {path}")
             build(name, dest, sources)

@@ -37,8 +37,8 @@ def test_archives_are_deflated(fmus):
 
 
 def test_the_bundled_package_imports_only_itself(fmus):
-    package = fmi_build.bundle_name()
     for path in fmus.values():
+        package = fmi_build.bundle_name(fmi_build.source_hash(fmi_build.discover()[path.stem]))
         with zipfile.ZipFile(path) as z:
             entry = z.read("resources/slavemodule.txt").decode().strip()
             sources = {n: z.read(n).decode() for n in z.namelist()
