@@ -1,6 +1,6 @@
 """Command line of the master::
 
-    python -m orchestrator run SCENARIO [--out DIR] [--quiet] [--algorithm jacobi] [--fmu-dir DIR]
+    python -m orchestrator run SCENARIO [--out DIR] [--quiet] [--algorithm jacobi] [--fmu-dir DIR] [--fail-on-loss]
     python -m orchestrator run FILE.ssp [...]        (an SSP archive: see orchestrator.ssp)
     python -m orchestrator export SCENARIO --ssp FILE.ssp [--fmu-dir DIR] [--quiet]
     python -m orchestrator run STUDY [--out DIR] [--quiet] [--fmu-dir DIR]   (a file with [study]:
@@ -12,7 +12,9 @@
 Exit status: 0 on success, 1 when a run failed while stepping (an FMU error; the results up
 to the failure are written; also a full disk), 2 for a scenario error, an unreadable input
 file, a results folder that cannot take the run, an FMU refusing its parameters at
-initialisation (nothing was simulated) or bad usage, 130 when
+initialisation (nothing was simulated) or bad usage, 3 with ``--fail-on-loss`` when the run
+completed but the vehicle breached the surface, tumbled or lost control (the console's last
+lines say what happened and when; a run is otherwise 0 then: the loss is a result), 130 when
 interrupted by SIGINT (Ctrl-C) and 143 by SIGTERM (the run stops between two steps; the
 results up to then are written). docs/reliability.md lists every case.
 """
@@ -86,8 +88,7 @@ def _run(args, ssp_workdir: Optional[str] = None) -> int:
               file=sys.stderr)
     elif outcome.ok:
         m = outcome.summary.get("metrics") or {}
-        print(f"{outcome.summary['name']}: {result.steps} steps in {wall['total']:.2f} s "
-              f"({outcome.summary['real_time_factor']:.0f}x real time)")
+        print(_headline(outcome))
         for dof in ("surge", "heave", "pitch"):
             if dof in m:
                 extra = f" ({m[dof]['rmse_deg']:.3g} deg)" if dof == "pitch" else ""
@@ -104,8 +105,54 @@ def _run(args, ssp_workdir: Optional[str] = None) -> int:
             print(f"  LOST CONTROL at t = {lost.get('time')} s ({lost.get('reason')})")
     else:
         print(f"run failed: {result.message}", file=sys.stderr)
-    print(f"results in {outcome.out_dir}")
-    return outcome.exit_code
+    for line in _event_lines(outcome):
+        print(line)
+    lost = _vehicle_lost(outcome.summary)
+    print(f"results in {outcome.out_dir}" + (" (summary.json: outcome, events, metrics.loss_of_control)" if lost else ""))
+    code = outcome.exit_code
+    if code == 0 and getattr(args, "fail_on_loss", False) and lost:
+        return LOSS_EXIT
+    return code
+
+
+# --fail-on-loss: the exit status of a completed run in which the vehicle was lost.
+LOSS_EXIT = 3
+
+
+def _vehicle_lost(summary: dict) -> bool:
+    """A breach or a tumble (summary ``outcome``), or a loss of control in the mission window
+    (``control_lost``, orchestrator.outcome)."""
+    return bool(summary.get("control_lost")) or summary.get("outcome") in ("breach", "tumble")
+
+
+def _headline(outcome) -> str:
+    """``name: n steps in s (r x real time)``, or what stopped a run before its first step."""
+    result, summary = outcome.result, outcome.summary
+    if result.steps == 0 and result.ended:
+        return (f"{summary['name']}: stopped at t = {result.ended['time']:.10g} s, before the first step "
+                f"({result.ended['kind']}): nothing was simulated")
+    rtf = summary["real_time_factor"]
+    factor = f"{rtf:.0f}" if rtf >= 10 else f"{rtf:.2g}"
+    return (f"{summary['name']}: {result.steps} step{'' if result.steps == 1 else 's'} in "
+            f"{result.wall['total']:.2f} s ({factor}x real time)")
+
+
+def _event_lines(outcome) -> List[str]:
+    """What happened to the vehicle (orchestrator.outcome's events), each with its time and
+    what it did to the run: the run's last lines before the results folder."""
+    summary, result = outcome.summary, outcome.result
+    exp = summary.get("experiment", {})
+    lines = []
+    for e in summary.get("events") or []:
+        if e["kind"] == "breach":
+            done = (f"{result.steps} of {exp.get('n_steps', '?')} steps" if result.steps else
+                    "before its first step")
+            lines.append(f"BREACH at t = {e['time']:.10g} s: the vehicle rose above the still-water surface "
+                         f"(depth < 0), where the wave and vehicle models end; the run stopped there, {done}")
+        elif e["kind"] == "tumble":
+            lines.append(f"TUMBLE at t = {e['time']:.10g} s: |pitch| exceeded 90 deg; the run went on to "
+                         f"t = {exp.get('start', 0.0) + result.steps * exp.get('step', 0.0):.10g} s")
+    return lines
 
 
 def cmd_export(args) -> int:
@@ -199,6 +246,9 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("--quiet", action="store_true", help="no progress bar, no build messages")
     r.add_argument("--algorithm", choices=ALGORITHMS, default=None, help="override the scenario's master algorithm")
     r.add_argument("--fmu-dir", type=Path, default=None, help="where FMUs are built (default fmus/)")
+    r.add_argument("--fail-on-loss", action="store_true",
+                   help=f"exit {LOSS_EXIT} when the run completed but the vehicle breached the surface, tumbled or "
+                        "lost control (for scripts)")
     r.set_defaults(func=cmd_run)
     e = sub.add_parser("export", help="write a scenario as an SSP 1.0 archive (FMUs, system, parameters)")
     e.add_argument("scenario", type=Path, help="scenario TOML file")

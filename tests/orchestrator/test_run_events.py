@@ -2,6 +2,7 @@
 time (summary.json ``outcome``/``events``), with status "ok" and the loss-of-control flag
 set: the tumbling run goes on to its stop time, the breaching one stops at the breach."""
 import json
+import re
 
 import numpy as np
 import pytest
@@ -106,3 +107,58 @@ def test_events_and_loss_of_control_on_a_pose_series():
     assert not verdict["lost_control"]
     verdict = loss_of_control(t[3:], pose[3:], pose[3:])
     assert verdict["lost_control"] and verdict["reason"] == "breach" and verdict["time"] == pytest.approx(0.3)
+
+
+# The console: what happened, when, and where the results are, as the run's last lines.
+def cli_run(tmp_path, fmu_dir, capsys, *options, template=TEMPLATE, **values):
+    from orchestrator import cli
+
+    path = tmp_path / "s.toml"
+    path.write_text(template.format(**values))
+    code = cli.main(["run", str(path), "--out", str(tmp_path / "out"), "--fmu-dir", str(fmu_dir), "--quiet",
+                     *options])
+    return code, capsys.readouterr().out.strip().splitlines()
+
+
+@pytest.mark.slow
+def test_a_breach_says_so_in_the_last_lines_and_fails_a_script_that_asks(tmp_path, fmu_dir, capsys):
+    code, lines = cli_run(tmp_path, fmu_dir, capsys, stop=60.0, depth=0.3, q=0.0)
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    t = summary["ended"]["time"]
+    assert code == 0
+    assert lines[-2].startswith(f"BREACH at t = {t:.10g} s: the vehicle rose above the still-water surface")
+    assert lines[-2].endswith(f"the run stopped there, {summary['steps_done']} of 600 steps")
+    assert lines[-1] == f"results in {tmp_path / 'out'} (summary.json: outcome, events, metrics.loss_of_control)"
+    assert lines[0].startswith(f"s: {summary['steps_done']} steps in ")
+    code, lines = cli_run(tmp_path, fmu_dir, capsys, "--fail-on-loss", stop=60.0, depth=0.3, q=0.0)
+    assert code == 3 and lines[-2].startswith("BREACH at t = ")
+
+
+@pytest.mark.slow
+def test_a_tumble_says_so_and_the_run_goes_on(tmp_path, fmu_dir, capsys):
+    code, lines = cli_run(tmp_path, fmu_dir, capsys, "--fail-on-loss", stop=4.0, depth=8.0, q=60.0)
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert code == 3
+    assert lines[-2] == (f"TUMBLE at t = {summary['events'][0]['time']:.10g} s: |pitch| exceeded 90 deg; "
+                         f"the run went on to t = 4 s")
+
+
+def test_a_run_without_loss_passes_fail_on_loss(tmp_path, fmu_dir, capsys):
+    paper_mission = TEMPLATE.replace('fmu = "Reference"\n', 'fmu = "Reference"\nparameters = {{ mission_duration = 300.0 }}\n')
+    code, lines = cli_run(tmp_path, fmu_dir, capsys, "--fail-on-loss", template=paper_mission, stop=1.2, depth=8.0,
+                          q=0.0)
+    assert code == 0
+    assert lines[0].startswith("s: 12 steps in ") and lines[-1] == f"results in {tmp_path / 'out'}"
+    assert not any(line.startswith(("BREACH", "TUMBLE")) for line in lines)
+
+
+def test_a_run_that_ends_at_its_first_point_does_not_claim_steps(tmp_path, fmu_dir, capsys):
+    """The vehicle starts above the surface (no mission to contradict it): the run ends at t_0,
+    and the console says so instead of "0 steps ... 0x real time"."""
+    no_reference = TEMPLATE.replace('[fmus.reference]\nfmu = "Reference"\n', "")
+    code, lines = cli_run(tmp_path, fmu_dir, capsys, template=no_reference, stop=1.2, depth=-0.5, q=0.0)
+    assert code == 0
+    assert lines[0] == "s: stopped at t = 0 s, before the first step (breach): nothing was simulated"
+    assert not any(re.search(r"\b0 steps", line) for line in lines)
+    assert lines[-2].startswith("BREACH at t = 0 s") and lines[-2].endswith("the run stopped there, before its first step")
+    assert lines[-1].startswith("results in ")
