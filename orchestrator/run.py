@@ -12,6 +12,7 @@ import signal
 import tempfile
 
 from . import scenario as scenario_mod
+from .feedthrough import check as check_feedthrough
 from .master import Master, OutputError, RunResult, deferred_signals
 from .observers import RESERVE_BYTES, Metrics, Progress, Recorder, StopAtBreach, is_wall_clock
 from .scenario import Scenario, ScenarioError
@@ -53,7 +54,8 @@ class Outcome:
 
     @property
     def warnings(self) -> List[str]:
-        """The FMUs' logged warnings (each once) and the summary's notes on the preview."""
+        """The FMUs' logged warnings (each once) and the summary's notes on the preview and on
+        outputs that do not follow their inputs (orchestrator.feedthrough)."""
         seen: List[str] = []
         for name, messages in self.result.logs.items():
             for m in messages:
@@ -62,7 +64,7 @@ class Outcome:
                     text = text if text.startswith(f"{name}:") else f"{name}: {text}"
                     if text not in seen:
                         seen.append(text)
-        seen += [n for n in self.summary.get("notes", []) if n.startswith("preview:")]
+        seen += [n for n in self.summary.get("notes", []) if n.startswith(("preview:", "feedthrough:"))]
         return seen
 
 
@@ -160,6 +162,7 @@ def run(scenario: Union[Scenario, str, Path], out_dir=None, algorithm: Optional[
     system = build_system(scenario, fmu_dir=fmu_dir, log=None if quiet else log)
     out = Path(out_dir) if out_dir is not None else default_out_dir(scenario)
     check_output(out, system)
+    system.notes.extend(check_feedthrough(system))
     metrics = Metrics()
     recorder = Recorder(out, metrics)
     progress = Progress(disable=True if quiet else None)
