@@ -6,7 +6,8 @@ from scipy import integrate
 from components.waves.spectrum import (BUOY_CASES, bin_edges, bin_widths, buoy_spectrum,
                                        jonswap, m0, significant_height)
 
-# /work/shared/data/README.md: trapezoidal 4 sqrt(m0) and 1/f_peak of the listed bins.
+# The data's own statement (docs/reference/data.md): trapezoidal 4 sqrt(m0) and 1/f_peak of
+# the listed bins.
 README_HM0 = {"W1": 2.85, "W2": 3.25, "W3": 3.31}
 README_TP = {"W1": 7.14, "W2": 9.52, "W3": 11.11}
 
