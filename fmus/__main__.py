@@ -1,5 +1,6 @@
 import sys
 
 from components.fmi.build import main
+from orchestrator.pipes import run_main
 
-sys.exit(main())
+sys.exit(run_main(main))

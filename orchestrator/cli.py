@@ -6,7 +6,7 @@
     python -m orchestrator run STUDY [--out DIR] [--quiet] [--fmu-dir DIR]   (a file with [study]:
                                       see orchestrator.study; more options: python -m orchestrator.study)
     python -m orchestrator list [--scenarios DIR]
-    python -m orchestrator describe FMU [--fmu-dir DIR]
+    python -m orchestrator describe FMU [--all] [--fmu-dir DIR]
     python -m orchestrator build [NAMES ...] [--fmu-dir DIR]
 
 Exit status: 0 on success, 1 when a run failed while stepping (an FMU error; the results up
@@ -158,21 +158,10 @@ def cmd_describe(args) -> int:
     except SystemError_ as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    md = inst.model_description
-    print(f"{inst.model_identifier} ({path})")
-    if md.description:
-        print(f"  {md.description}")
-    rows = [(v.name, v.causality, v.type, v.unit or "", "" if v.start is None else str(v.start), v.description)
-            for v in inst.variables.values()]
-    widths = [max(len(r[i]) for r in rows + [("name", "causality", "type", "unit", "start", "")])
-              for i in range(5)]
-    head = ("name", "causality", "type", "unit", "start")
-    print("  " + "  ".join(h.ljust(w) for h, w in zip(head, widths)) + "  description")
-    for r in rows:
-        print("  " + "  ".join(c.ljust(w) for c, w in zip(r[:5], widths)) + "  " + r[5])
-    for o in inst.outputs():
-        if o.depends_on:
-            print(f"  {o.name} depends on {', '.join(o.depends_on)}")
+    from .describe import lines
+
+    for line in lines(inst, path, all_scalars=args.all):
+        print(line)
     return 0
 
 
@@ -211,6 +200,7 @@ def parser() -> argparse.ArgumentParser:
     ls.set_defaults(func=cmd_list)
     d = sub.add_parser("describe", help="show an FMU's variables (builds it if needed)")
     d.add_argument("fmu", help="model identifier or path to a .fmu file")
+    d.add_argument("--all", action="store_true", help="every scalar on its own line (default: a family on one line)")
     d.add_argument("--fmu-dir", type=Path, default=None)
     d.set_defaults(func=cmd_describe)
     b = sub.add_parser("build", help="build FMUs that are missing or stale (default: all)")

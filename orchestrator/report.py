@@ -5,4 +5,6 @@ import sys
 from .study.report import main, write_report  # noqa: F401
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from .pipes import run_main
+
+    sys.exit(run_main(main))

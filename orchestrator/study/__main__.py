@@ -1,5 +1,6 @@
 import sys
 
+from ..pipes import run_main
 from .command import main
 
-sys.exit(main())
+sys.exit(run_main(main))

@@ -15,7 +15,7 @@ def test_list_shows_scenarios_with_descriptions_and_buildable_fmus(tmp_path, cap
 
 
 def test_describe_lists_variables_with_causality_unit_and_start(toy_fmus, capsys):
-    assert cli.main(["describe", str(toy_fmus["Probe"])]) == 0
+    assert cli.main(["describe", str(toy_fmus["Probe"]), "--all"]) == 0
     rows = {line.split()[0]: line.split() for line in capsys.readouterr().out.splitlines()[3:]
             if line.strip() and "depends on" not in line}
     assert rows["u.a"][:5] == ["u.a", "input", "Real", "m", "0"]
