@@ -78,8 +78,9 @@ def test_every_docs_page_is_in_the_site_nav_and_every_nav_entry_is_a_page():
     assert sorted(set(nav) - set(on_disk)) == [], "mkdocs.yml's nav names pages that do not exist"
 
 
-# A home or work folder of one machine: /home/<user>/, /Users/<user>/, /root/, /work/, C:\Users\.
-_MACHINE_PATH = re.compile(r"(?<![\w.~/-])(?:/(?:home|Users)/[\w.-]+/|/root/|/work/|[A-Za-z]:\\\\?Users\\)")
+# A home or work folder of one machine: a user's folder under home or Users, root's home, the
+# work folder, a Windows user's folder.
+_MACHINE_PATH = re.compile(r"(?<![\w.~/-])(?:/(?:home|Users)/[\w.-]+/|/(?:root|work)/|[A-Za-z]:\\\\?Users\\)")
 
 
 def _tracked_files():
