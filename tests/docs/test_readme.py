@@ -53,7 +53,7 @@ def test_the_main_job_prints_what_the_readme_shows(tmp_path):
     assert proc.returncode == 0, proc.stderr
     printed = proc.stdout.splitlines()
     shown = _printed_block()
-    timing = re.compile(r"^cpd_W1: 6000 steps in [\d.]+ s \(\d+x real time\)$")
+    timing = re.compile(r"^cpd_W1: 6000 steps in [\d.]+ s \([\d.]+x real time\)$")   # below 10x: two digits
     assert timing.match(printed[0]) and timing.match(shown[0]), (printed[0], shown[0])
     assert printed[1:-1] == shown[1:-1]
     assert printed[-1] == f"results in {out}" and shown[-1] == "results in results/cpd_W1"
