@@ -59,7 +59,10 @@ one, else every variable ``<name>.*`` and ``<name>[...]`` in model-description o
 ``vehicle.eta`` -> ``eta.x``, ``eta.depth``, ``eta.theta``). A connection pairs its two sides
 element by element in that order; the sizes must match.
 
-Every key not listed above is an error naming it, so that a typo cannot pass silently.
+Every key not listed above is an error naming it, so that a typo cannot pass silently. Each key's
+type, default, unit and meaning is declared once in :mod:`orchestrator.keys`, which the
+checks of the plain-valued sections (sea, noise, geometry) use and from which the scenario
+reference is generated.
 
 Bindings of scenario-level values to FMU parameters
 ---------------------------------------------------
@@ -105,6 +108,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Dict, Mapping, Optional, Tuple
 
+from . import keys
+
 ALGORITHMS = ("gauss-seidel", "jacobi")
 DEFAULT_STEP = 0.1
 DEFAULT_ROLES = {"pose": "vehicle.eta", "reference": "reference.x_ref", "control": "controller.mu",
@@ -121,16 +126,14 @@ MAX_STEPS = 10 ** 9
 INT32_MIN, INT32_MAX = -2 ** 31, 2 ** 31 - 1
 _INSTANCE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 
-_SECTIONS: Dict[str, Tuple[str, ...]] = {
-    "experiment": ("start", "stop", "step", "warmup", "algorithm"),
-    "sea": ("state", "seed", "frequency_spacing", "scale_to_Hs"),
-    "noise": ("seed",),
-    "geometry": ("buoy_distance", "water_depth"),
-    "output": ("record",),
-    "metrics": ("pose", "reference", "control", "solver"),
-    "physics": ("preset", "munk", "drag", "wave_inertia", "predictor"),
-}
-_TOP = ("name", "description", "fmus", "connections") + tuple(_SECTIONS)
+# The sections and their keys, from the declarations in orchestrator.keys (type, default, unit,
+# meaning of each: docs/reference/scenario.md is generated from them).
+_KEYS = keys.sections(keys.SCENARIO_KEYS)
+_SECTIONS: Dict[str, Tuple[str, ...]] = {s: names for s, names in _KEYS.items()
+                                         if s and "<" not in s and "[" not in s}
+_TOP = _KEYS[""] + tuple(_SECTIONS)
+# Sections whose keys are plain values, checked by their declarations alone.
+_PLAIN = ("sea", "noise", "geometry")
 
 
 class ScenarioError(ValueError):
@@ -398,35 +401,21 @@ def parse(data: Mapping[str, Any], default_name: str = "scenario", base_dir=None
           source: Optional[Path] = None) -> Scenario:
     """Check the parsed TOML ``data`` against the format and build a :class:`Scenario`."""
     _only(data, _TOP, "")
-    for section, keys in _SECTIONS.items():
+    for section, names in _SECTIONS.items():
         if section in data:
             _table(data[section], section)
-            _only(data[section], keys, section)
+            _only(data[section], names, section)
 
     name, description = name_and_description(data, default_name)
     physics_of(data)   # checked here, applied by resolve_parameters
 
     experiment = _experiment(data.get("experiment"))
+    for section in _PLAIN:
+        for name, value in data.get(section, {}).items():
+            _checked(f"{section}.{name}", value)
     sea = dict(data.get("sea", {}))
-    if "state" in sea and (not isinstance(sea["state"], str) or not sea["state"]):
-        raise ScenarioError(f"sea.state must be a non-empty string, got {sea['state']!r}")
-    if "seed" in sea:
-        _seed("sea.seed", sea["seed"])
-    if "frequency_spacing" in sea and sea["frequency_spacing"] not in ("uniform", "geometric", "random"):
-        raise ScenarioError(f"sea.frequency_spacing must be \"uniform\", \"geometric\" or \"random\", "
-                            f"got {sea['frequency_spacing']!r}")
-    if "scale_to_Hs" in sea and not isinstance(sea["scale_to_Hs"], bool):
-        raise ScenarioError(f"sea.scale_to_Hs must be true or false, got {sea['scale_to_Hs']!r}")
     noise = dict(data.get("noise", {}))
-    if "seed" in noise:
-        _seed("noise.seed", noise["seed"])
     geometry = dict(data.get("geometry", {}))
-    if "water_depth" in geometry:
-        depth = _number("geometry.water_depth", geometry["water_depth"])
-        if depth <= 0.0:
-            raise ScenarioError(f"geometry.water_depth must be > 0, got {depth!r}")
-    if "buoy_distance" in geometry:
-        _number("geometry.buoy_distance", geometry["buoy_distance"])
 
     fmus = _fmus(data.get("fmus"))
     connections = _connections(data.get("connections", []), fmus)
@@ -557,19 +546,20 @@ def _table(value, where: str) -> None:
         raise ScenarioError(f"{where} must be a table, got {value!r}")
 
 
+def _checked(path: str, value) -> Any:
+    """``value`` checked by the declaration of the key ``path`` (orchestrator.keys)."""
+    try:
+        return keys.SCENARIO[path].check(value)
+    except ValueError as exc:
+        raise ScenarioError(str(exc)) from None
+
+
 def _number(key: str, value) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ScenarioError(f"{key} must be a number, got {value!r}")
     if not math.isfinite(value):
         raise ScenarioError(f"{key} must be finite, got {value!r}")
     return float(value)
-
-
-def _seed(key: str, value) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= INT32_MAX:
-        raise ScenarioError(f"{key} must be an integer in [0, {INT32_MAX}] (the FMUs take it as a 32-bit "
-                            f"FMI Integer), got {value!r}")
-    return value
 
 
 def _plain(value):

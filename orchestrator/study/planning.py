@@ -82,16 +82,16 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 
-from .. import scenario as sc
+from .. import keys, scenario as sc
 from ..scenario import ScenarioError, name_and_description, read_toml
 
 MAX_SEEDS = 100_000      # runs per case and controller (the plan is built in memory)
-EXPERIMENT_KEYS = ("start", "stop", "step", "warmup", "algorithm")
-_STUDY_KEYS = ("cases", "seeds", "wave_seed", "noise_seed", "workers", "scheduler", "run_figures", "controllers",
-               "experiment", "compare", "figures", "physics")
-_CONTROLLER_KEYS = ("scenario", "label", "parameters", "physics")
-_COMPARE_KEYS = ("candidate", "baseline", "label")
-_FIGURE_KEYS = ("trajectory_case", "time_history_case", "segment")
+EXPERIMENT_KEYS = keys.sections(keys.SCENARIO_KEYS)["experiment"]
+_KEYS = keys.sections(keys.STUDY_KEYS)      # the study file's keys, declared in orchestrator.keys
+_STUDY_KEYS = _KEYS["study"]
+_CONTROLLER_KEYS = _KEYS["study.controllers.<name>"]
+_COMPARE_KEYS = _KEYS["study.compare[]"]
+_FIGURE_KEYS = _KEYS["study.figures"]
 LABELS = {"cpd": "C-PD", "ff": "FF", "nmpc": "NMPC"}
 DEFAULT_COMPARE = (("nmpc", "ff"), ("ff", "cpd"), ("nmpc", "cpd"))
 # Relative cost of one run by controller (scheduling order only: the longest start first).
@@ -188,7 +188,7 @@ def load(path) -> Study:
 def parse(data: Dict[str, Any], default_name: str = "study", base_dir=None,
           source: Optional[Path] = None) -> Study:
     """Check the parsed TOML ``data`` against the format (module docstring)."""
-    _only(data, ("name", "description", "study"), "")
+    _only(data, _KEYS[""], "")
     name, description = name_and_description(data, default_name, StudyError)
     st = data.get("study")
     if not isinstance(st, dict):
