@@ -27,9 +27,11 @@ Format
     water_depth = 54.0
 
     [physics]                       # optional: the wave-load physics of every model
-    preset = "paper"                # "paper" (default) or "consistent" (components.waves.physics)
+    preset = "paper"                # "paper" (default), "consistent" or "full" (components.waves.physics)
     munk = "relative"               # per-term overrides of the preset: munk, drag
-                                    # ("absolute" | "relative"), wave_inertia ("paper" | "full")
+                                    # ("absolute" | "relative"), wave_inertia ("paper" | "full"),
+                                    # strip_velocity ("centre" | "rigid"), fluid_acceleration
+                                    # ("earth" | "body"), froude_krylov_moment ("none" | "buoyancy")
     predictor = { drag = "absolute" }   # optional: terms of the predicted load (DSWP) only,
                                     # a deliberate plant/model mismatch (below)
 
@@ -79,7 +81,8 @@ scenario value                          FMU parameter(s)
 ``experiment.warmup``                   ``mission_start``
 ``experiment.stop - experiment.warmup`` ``mission_duration``
 ``experiment.step``                     ``dt``
-``physics`` (preset and overrides)      ``munk``, ``drag``, ``wave_inertia``
+``physics`` (preset and overrides)      ``munk``, ``drag``, ``wave_inertia``, ``strip_velocity``,
+                                        ``fluid_acceleration``, ``froude_krylov_moment``
 ======================================  =============================================
 
 The physics options are resolved from ``[physics]`` (absent: the "paper" preset) and applied
@@ -120,6 +123,10 @@ MAX_STEPS = 10 ** 9
 # non-negative integer): a seed must lie in [0, INT32_MAX].
 INT32_MIN, INT32_MAX = -2 ** 31, 2 ** 31 - 1
 _INSTANCE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+# The wave-load physics terms, as components.waves.physics.TERMS names them (kept equal by
+# tests/orchestrator/test_scenario.py; not imported, so that reading a scenario loads no model).
+PHYSICS_TERMS = ("munk", "drag", "wave_inertia", "strip_velocity", "fluid_acceleration",
+                 "froude_krylov_moment")
 
 _SECTIONS: Dict[str, Tuple[str, ...]] = {
     "experiment": ("start", "stop", "step", "warmup", "algorithm"),
@@ -128,7 +135,7 @@ _SECTIONS: Dict[str, Tuple[str, ...]] = {
     "geometry": ("buoy_distance", "water_depth"),
     "output": ("record",),
     "metrics": ("pose", "reference", "control", "solver"),
-    "physics": ("preset", "munk", "drag", "wave_inertia", "predictor"),
+    "physics": ("preset",) + PHYSICS_TERMS + ("predictor",),
 }
 _TOP = ("name", "description", "fmus", "connections") + tuple(_SECTIONS)
 
@@ -265,17 +272,15 @@ BINDINGS: Tuple[Binding, ...] = (
     Binding("experiment.stop - experiment.warmup", ("mission_duration",),
             lambda s: s.experiment.stop - s.experiment.warmup),
     Binding("experiment.step", ("dt",), lambda s: s.experiment.step),
-    Binding("physics.munk", ("munk",), lambda s: physics_of(s.data).munk),
-    Binding("physics.drag", ("drag",), lambda s: physics_of(s.data).drag),
-    Binding("physics.wave_inertia", ("wave_inertia",), lambda s: physics_of(s.data).wave_inertia),
-)
+) + tuple(Binding(f"physics.{term}", (term,), lambda s, term=term: getattr(physics_of(s.data), term))
+          for term in PHYSICS_TERMS)
 # The same terms for the predictor's instances, with [physics.predictor] applied.
 _PREDICTOR_BINDINGS: Tuple[Binding, ...] = tuple(
     Binding(f"physics.{term} (with physics.predictor)", (term,),
             lambda s, term=term: getattr(physics_of(s.data, predictor=True), term))
-    for term in ("munk", "drag", "wave_inertia"))
+    for term in PHYSICS_TERMS)
 # Bindings an instance's own parameters may not contradict (module docstring).
-_STRICT = {"munk", "drag", "wave_inertia"}
+_STRICT = set(PHYSICS_TERMS)
 
 
 def coerce_parameter(where: str, name: str, fmi_type: str, value: Any) -> Any:

@@ -36,6 +36,11 @@ class DSWP(ComponentSlave):
         Param("noise_seed", 0, description="seed of the buoy measurement noise", kind=int),
         Param("second_order", False, description="add the second-order terms to the reconstructed sea", kind=bool),
         Param("n_strips", 8, description="hull strips for the pitch moment M_E", kind=int),
+        Param("preview_from", "record", kind=str,
+              description="predictions from the full record on (record) or from mission_start on, "
+                          "the paper's (mission)"),
+        Param("mission_start", predictor.MISSION_START_DEFAULT, "s",
+              "time the mission starts (predictions start there with preview_from = mission)"),
     ) + physics_params() + rov_params()
     INPUTS = (
         Port("zeta_buoy", ("value",), "m", "surface elevation at the buoy at t_k"),
@@ -69,4 +74,5 @@ class DSWP(ComponentSlave):
             dispersion=p["dispersion"], window_velocity=p["window_velocity"], N=p["N"],
             max_horizon=HORIZON_MAX, buoy_x=p["buoy_x"], water_depth=p["water_depth"],
             noise_std=p["noise_std"], noise_seed=p["noise_seed"], second_order=p["second_order"],
-            n_strips=p["n_strips"], params=rov_from(p), **physics_from(p))
+            n_strips=p["n_strips"], preview_from=p["preview_from"], mission_start=p["mission_start"],
+            params=rov_from(p), **physics_from(p))

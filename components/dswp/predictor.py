@@ -11,10 +11,9 @@ now and each of the next N steps t_k + j dt, j = 0..N:
 
 * the wave load tau_E on the vehicle, by ``components.waves.loads`` (``horizon_loads``: the
   one load model, eq. `wave_forces`, the same code the true sea uses, with the same physics
-  options ``munk``, ``drag``, ``wave_inertia`` of ``components.waves.physics``; the relative
-  terms use the estimated velocity x_hat[3:], and ``dtau_dnu`` gives their Jacobian in nu, so
-  that a model whose velocity departs from the estimate, the NMPC's plan, can follow them),
-  with the pose held at the
+  options of ``components.waves.physics``; the relative terms use the estimated velocity
+  x_hat[3:], and ``dtau_dnu`` gives their Jacobian in nu, so that a model whose velocity
+  departs from the estimate, the NMPC's plan, can follow them), with the pose held at the
   current estimate over the horizon: the preview is of the disturbance at the point the
   vehicle is at, not along a trajectory the predictor would have to guess (a controller that
   plans a trajectory, the NMPC, can re-evaluate the same components along it);
@@ -65,6 +64,15 @@ update_interval = 1
     The estimate is refreshed every step (affordable: ``benchmarks/dswp_report.py``). With
     update_interval = n it is refreshed every n steps and the stored components are
     propagated in between (their phases are in absolute time).
+preview_from = "record" (PREVIEW_FROM), mission_start = 300 s
+    When the predictions start. "record": as soon as the record is full (t = T_M - dt,
+    59.9 s with the default record), so that the FF, the NMPC and the EKF (which the FF and
+    NMPC scenarios give tau_pred[0]) use the preview during the warm-up too, and enter the
+    mission already in their preview-fed regime. "mission": from ``mission_start`` on (the
+    scenario binds it to ``experiment.warmup``), the paper's "the initial 300s were used to
+    accumulate a temporal record of the wave elevation, after which continuous wave
+    predictions are produced for the final 300s": before it every output but record_fill is
+    zero, as before a full record, and the record keeps filling.
 noise_std = 0
     Optional Gaussian measurement noise on the buoy elevation, counter-based: the draw of
     sample k comes from ``np.random.default_rng([noise_seed, k, NOISE_STREAM])``, a stream
@@ -85,8 +93,9 @@ Ports (a contract with the FMU adapter; element order matters)
             "window_start", "window_end" = [s] relative to t_k
             "preview_valid" = [1.0 or 0.0]
             "record_fill" = [fraction of the record filled, 0..1]
-Before the record is full, or with the estimate above the surface (depth < 0, where the load
-model ends), every output but record_fill is zero. The outputs at t_k include
+Before the record is full, with preview_from = "mission" before the mission starts, or with the
+estimate above the surface (depth < 0, where the load model ends), every output but
+record_fill is zero. The outputs at t_k include
 the sample zeta_buoy(t_k) (direct feedthrough of both inputs); ``advance`` then stores it.
 Hidden state (``get_state``): the record, the sample counter and the components of the last
 update.
@@ -107,6 +116,8 @@ from ..waves.kinematics import WaveComponents
 from . import estimators, window
 
 ESTIMATORS = ("ls", "fft")
+PREVIEW_FROM = ("record", "mission")     # when predictions start (module docstring)
+MISSION_START_DEFAULT = 300.0
 NOISE_STREAM = 0x44535750  # "DSWP": keeps the buoy-noise draws apart from other streams
 
 RECORD_LENGTH_DEFAULT = 60.0
@@ -151,7 +162,9 @@ class DSWP(Component):
                  second_order: bool = False, n_strips: int = loads.DEFAULT_N_STRIPS,
                  relative_velocity: Optional[bool] = None, munk: str = "absolute",
                  drag: str = "absolute", wave_inertia: str = "paper",
-                 params: BlueROV2 = TABLE_II):
+                 strip_velocity: str = "centre", fluid_acceleration: str = "earth",
+                 froude_krylov_moment: str = "none", preview_from: str = "record",
+                 mission_start: float = MISSION_START_DEFAULT, params: BlueROV2 = TABLE_II):
         self.dt = checks.positive("dt", dt)
         self.record_length = checks.positive("record_length", record_length)
         J = int(round(self.record_length / self.dt))
@@ -183,10 +196,16 @@ class DSWP(Component):
         if estimator not in ESTIMATORS:
             raise ValueError(f"estimator must be one of {ESTIMATORS}, got {estimator!r}")
         self.estimator = estimator
+        if preview_from not in PREVIEW_FROM:
+            raise ValueError(f"preview_from must be one of {PREVIEW_FROM}, got {preview_from!r}")
+        self.preview_from = preview_from
+        self.mission_start = checks.non_negative("mission_start", mission_start)
         self.second_order = _flag("second_order", second_order)
         # The same load model as the true sea (components.waves.physics).
         self.physics = physics.from_flags(
-            physics.Physics(munk=munk, drag=drag, wave_inertia=wave_inertia), relative_velocity)
+            physics.Physics(munk=munk, drag=drag, wave_inertia=wave_inertia,
+                            strip_velocity=strip_velocity, fluid_acceleration=fluid_acceleration,
+                            froude_krylov_moment=froude_krylov_moment), relative_velocity)
         self.n_strips = checks.integer("n_strips", n_strips, minimum=1)
         if not isinstance(params, BlueROV2):
             raise ValueError(f"params must be a BlueROV2, got {type(params).__name__}")
@@ -236,6 +255,10 @@ class DSWP(Component):
     @property
     def record_fill(self) -> float:
         return min(self._count + 1, self.n_samples) / self.n_samples
+
+    def _predicting(self, t: float) -> bool:
+        """False before the mission's first sample with preview_from = "mission"."""
+        return self.preview_from == "record" or t >= self.mission_start - 0.5 * self.dt
 
     def _full(self) -> bool:
         return self._count + 1 >= self.n_samples
@@ -309,9 +332,9 @@ class DSWP(Component):
         out = {"tau_pred": np.zeros(3 * rows), "dtau_dnu": np.zeros(9 * rows), "zeta_pred": np.zeros(rows),
                "v_p_pred": np.zeros(2), "window_start": np.zeros(1), "window_end": np.zeros(1),
                "preview_valid": np.zeros(1), "record_fill": np.array([self.record_fill])}
-        if est is None or est.waves is None or x_hat[1] < 0.0:
-            # No record yet, or an estimate above the surface (where the load model ends):
-            # no preview (preview_valid = 0).
+        if est is None or est.waves is None or x_hat[1] < 0.0 or not self._predicting(t):
+            # No record yet, or an estimate above the surface (where the load model ends), or
+            # (preview_from "mission") the mission not yet started: no preview (preview_valid = 0).
             return out
         waves = est.waves
         x, depth, theta = x_hat[0], x_hat[1], x_hat[2]

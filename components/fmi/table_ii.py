@@ -41,15 +41,9 @@ def physics_params() -> Tuple[Param, ...]:
     parameters, on every FMU that computes a wave load (WaveField and DSWP); a scenario
     sets them together through ``[physics]`` (``orchestrator.scenario``)."""
     from ..waves import physics
-    what = {"munk": "added-mass Coriolis C_A on the absolute velocity nu (the paper) or on "
-                    "nu_r = nu - nu_p (Fossen 2011 ch. 10)",
-            "drag": "wave drag on the absolute particle velocity nu_p (the paper) or the drag "
-                    "on nu_r = nu - nu_p",
-            "wave_inertia": "wave inertia: the paper's X_udot, Z_wdot terms, or full M_A "
-                            "nudot_p plus Froude-Krylov (B/g) nudot_p"}
     default = physics.PRESETS["paper"]
     return tuple(Param(name, getattr(default, name),
-                       description=f"{what[name]}: {' or '.join(allowed)}", kind=str)
+                       description=f"{physics.DESCRIPTIONS[name]}: {' or '.join(allowed)}", kind=str)
                  for name, allowed in physics.TERMS.items())
 
 

@@ -50,9 +50,10 @@ class WaveField(Component):
     wave_seed: seed of the random phases. water_depth [m] > 0. n_components: 0 = the
     measured bins as they are (JONSWAP: JONSWAP_N_DEFAULT frequencies), > 1 = resampled onto
     that many uniform frequencies. second_order: the second-order terms of eqs.
-    `WaveEquation`, `ParticleVelocityX/Z`. n_strips: see ``loads``. munk, drag, wave_inertia:
-    the physics options (``components.waves.physics``; relative_velocity=True is the older
-    spelling of drag="relative").
+    `WaveEquation`, `ParticleVelocityX/Z`. n_strips: see ``loads``. munk, drag, wave_inertia,
+    strip_velocity, fluid_acceleration, froude_krylov_moment: the physics options
+    (``components.waves.physics``; relative_velocity=True is the older spelling of
+    drag="relative").
     buoy_x [m]: where zeta_buoy is measured. params: the vehicle (Table II).
     frequency_spacing: "uniform" (default), "geometric" or "random" frequencies where they
     are generated (JONSWAP, or a measured spectrum resampled with n_components >= 2;
@@ -71,6 +72,8 @@ class WaveField(Component):
                  relative_velocity: bool | None = None, buoy_x: float = 0.0,
                  Hs: float | None = None, Tp: float | None = None, gamma: float = 3.3,
                  munk: str = "absolute", drag: str = "absolute", wave_inertia: str = "paper",
+                 strip_velocity: str = "centre", fluid_acceleration: str = "earth",
+                 froude_krylov_moment: str = "none",
                  frequency_spacing: str = "uniform", scale_to_Hs: bool = False,
                  params: BlueROV2 = TABLE_II):
         if sea_state not in SEA_STATES:
@@ -84,7 +87,10 @@ class WaveField(Component):
         if not isinstance(second_order, (bool, np.bool_)):
             raise ValueError(f"second_order must be True or False, got {second_order!r}")
         self.second_order = bool(second_order)
-        self.physics = from_flags(Physics(munk=munk, drag=drag, wave_inertia=wave_inertia),
+        self.physics = from_flags(Physics(munk=munk, drag=drag, wave_inertia=wave_inertia,
+                                          strip_velocity=strip_velocity,
+                                          fluid_acceleration=fluid_acceleration,
+                                          froude_krylov_moment=froude_krylov_moment),
                                   relative_velocity)
         self.n_strips = checks.integer("n_strips", n_strips, minimum=1)
         self.buoy_x = float(checks.finite("buoy_x", buoy_x, shape=()))

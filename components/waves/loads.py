@@ -29,8 +29,8 @@ Conventions (this docstring is the one place they are written down):
   available in closed form for the true and for the predicted sea alike, with no numerical
   differentiation and no knowledge of the vehicle's motion. It neglects the convective
   acceleration (u_p . grad) u_p (second order in wave steepness), the change of the sampled
-  point as the vehicle moves, (nu . grad) u_p (vehicle speed << celerity), and the rotation of
-  the body frame, q x nu_p (small: q nu_p).
+  point as the vehicle moves, (nu . grad) u_p (vehicle speed << celerity), and, unless
+  ``physics.fluid_acceleration = "body"``, the rotation of the body frame, -q x nu_p.
 * Drag, default (the paper's form): on the ABSOLUTE particle velocity nu_p; the vehicle's
   own damping D(nu) nu acts separately in the vehicle model.
 * Drag, ``physics.drag = "relative"`` (older spelling ``relative_velocity=True``): in surge (at the centre) and heave (at the centre and
@@ -39,17 +39,24 @@ Conventions (this docstring is the one place they are written down):
   with nu = [u, w, q] the vehicle's body velocity, so that the vehicle's own damping
   -D(nu) nu plus tau_E,drag is exactly the drag on the relative velocity, -D(nu_r) nu_r,
   in surge and heave.
-  A strip's own velocity is taken as the centre's (u, w): the pitch rate q is not added as
-  -q x' because the vehicle model's pitch damping (M_q, M_qq) already is the drag of the
-  hull rotating in the fluid; adding it here would count it twice. With no waves
-  (nu_p = 0) both forms give tau_E = 0; for a vehicle at rest they agree.
+  A strip's own velocity is the centre's (u, w) by default (``physics.strip_velocity =
+  "centre"``); with "rigid" the strip at x' moves at w - q x' and its heave drag is
+  D(w - q x')(w - q x') - D(w - q x' - nu_p,z)(w - q x' - nu_p,z). Either way the load is
+  zero without waves, so the vehicle model's pitch damping (M_q, M_qq), the drag of the
+  hull rotating in still water, is not counted twice. With no waves (nu_p = 0) both drag
+  forms give tau_E = 0; for a vehicle at rest they agree.
 * Munk, ``physics.munk = "relative"`` (Fossen 2011, ch. 10): tau_E also carries
   C_A(nu) nu - C_A(nu_r) nu_r (:func:`munk_load`), nu_r = nu - nu_p with nu_p the body-frame
   particle velocity at the centre, so that the vehicle model's C_A(nu) nu becomes
   C_A(nu_r) nu_r.
 * Inertia, ``physics.wave_inertia = "full"``: the inertia coefficients become X_udot + B/g
   and Z_wdot + B/g (Froude-Krylov, rho V = B / g) and M_E gains M_udot nudot_p,x (the
-  off-diagonal entry of M_A nudot_p). ``components.waves.physics`` states every option.
+  off-diagonal entry of M_A nudot_p). ``froude_krylov_moment = "buoyancy"`` adds the moment
+  -z_B (B/g) nudot_p,x of the surge Froude-Krylov force acting at the centre of buoyancy.
+* Frame rotation, ``physics.fluid_acceleration = "body"``: the added-mass terms (not the
+  Froude-Krylov force) multiply the rate of the body-frame components of nu_p,
+  nudot_p + [-q nu_p,z, q nu_p,x] (per strip in heave). ``components.waves.physics``
+  states every option.
 * Validity: the vehicle centre must lie in the water column (0 <= depth <= d) and no hull
   point below the seabed. A hull point above z = 0 (a vehicle within L/2 of the surface)
   gets the kinematics of the series continued upwards (no stretching).
@@ -123,16 +130,30 @@ def velocity_jacobian(nu, nu_px, nu_pz, offsets, physics: Physics, params: BlueR
     velocity nu_px, nu_pz (n, m) at the centre (column 0) and the strips (``offsets``). Zero
     for the paper's absolute forms. The Munk part is exact for any nu (the difference of two
     quadratic forms is affine in nu: C_A(nu) nu - C_A(nu_r) nu_r has the Jacobian of
-    C_A(v) v at v = nu_p); the relative drag's is its slope D'(nu) - D'(nu_r)."""
+    C_A(v) v at v = nu_p); the relative drag's is its slope D'(nu) - D'(nu_r), and with
+    rigid strips (strip velocity w - q x') the pitch row gains d/dq = (1/n) sum x'^2 s(x'),
+    s the strip's slope; the frame-rotation term (fluid_acceleration "body") is linear in q."""
     p = params
     n, m = nu_px.shape
     jac = np.zeros((n, 3, 3))
+    scale = -1.0 / (m - 1)
     if physics.drag == "relative":
         u, w = nu[:, 0], nu[:, 1:2]
+        if physics.strip_velocity == "rigid":
+            w = w - nu[:, 2:3] * offsets
         jac[:, 0, 0] = _drag_slope(u, p.X_u, p.X_uu) - _drag_slope(u - nu_px[:, 0], p.X_u, p.X_uu)
         dz = _drag_slope(w, p.Z_w, p.Z_ww) - _drag_slope(w - nu_pz, p.Z_w, p.Z_ww)
         jac[:, 1, 1] = dz[:, 0]
-        jac[:, 2, 1] = (dz[:, 1:] @ offsets[1:]) * (-1.0 / (m - 1))
+        jac[:, 2, 1] = (dz[:, 1:] @ offsets[1:]) * scale
+        if physics.strip_velocity == "rigid":
+            # dZ(x')/dq = -x' s(x'), so the moment -(1/n) sum x' Z(x') gains (1/n) sum x'^2 s(x').
+            jac[:, 2, 2] += (dz[:, 1:] @ (offsets[1:] * offsets[1:])) * -scale
+    if physics.fluid_acceleration == "body":
+        jac[:, 0, 2] += -p.X_udot * nu_pz[:, 0]
+        jac[:, 1, 2] += p.Z_wdot * nu_px[:, 0]
+        jac[:, 2, 2] += ((p.Z_wdot * nu_px[:, 1:]) @ offsets[1:]) * scale
+        if physics.wave_inertia == "full":
+            jac[:, 2, 2] += -p.M_udot * nu_pz[:, 0]
     if physics.munk == "relative":
         px, pz = nu_px[:, 0], nu_pz[:, 0]
         jac[:, 0, 2] += p.Z_wdot * pz
@@ -179,21 +200,34 @@ def _evaluate(waves: WaveComponents, x, depth, theta, t, params: BlueROV2, n_str
     p = params
     if physics.drag == "relative":
         uu, ww = nu[:, 0], nu[:, 1:2]
+        if physics.strip_velocity == "rigid":
+            ww = ww - nu[:, 2:3] * offsets   # each strip's own heave velocity w - q x'
         drag_x = _drag(uu, p.X_u, p.X_uu) - _drag(uu - nu_px[:, 0], p.X_u, p.X_uu)
         drag_z = _drag(ww, p.Z_w, p.Z_ww) - _drag(ww - nu_pz, p.Z_w, p.Z_ww)
     else:
         drag_x = _drag(nu_px[:, 0], p.X_u, p.X_uu)
         drag_z = _drag(nu_pz, p.Z_w, p.Z_ww)
     full = physics.wave_inertia == "full"
+    body = physics.fluid_acceleration == "body"
     # Froude-Krylov: the displaced mass rho V = B / g accelerated with the fluid.
     m_fk = p.B / p.g if full else 0.0
     Z = (p.Z_wdot + m_fk) * nudot_pz + drag_z
+    if body:   # M_A times the frame-rotation part of the body-frame rate, heave: +q nu_p,x(x')
+        Z = Z + p.Z_wdot * (nu[:, 2:3] * nu_px)
     tau = np.empty((n, 3))
     tau[:, 0] = (p.X_udot + m_fk) * nudot_px[:, 0] + drag_x
     tau[:, 1] = Z[:, 0]
     tau[:, 2] = (Z[:, 1:] @ offsets[1:]) * (-1.0 / (m - 1))  # -(1/L) int x' Z dx'
     if full:
         tau[:, 2] += p.M_udot * nudot_px[:, 0]   # M_A nudot_p, pitch row (qdot_p = 0)
+    if body:   # surge and the pitch row of M_A: the rotation part -q nu_p,z
+        rot_x = -nu[:, 2] * nu_pz[:, 0]
+        tau[:, 0] += p.X_udot * rot_x
+        if full:
+            tau[:, 2] += p.M_udot * rot_x
+    if physics.froude_krylov_moment == "buoyancy":
+        # The surge Froude-Krylov force acts at the centre of buoyancy, z_B above the origin.
+        tau[:, 2] += -p.z_B * m_fk * nudot_px[:, 0]
     if physics.munk == "relative":
         tau += munk_load(nu, nu_px[:, 0], nu_pz[:, 0], p)
     if jacobian:

@@ -27,8 +27,37 @@ here the wave particle velocity nu_p) form:
     (X_udot + B/g) nudot_p,x, heave (Z_wdot + B/g) nudot_p,z per strip (the displaced
     volume taken as spread evenly along the hull, so M_E integrates it too), and the
     off-diagonal term M_udot nudot_p,x of M_A in pitch (the fluid has no angular
-    acceleration, so X_qdot multiplies zero). The Froude-Krylov moment of the surge
-    pressure gradient about the centre of gravity (arm z_B = 0.028 m) is left out.
+    acceleration, so X_qdot multiplies zero). Where the Froude-Krylov force acts:
+    ``froude_krylov_moment`` below.
+
+Three finer terms, each off in "paper" and "consistent" (today's numbers) and on in "full":
+
+``strip_velocity``: the velocity of a strip in the relative drag (needs drag "relative")
+    "centre": every strip moves with the centre's (u, w). "rigid": a strip at body x' moves
+    as a point of the rigid hull, heave velocity w - q x' (omega x r with omega = [0, q, 0],
+    r = [x', 0, 0]), so its relative heave velocity is w - q x' - nu_p,z(x'). The load keeps
+    its form "what the sea adds to the calm-water model" per strip,
+    D(w - q x')(w - q x') - D(w - q x' - nu_p,z)(w - q x' - nu_p,z): zero without waves, so
+    the vehicle's own pitch damping (M_q, M_qq: the hull rotating in still water) is not
+    counted twice; only the quadratic drag makes it differ from "centre" (the linear part
+    of a difference of two linear drags does not depend on the vehicle's velocity).
+``fluid_acceleration``: the fluid acceleration in the added-mass term
+    "earth": R_y(theta)^T (du_p/dt, dw_p/dt), the earth-frame local acceleration rotated
+    into the body frame. "body": the rate of change of the body-frame components
+    nu_p = R_y(theta)^T [u_p, w_p] as the frame turns at q, which is what the paper's
+    nudot_p literally is and what Fossen's relative-velocity equations use beside
+    C_A(nu_r) nu_r: d/dt (R^T v_p) = R^T dv_p/dt - omega x nu_p, i.e.
+    nudot_p,x - q nu_p,z and nudot_p,z + q nu_p,x, multiplied by M_A (X_udot in surge,
+    Z_wdot per strip in heave and M_E, M_udot in pitch when wave_inertia is "full"). The
+    Froude-Krylov force keeps R^T dv_p/dt: it is the undisturbed pressure gradient, an
+    earth-frame vector, and a neutrally buoyant body carried by the water (nu = nu_p) must
+    feel rho V times the fluid's own acceleration and no added-mass force (tested).
+``froude_krylov_moment``: where the Froude-Krylov force acts (needs wave_inertia "full")
+    "none": at the centre of gravity (no moment of the surge force). "buoyancy": at the
+    centre of buoyancy, z_B = 0.028 m above it, which adds the moment
+    -z_B (B/g) nudot_p,x (r x F with r = [0, 0, -z_B] in the z-down body frame: a forward
+    pressure gradient above the centre of gravity pitches the nose down). The heave force is
+    already spread along the hull in M_E.
 
 tau_E is thus, under every option, what the sea adds to the calm-water model of the vehicle
 (with nu_p = 0 every option gives tau_E = 0), and the FF's -tau_pred cancels exactly that.
@@ -44,8 +73,9 @@ horizon instead, the relative correction would leave the model with the absolute
 moment's response to its own velocity.
 
 Presets: "paper" = (absolute, absolute, paper), the printed equations and today's numbers;
-"consistent" = (relative, relative, full). The sea is not part of a preset (``[sea]``
-chooses it), so the two presets are compared on the same waves.
+"consistent" = (relative, relative, full); "full" = consistent plus strip_velocity "rigid",
+fluid_acceleration "body" and froude_krylov_moment "buoyancy". The sea is not part of a
+preset (``[sea]`` chooses it), so the presets are compared on the same waves.
 """
 from __future__ import annotations
 
@@ -55,7 +85,30 @@ from typing import Mapping
 MUNK = ("absolute", "relative")
 DRAG = ("absolute", "relative")
 WAVE_INERTIA = ("paper", "full")
-TERMS = {"munk": MUNK, "drag": DRAG, "wave_inertia": WAVE_INERTIA}
+STRIP_VELOCITY = ("centre", "rigid")
+FLUID_ACCELERATION = ("earth", "body")
+FROUDE_KRYLOV_MOMENT = ("none", "buoyancy")
+TERMS = {"munk": MUNK, "drag": DRAG, "wave_inertia": WAVE_INERTIA,
+         "strip_velocity": STRIP_VELOCITY, "fluid_acceleration": FLUID_ACCELERATION,
+         "froude_krylov_moment": FROUDE_KRYLOV_MOMENT}
+# What each term is, in one line (the FMU parameters' descriptions).
+DESCRIPTIONS = {
+    "munk": "added-mass Coriolis C_A on the absolute velocity nu (the paper) or on "
+            "nu_r = nu - nu_p (Fossen 2011 ch. 10)",
+    "drag": "wave drag on the absolute particle velocity nu_p (the paper) or the drag on "
+            "nu_r = nu - nu_p",
+    "wave_inertia": "wave inertia: the paper's X_udot, Z_wdot terms, or full M_A nudot_p plus "
+                    "Froude-Krylov (B/g) nudot_p",
+    "strip_velocity": "a strip's velocity in the relative drag: the centre's (u, w), or the "
+                      "rigid hull's w - q x'",
+    "fluid_acceleration": "fluid acceleration in the added-mass term: earth-frame, rotated, or "
+                          "the rate of the body-frame nu_p (adds -q x nu_p)",
+    "froude_krylov_moment": "Froude-Krylov force at the centre of gravity (no moment), or at "
+                            "the centre of buoyancy (moment -z_B (B/g) nudot_p,x)",
+}
+# A term that only exists with another term's form: term -> (form, needed term, needed form).
+REQUIRES = {"strip_velocity": ("rigid", "drag", "relative"),
+            "froude_krylov_moment": ("buoyancy", "wave_inertia", "full")}
 
 
 @dataclass(frozen=True)
@@ -65,6 +118,9 @@ class Physics:
     munk: str = "absolute"
     drag: str = "absolute"
     wave_inertia: str = "paper"
+    strip_velocity: str = "centre"
+    fluid_acceleration: str = "earth"
+    froude_krylov_moment: str = "none"
 
     def __post_init__(self):
         for name, allowed in TERMS.items():
@@ -72,11 +128,16 @@ class Physics:
             if value not in allowed:
                 raise ValueError(f"physics option {name} must be one of {list(allowed)}, "
                                  f"got {value!r}")
+        for name, (form, needed, needed_form) in REQUIRES.items():
+            if getattr(self, name) == form and getattr(self, needed) != needed_form:
+                raise ValueError(f"physics option {name} = {form!r} needs {needed} = "
+                                 f"{needed_form!r}, got {needed} = {getattr(self, needed)!r}")
 
     @property
     def needs_velocity(self) -> bool:
         """True when the load depends on the vehicle's velocity nu."""
-        return self.munk == "relative" or self.drag == "relative"
+        return (self.munk == "relative" or self.drag == "relative"
+                or self.fluid_acceleration == "body")
 
     def as_dict(self) -> dict:
         return {name: getattr(self, name) for name in TERMS}
@@ -85,6 +146,8 @@ class Physics:
 PRESETS: Mapping[str, Physics] = {
     "paper": Physics(),
     "consistent": Physics(munk="relative", drag="relative", wave_inertia="full"),
+    "full": Physics(munk="relative", drag="relative", wave_inertia="full", strip_velocity="rigid",
+                    fluid_acceleration="body", froude_krylov_moment="buoyancy"),
 }
 
 

@@ -130,7 +130,9 @@ def test_the_run_writes_csv_summary_and_figures(gauss_seidel):
     assert params["vehicle"]["parameters"]["x0.x"] == 50.0 and params["vehicle"]["parameters"]["noise_seed"] == 2
     # (the physics options always: no [physics] is the paper preset, applied to every load model)
     assert params["waves"]["parameters"] == {"sea_state": "W1", "wave_seed": 1, "water_depth": 54.0,
-                                             "munk": "absolute", "drag": "absolute", "wave_inertia": "paper"}
+                                             "munk": "absolute", "drag": "absolute", "wave_inertia": "paper",
+                                             "strip_velocity": "centre", "fluid_acceleration": "earth",
+                                             "froude_krylov_moment": "none"}
 
 
 def test_gauss_seidel_reproduces_the_inprocess_loop(scenario, gauss_seidel):

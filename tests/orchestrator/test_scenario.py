@@ -209,6 +209,18 @@ def test_physics_predictor_changes_the_predicted_load_only():
         sc.resolve_parameters(mismatched, "b", PHYSICS_DECLARED, sc.PREDICTOR_FMU)
 
 
+def test_the_full_preset_reaches_both_fmus_with_every_term():
+    from components.waves import physics
+    assert sc.PHYSICS_TERMS == tuple(physics.TERMS)     # the scenario layer's copy of the names
+    declared = {term: "String" for term in sc.PHYSICS_TERMS}
+    s = sc.loads(BASE + '[physics]\npreset = "full"\n')
+    for inst, fmu in (("a", "WaveField"), ("b", sc.PREDICTOR_FMU)):
+        assert sc.resolve_parameters(s, inst, declared, fmu) == physics.PRESETS["full"].as_dict()
+    # a refinement without the term it refines is named before any FMU loads
+    with pytest.raises(sc.ScenarioError, match="strip_velocity = 'rigid' needs drag = 'relative'"):
+        sc.loads(BASE + '[physics]\npreset = "full"\npredictor = { drag = "absolute" }\n')
+
+
 @pytest.mark.parametrize("physics, culprit", [
     ('preset = "nice"', "preset"), ('munk = "sideways"', "munk"), ("drag = 1", "physics.drag"),
     ('drift = "x"', "physics.drift"), ('predictor = { preset = "paper" }', "physics.predictor"),

@@ -126,7 +126,9 @@ def test_the_ssd_read_with_pyssp_has_the_scenarios_system(unpacked):
     # every value the scenario sets, seeds included, typed as the FMU declares them
     assert values["waves"] == {"sea_state": ("String", "W2"), "wave_seed": ("Integer", "3"),
                                "water_depth": ("Real", "54.0"), "munk": ("String", "absolute"),
-                               "drag": ("String", "absolute"), "wave_inertia": ("String", "paper")}
+                               "drag": ("String", "absolute"), "wave_inertia": ("String", "paper"),
+                               "strip_velocity": ("String", "centre"), "fluid_acceleration": ("String", "earth"),
+                               "froude_krylov_moment": ("String", "none")}
     assert values["vehicle"] == {"noise_seed": ("Integer", "5"), "x0.x": ("Real", "50.0")}
     assert values["reference"]["mission_start"] == ("Real", repr(WARMUP))
     assert values["reference"]["mission_duration"] == ("Real", "300.0")   # the instance's own
@@ -164,7 +166,7 @@ def test_the_physics_of_a_scenario_survives_the_round_trip(fmu_dir, tmp_path):
     assert {k: written[k] for k in ("munk", "drag", "wave_inertia")} == {
         "munk": "relative", "drag": "absolute", "wave_inertia": "full"}
     declared = {"sea_state": "String", "wave_seed": "Integer", "water_depth": "Real",
-                "munk": "String", "drag": "String", "wave_inertia": "String"}
+                **{term: "String" for term in sc.PHYSICS_TERMS}}
     sc.resolve_parameters(back, "waves", declared)   # no contradiction with [physics]
 
 

@@ -20,7 +20,7 @@ FIELD = WaveField(sea_state="W3", wave_seed=4, n_components=64)
 WAVES = FIELD.waves
 POSES = [(50.0, 3.0, 0.1, 12.3), (47.0, 1.0, -0.3, 99.9), (52.0, 8.0, 0.0, 301.0)]
 ALL = [Physics(m, d, i) for m in ("absolute", "relative") for d in ("absolute", "relative")
-       for i in ("paper", "full")]
+       for i in ("paper", "full")] + [PRESETS["full"]]
 
 
 def added_mass_coriolis(nu):
