@@ -1,7 +1,7 @@
 """The pitch moment budget of a recorded run: which moment tumbles the vehicle (issue 11).
 
     python benchmarks/moment_budget.py SCENARIO RESULTS_DIR [--label L] [--event 456 459]
-                                       [--figure docs/figures/moment_budget.png] [RESULTS_DIR2 ...]
+                                       [--figure docs/figures/moment_budget.png] [--finer] [RESULTS_DIR2 ...]
 
 For each row of the run's ``timeseries.csv`` (the true pose and velocity, the control and
 the wave load at t_k) the terms of the pitch row of eq. `dynamic_equation`,
@@ -30,6 +30,12 @@ previous and the designed C-PD gains) both go in the table and the figure.
 The terms are those of the paper's physics preset (the Munk moment in the vehicle's
 Coriolis matrix, on the absolute velocity). A run with other physics options
 (``[physics]``, applied in the wave load) records their corrections inside M_E.
+
+``--finer``: also what each finer term of the "full" preset (``components.waves.physics``:
+the strip's own velocity -q x' in the relative drag, the frame-rotation term of the fluid
+acceleration, the Froude-Krylov moment about the centre of buoyancy) adds to the consistent
+preset's load at the run's recorded true pose, velocity and time, in surge, heave and pitch
+(RMS and largest magnitude over the mission): the load model with the term on minus off.
 """
 from __future__ import annotations
 
@@ -46,6 +52,7 @@ sys.path.insert(0, str(ROOT))
 from components import frames                                      # noqa: E402
 from components.parameters import TABLE_II                         # noqa: E402
 from components.vehicle import dynamics, thrusters                 # noqa: E402
+from components.waves import loads, physics                         # noqa: E402
 from components.waves.field import WaveField                       # noqa: E402
 from orchestrator import scenario as scenario_mod                  # noqa: E402
 
@@ -115,6 +122,36 @@ def budget(series: dict, sea: WaveField, params=TABLE_II) -> dict:
     return out
 
 
+FINER = {"strip_velocity": "rigid", "fluid_acceleration": "body", "froude_krylov_moment": "buoyancy"}
+
+
+def finer_terms(series: dict, sea: WaveField, params=TABLE_II) -> dict:
+    """term -> (n, 3) load [N, N, N m] the term adds to the consistent preset's at every
+    recorded t_k (module docstring, ``--finer``)."""
+    t = column(series, "time")
+    eta = np.stack([column(series, f"vehicle.eta.{k}") for k in ("x", "depth", "theta")], 1)
+    nu = np.stack([column(series, f"vehicle.nu.{k}") for k in ("u", "w", "q")], 1)
+    inside = eta[:, 1] >= 0.0       # the load model ends at the surface (a breach)
+    base = physics.PRESETS["consistent"]
+
+    def load(ph):
+        out = np.zeros((t.size, 3))
+        out[inside] = loads.wave_loads(sea.waves, eta[inside, 0], eta[inside, 1], eta[inside, 2], t[inside],
+                                       params=params, n_strips=sea.n_strips, nu=nu[inside], physics=ph)
+        return out
+    reference = load(base)
+    return {term: load(physics.resolve("consistent", **{term: form})) - reference for term, form in FINER.items()}
+
+
+def print_finer(label: str, terms: dict, t: np.ndarray, window) -> None:
+    sel = (t >= window[0]) & (t <= window[1])
+    print(f"\n{label}: what each finer term adds to the consistent load, RMS / largest magnitude")
+    print(f"  {'term':<22} {'X [N]':>16} {'Z [N]':>16} {'M [N m]':>16}")
+    for term, value in terms.items():
+        cells = [f"{np.sqrt(np.mean(v[sel] ** 2)):7.3f} / {np.abs(v[sel]).max():6.3f}" for v in value.T]
+        print(f"  {term:<22} " + " ".join(f"{c:>16}" for c in cells))
+
+
 def summarise(b: dict, window) -> dict:
     sel = (b["t"] >= window[0]) & (b["t"] <= window[1])
     row = {k: (float(np.sqrt(np.mean(b[k][sel] ** 2))), float(b[k][sel].min()), float(b[k][sel].max()))
@@ -167,6 +204,7 @@ def main(argv=None) -> int:
     ap.add_argument("--label", action="append", help="one label per results directory")
     ap.add_argument("--event", type=float, nargs=2, default=(456.0, 459.0))
     ap.add_argument("--figure", type=Path, default=None)
+    ap.add_argument("--finer", action="store_true", help="also the full preset's finer load terms")
     args = ap.parse_args(argv)
     scen = scenario_mod.load(args.scenario)
     labels = args.label or [str(r) for r in args.results]
@@ -176,10 +214,14 @@ def main(argv=None) -> int:
     mission = (scen.experiment.warmup, scen.experiment.stop)
     runs = []
     for label, results in zip(labels, args.results):
-        b = budget(read_series(results), sea)
+        series = read_series(results)
+        b = budget(series, sea)
         runs.append((label, b))
         print_table(label, f"mission {mission[0]:g}-{mission[1]:g} s", summarise(b, mission))
         print_table(label, f"event {args.event[0]:g}-{args.event[1]:g} s", summarise(b, args.event))
+        if args.finer:
+            print_finer(f"{label}, mission {mission[0]:g}-{mission[1]:g} s", finer_terms(series, sea), b["t"],
+                        mission)
     if args.figure is not None:
         figure(runs, tuple(args.event), args.figure)
     return 0

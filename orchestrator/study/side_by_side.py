@@ -110,8 +110,13 @@ def main(argv: Optional[List[str]] = None) -> int:
     except SideBySideError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    if a.out:
-        a.out.write_text(text + "\n")
+    return emit(text, a.out)
+
+
+def emit(text: str, out: Optional[Path]) -> int:
+    """Write the markdown ``text`` to ``out``, or print it; the command's exit status 0."""
+    if out:
+        out.write_text(text + "\n")
     else:
         print(text)
     return 0

@@ -78,3 +78,20 @@ def test_missing_column_names_it(sea):
     del cols["waves.tau_E.M"]
     with pytest.raises(SystemExit, match="waves.tau_E.M"):
         mb.budget(cols, sea)
+
+
+def test_the_finer_terms_vanish_without_rotation_and_the_froude_krylov_moment_is_its_law(sea):
+    """--finer: with q = 0 neither the strips' own velocity nor the frame's rotation adds
+    anything; the Froude-Krylov moment is -z_B (B/g) times the body-frame surge acceleration
+    of the sea at the centre (from WaveComponents.acceleration, rotated here)."""
+    cols = series(sea, lambda eta, t, rng: np.c_[rng.normal(0, 0.3, (t.size, 2)), np.zeros(t.size)])
+    terms = mb.finer_terms(cols, sea)
+    assert not terms["strip_velocity"].any() and not terms["fluid_acceleration"].any()
+    eta = np.stack([cols[f"vehicle.eta.{k}"] for k in ("x", "depth", "theta")], 1)
+    du, dw = sea.waves.acceleration(eta[:, 0], frames.depth_to_z(eta[:, 1]), cols["time"])
+    ax = np.cos(eta[:, 2]) * du + np.sin(eta[:, 2]) * dw      # body x = (cos theta, sin theta), z up
+    fk = terms["froude_krylov_moment"]
+    np.testing.assert_allclose(fk[:, 2], -TABLE_II.z_B * TABLE_II.B / TABLE_II.g * ax, rtol=1e-9, atol=1e-12)
+    assert not fk[:, :2].any()
+    turning = mb.finer_terms(series(sea, lambda eta, t, rng: rng.normal(0, 0.3, (t.size, 3))), sea)
+    assert np.abs(turning["strip_velocity"][:, 2]).max() > 1e-3 and np.abs(turning["fluid_acceleration"]).max() > 1e-3
