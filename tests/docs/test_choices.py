@@ -4,7 +4,7 @@ folder of the path before it in the same cell; `scenarios/ff_W*.toml` is a patte
 import re
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 DOC = ROOT / "docs" / "choices.md"
 SUFFIXES = (".py", ".toml", ".md", ".csv", ".c", ".json", ".txt", ".png", ".yml")
 PATH = re.compile(r"`([\w./*-]+)`|(?<![\w`/])((?:docs|components|orchestrator|scenarios|benchmarks|tests)/[\w./*-]+)")
