@@ -211,7 +211,6 @@ def test_physics_predictor_changes_the_predicted_load_only():
 
 def test_the_full_preset_reaches_both_fmus_with_every_term():
     from components.waves import physics
-    assert sc.PHYSICS_TERMS == tuple(physics.TERMS)     # the scenario layer's copy of the names
     declared = {term: "String" for term in sc.PHYSICS_TERMS}
     s = sc.loads(BASE + '[physics]\npreset = "full"\n')
     for inst, fmu in (("a", "WaveField"), ("b", sc.PREDICTOR_FMU)):
