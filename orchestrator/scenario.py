@@ -416,8 +416,8 @@ def parse(data: Mapping[str, Any], default_name: str = "scenario", base_dir=None
 
     experiment = _experiment(data.get("experiment"))
     for section in _PLAIN:
-        for name, value in data.get(section, {}).items():
-            _checked(f"{section}.{name}", value)
+        for key, value in data.get(section, {}).items():   # (not `name`: the scenario's)
+            _checked(f"{section}.{key}", value)
     sea = dict(data.get("sea", {}))
     noise = dict(data.get("noise", {}))
     geometry = dict(data.get("geometry", {}))
