@@ -227,3 +227,8 @@ def test_the_full_preset_reaches_both_fmus_with_every_term():
 def test_bad_physics_is_named(physics, culprit):
     with pytest.raises(sc.ScenarioError, match=culprit):
         sc.loads(BASE + f"[physics]\n{physics}\n")
+
+
+def test_the_name_is_the_files_whatever_its_sections_hold():
+    assert sc.loads('name = "mine"\n' + FULL).name == "mine"
+    assert sc.loads(FULL, default_name="stem").name == "stem"
