@@ -1,6 +1,7 @@
 """Command line of the master::
 
-    python -m orchestrator run SCENARIO [--out DIR] [--quiet] [--algorithm jacobi] [--fmu-dir DIR] [--fail-on-loss]
+    python -m orchestrator run SCENARIO [--out DIR] [--quiet] [--algorithm jacobi] [--fmu-dir DIR]
+                                        [--set KEY=VALUE ...] [--fail-on-loss]
     python -m orchestrator run FILE.ssp [...]        (an SSP archive: see orchestrator.ssp)
     python -m orchestrator export SCENARIO --ssp FILE.ssp [--fmu-dir DIR] [--quiet]
     python -m orchestrator run STUDY [--out DIR] [--quiet] [--fmu-dir DIR]   (a file with [study]:
@@ -49,19 +50,23 @@ def cmd_run(args) -> int:
             return _run(args, workdir)
     if study.is_study(args.scenario):   # a study file ([study] table): the whole matrix
         return study.cli_run(args.scenario, out=args.out, quiet=args.quiet, fmu_dir=args.fmu_dir,
-                             algorithm=args.algorithm)
+                             algorithm=args.algorithm, overrides=args.set)
     return _run(args)
 
 
 def _run(args, ssp_workdir: Optional[str] = None) -> int:
+    from . import scenario as scenario_mod
+    from .overrides import override
     from .run import run
 
     try:
-        scenario = args.scenario
         if ssp_workdir is not None:
             from . import ssp
 
             scenario = ssp.load(args.scenario, ssp_workdir)
+        else:
+            scenario = scenario_mod.load(args.scenario)
+        scenario = override(scenario, args.set)
         outcome = run(scenario, out_dir=args.out, algorithm=args.algorithm, quiet=args.quiet,
                       fmu_dir=args.fmu_dir, log=lambda m: print(m, file=sys.stderr))
     except ScenarioError as exc:
@@ -79,6 +84,9 @@ def _run(args, ssp_workdir: Optional[str] = None) -> int:
     wall = result.wall
     for text in outcome.warnings:
         print(f"warning: {text}", file=sys.stderr)
+    for text in outcome.summary.get("notes", []):
+        if text.startswith("mission:"):          # a run cut before the mission's end
+            print(f"note: {text}", file=sys.stderr)
     if result.status == "interrupted":
         print(f"{result.message}; the results up to then are written", file=sys.stderr)
     elif result.signal:
@@ -235,6 +243,10 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("--quiet", action="store_true", help="no progress bar, no build messages")
     r.add_argument("--algorithm", choices=ALGORITHMS, default=None, help="override the scenario's master algorithm")
     r.add_argument("--fmu-dir", type=Path, default=None, help="where FMUs are built (default fmus/)")
+    r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="set a scenario key for this run, e.g. mission.depth=12, sea.state=W2, "
+                        "fmus.controller.parameters.N=15 (repeatable; checked as in the file; recorded in "
+                        "summary.json)")
     r.add_argument("--fail-on-loss", action="store_true",
                    help=f"exit {LOSS_EXIT} when the run completed but the vehicle breached the surface, tumbled or "
                         "lost control (for scripts)")

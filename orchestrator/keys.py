@@ -167,10 +167,23 @@ SCENARIO_KEYS: Tuple[Key, ...] = (
         default_doc="absent: the FMUs' own (false: as measured)"),
     Key("noise", "seed", "seed", "the seed of the sensor noise (bound to noise_seed)",
         default_doc="absent: the FMUs' own (2)"),
-    Key("geometry", "buoy_distance", "number", "the vehicle's start, and the mission's, down-wave of the "
-        "buoy (bound to buoy_distance, start_x and x0.x)", unit="m", default_doc="absent: the FMUs' own (50)"),
+    Key("geometry", "buoy_distance", "number", "the older name of mission.start_x (the mission's start, and "
+        "the vehicle's, down-wave of the buoy at x = 0): alone it sets mission.start_x, given with it the two "
+        "must be equal", unit="m", default_doc="mission.start_x"),
     Key("geometry", "water_depth", "number", "the water depth d (bound to water_depth)", unit="m",
         exclusive_minimum=0.0, default_doc="absent: the FMUs' own (54)"),
+    Key("mission", "depth", "number", "depth of the mission's start and end point, the square's lower side "
+        "(its top side is at depth - side); the vehicle starts there at rest and the EKF's estimate with it "
+        "(bound to start_depth and x0.depth)", default=8.0, unit="m", exclusive_minimum=0.0),
+    Key("mission", "start_x", "number", "x of the mission's start and end point, i.e. its distance down-wave "
+        "of the buoy at x = 0 (the paper's x_P); the vehicle and the EKF's estimate start there (bound to "
+        "start_x and x0.x)", default=50.0, unit="m"),
+    Key("mission", "side", "number", "the square's side: forward, up, back, down (bound to side)", default=5.0,
+        unit="m", exclusive_minimum=0.0),
+    Key("mission", "leg_duration", "number", "the time of one side, a whole number of steps: the mission "
+        "lasts 4 leg_duration from experiment.warmup whatever experiment.stop (a shorter run is cut, never "
+        "squeezed; bound to mission_duration = 4 leg_duration)", default=75.0, unit="s",
+        exclusive_minimum=0.0),
     Key("output", "record", "list of strings", "the variables written to timeseries.csv, as "
         "\"<instance>.<variable or prefix>\"", default_doc="every output"),
     Key("metrics", "pose", "string", "the true pose the metrics use", default="vehicle.eta"),

@@ -35,6 +35,7 @@ import numpy as np
 
 from . import power
 from .master import Layout, Observer, OutputError, RunEnded, RunResult
+from .mission import summary as mission_summary
 from .system import System
 
 DOFS = ("surge", "heave", "pitch")
@@ -284,6 +285,8 @@ class Recorder(Series):
             "seeds": scenario.seeds(),
             "experiment": {"start": exp.start, "stop": exp.stop, "step": exp.step,
                            "warmup": exp.warmup, "n_steps": exp.n_steps},
+            "mission": mission_summary(scenario.mission, exp.warmup),
+            "overrides": dict(scenario.overrides),
             "steps_done": result.steps,
             "samples": self.rows,
             "simulated_time": result.steps * exp.step,

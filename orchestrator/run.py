@@ -13,6 +13,7 @@ import tempfile
 
 from . import scenario as scenario_mod
 from .feedthrough import check as check_feedthrough
+from .mission import notes as mission_notes
 from .master import Master, OutputError, RunResult, deferred_signals
 from .observers import RESERVE_BYTES, Metrics, Progress, Recorder, StopAtBreach, is_wall_clock
 from .scenario import Scenario, ScenarioError
@@ -163,6 +164,9 @@ def run(scenario: Union[Scenario, str, Path], out_dir=None, algorithm: Optional[
     out = Path(out_dir) if out_dir is not None else default_out_dir(scenario)
     check_output(out, system)
     system.notes.extend(check_feedthrough(system))
+    if any("mission_duration" in i.parameters for i in system.instances.values()):   # a mission is flown
+        exp = system.scenario.experiment
+        system.notes.extend(mission_notes(system.scenario.mission, exp.warmup, exp.stop))
     metrics = Metrics()
     recorder = Recorder(out, metrics)
     progress = Progress(disable=True if quiet else None)

@@ -23,8 +23,14 @@ Format
     [noise]
     seed = 2
     [geometry]
-    buoy_distance = 50.0
     water_depth = 54.0
+    buoy_distance = 50.0            # optional: the older name of mission.start_x (below)
+
+    [mission]                       # optional: the square mission (orchestrator.mission);
+    depth = 8.0                     # these are the defaults, the paper's: start and end at
+    start_x = 50.0                  # (x, depth) = (50, 8) m, 50 m down-wave of the buoy,
+    side = 5.0                      # a 5 m square flown in 4 x 75 s from experiment.warmup
+    leg_duration = 75.0
 
     [physics]                       # optional: the wave-load physics of every model
     preset = "paper"                # "paper" (default), "consistent" or "full" (components.waves.physics)
@@ -63,13 +69,16 @@ element by element in that order; the sizes must match.
 
 Every key not listed above is an error naming it, so that a typo cannot pass silently. Each key's
 type, default, unit and meaning is declared once in :mod:`orchestrator.keys`, which the
-checks of the plain-valued sections (sea, noise, geometry) use and from which the scenario
-reference is generated.
+checks of the plain-valued sections (sea, noise, geometry, mission) use and from which the
+scenario reference is generated.
 
 Bindings of scenario-level values to FMU parameters
 ---------------------------------------------------
 Each value is applied to every FMU that declares a parameter of that name, unless the
-instance's own ``parameters`` set it. Values of absent optional sections are not applied.
+instance's own ``parameters`` set it. Values of absent optional sections are not applied,
+except the mission's: its defaults are the paper's mission, always applied, so that the
+vehicle, the EKF and the Reference start from one pose (orchestrator.mission; an instance's
+own start pose that contradicts another FMU's is refused, :func:`check_start_pose`).
 
 ======================================  =============================================
 scenario value                          FMU parameter(s)
@@ -80,9 +89,12 @@ scenario value                          FMU parameter(s)
 ``sea.scale_to_Hs``                     ``scale_to_Hs`` (true: Hs of Table I)
 ``noise.seed``                          ``noise_seed``
 ``geometry.water_depth``                ``water_depth``
-``geometry.buoy_distance``              ``buoy_distance``, ``start_x``, ``x0.x``
+``mission.start_x`` (or                 ``buoy_distance``, ``start_x``, ``x0.x``
+``geometry.buoy_distance``)
+``mission.depth``                       ``start_depth``, ``x0.depth``
+``mission.side``                        ``side``
+``4 mission.leg_duration``              ``mission_duration``
 ``experiment.warmup``                   ``mission_start``
-``experiment.stop - experiment.warmup`` ``mission_duration``
 ``experiment.step``                     ``dt``
 ``physics`` (preset and overrides)      ``munk``, ``drag``, ``wave_inertia``, ``strip_velocity``,
                                         ``fluid_acceleration``, ``froude_krylov_moment``
@@ -107,13 +119,15 @@ from __future__ import annotations
 import math
 import re
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable, Dict, Mapping, Optional, Tuple
 
 from components.waves import physics as _physics
 
 from . import keys
+from . import mission as mission_mod
+from .mission import Mission
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
 DEFAULT_STEP = 0.1
@@ -140,7 +154,7 @@ _SECTIONS: Dict[str, Tuple[str, ...]] = {s: names for s, names in _KEYS.items()
                                          if s and "<" not in s and "[" not in s}
 _TOP = _KEYS[""] + tuple(_SECTIONS)
 # Sections whose keys are plain values, checked by their declarations alone.
-_PLAIN = ("sea", "noise", "geometry")
+_PLAIN = ("sea", "noise", "geometry", "mission")
 
 
 class ScenarioError(ValueError):
@@ -203,6 +217,8 @@ class Scenario:
     base_dir: Path
     source: Optional[Path]
     data: Dict[str, Any] = field(repr=False)   # the parsed TOML, for the summary
+    mission: Mission = field(default_factory=lambda: mission_mod.resolve({}, {}))
+    overrides: Dict[str, Any] = field(default_factory=dict)   # key -> value (orchestrator.overrides)
 
     def seeds(self) -> Dict[str, Any]:
         return {"sea.seed": self.sea.get("seed"), "noise.seed": self.noise.get("seed")}
@@ -214,10 +230,7 @@ class Scenario:
         e = self.experiment
         data = dict(self.data)
         data["experiment"] = {**data.get("experiment", {}), "algorithm": algorithm}
-        return Scenario(self.name, self.description,
-                        Experiment(e.start, e.stop, e.step, e.warmup, algorithm), self.sea, self.noise,
-                        self.geometry, self.fmus, self.connections, self.record, self.roles,
-                        self.explicit_roles, self.base_dir, self.source, data)
+        return replace(self, experiment=Experiment(e.start, e.stop, e.step, e.warmup, algorithm), data=data)
 
 
 def physics_of(data: Mapping[str, Any], predictor: bool = False):
@@ -269,11 +282,11 @@ BINDINGS: Tuple[Binding, ...] = (
     Binding("sea.scale_to_Hs", ("scale_to_Hs",), lambda s: s.sea.get("scale_to_Hs")),
     Binding("noise.seed", ("noise_seed",), lambda s: s.noise.get("seed")),
     Binding("geometry.water_depth", ("water_depth",), lambda s: s.geometry.get("water_depth")),
-    Binding("geometry.buoy_distance", ("buoy_distance", "start_x", "x0.x"),
-            lambda s: s.geometry.get("buoy_distance")),
+    Binding("mission.start_x", ("buoy_distance", "start_x", "x0.x"), lambda s: s.mission.start_x),
+    Binding("mission.depth", ("start_depth", "x0.depth"), lambda s: s.mission.depth),
+    Binding("mission.side", ("side",), lambda s: s.mission.side),
+    Binding("4 mission.leg_duration", ("mission_duration",), lambda s: s.mission.duration),
     Binding("experiment.warmup", ("mission_start",), lambda s: s.experiment.warmup),
-    Binding("experiment.stop - experiment.warmup", ("mission_duration",),
-            lambda s: s.experiment.stop - s.experiment.warmup),
     Binding("experiment.step", ("dt",), lambda s: s.experiment.step),
 ) + tuple(Binding(f"physics.{term}", (term,), lambda s, term=term: getattr(physics_of(s.data), term))
           for term in PHYSICS_TERMS)
@@ -341,15 +354,49 @@ def resolve_parameters(scenario: Scenario, instance: str, declared: Mapping[str,
                     f"{where}.{target} = {values[target]!r} contradicts {binding.source} = {value!r} "
                     f"(from [physics]): set it in [physics] so that every model uses it")
     if label == REFERENCE_FMU and "mission_duration" in values and "dt" in values:
-        # The square's corners on the sample grid: refused here, before any FMU is loaded
-        # (a study checks every run's scenario before the first one starts).
+        # The square's corners on the sample grid, and some of the mission in the run: refused
+        # here, before any FMU is loaded (a study checks every run's scenario before the first
+        # one starts).
         from components.reference.square import leg_steps
         try:
             leg_steps(values["mission_duration"], values["dt"])
         except ValueError as exc:
-            raise ScenarioError(f"fmus.{instance}: {exc} (mission_duration is experiment.stop - "
-                                f"experiment.warmup unless set on the instance)") from None
+            if "mission_duration" in spec.parameters:
+                raise ScenarioError(f"{where}: {exc} (the square's corners on the sample grid)") from None
+            raise ScenarioError(f"mission.leg_duration = {scenario.mission.leg_duration!r} s is not a whole number "
+                                f"of steps of {values['dt']!r} s (fmus.{instance}'s dt): the square's corners must "
+                                f"be on the sample grid") from None
+        start = values.get("mission_start", scenario.experiment.warmup)
+        if start >= scenario.experiment.stop:
+            raise ScenarioError(f"fmus.{instance}: the mission starts at t = {start!r} s (experiment.warmup unless "
+                                f"set on the instance), at or after experiment.stop = {scenario.experiment.stop!r} "
+                                f"s: none of it is in the run")
     return values
+
+
+def check_start_pose(scenario: Scenario, parameters: Mapping[str, Mapping[str, Any]],
+                     starts: Mapping[str, Mapping[str, Any]]) -> None:
+    """Refuse a start pose (the vehicle's initial state, the EKF's initial estimate, the
+    Reference's start point) on which the FMUs disagree, naming both values and where each
+    comes from (orchestrator.mission). ``parameters``: instance -> the values
+    :func:`resolve_parameters` gave it; ``starts``: instance -> its parameters' declared
+    start values."""
+    bound_by = {t: b.source for b in BINDINGS for t in b.targets}
+    entries = []
+    for inst, values in parameters.items():
+        own = scenario.fmus[inst].parameters
+        for name in (n for names in mission_mod.POSE_PARAMETERS.values() for n in names):
+            if name in own:
+                entries.append((inst, name, float(values[name]), f"fmus.{inst}.parameters.{name}"))
+            elif name in values:
+                entries.append((inst, name, float(values[name]), f"{bound_by.get(name, '?')} (bound to fmus.{inst}'s "
+                                                                 f"{name})"))
+            elif starts.get(inst, {}).get(name) is not None:
+                entries.append((inst, name, float(starts[inst][name]), f"fmus.{inst}'s {name} (its default)"))
+    try:
+        mission_mod.check_start_pose(entries)
+    except mission_mod.MissionError as exc:
+        raise ScenarioError(str(exc)) from None
 
 
 # ---------------------------------------------------------------------------- parsing
@@ -421,6 +468,10 @@ def parse(data: Mapping[str, Any], default_name: str = "scenario", base_dir=None
     sea = dict(data.get("sea", {}))
     noise = dict(data.get("noise", {}))
     geometry = dict(data.get("geometry", {}))
+    try:
+        mission = mission_mod.resolve(data.get("mission", {}), geometry)
+    except mission_mod.MissionError as exc:
+        raise ScenarioError(str(exc)) from None
 
     fmus = _fmus(data.get("fmus"))
     connections = _connections(data.get("connections", []), fmus)
@@ -445,7 +496,7 @@ def parse(data: Mapping[str, Any], default_name: str = "scenario", base_dir=None
 
     return Scenario(name, description, experiment, sea, noise, geometry, fmus, connections, record,
                     roles, tuple(explicit), Path(base_dir) if base_dir else Path.cwd(), source,
-                    _plain(data))
+                    _plain(data), mission)
 
 
 def split_reference(ref: str) -> Tuple[str, str]:

@@ -18,6 +18,8 @@ and raised as a :class:`SystemError_` (a ``ValueError``) naming the culprit:
 * an FMU file that is not a zip archive or has an entry name that is absolute, has a
   drive letter, a backslash or a ``..`` component (it would extract outside its folder);
 * an unknown parameter name or a parameter value of the wrong type;
+* a start pose on which the FMUs disagree (the vehicle's ``x0``, the EKF's ``x0``, the
+  Reference's start point: :func:`orchestrator.scenario.check_start_pose`);
 * an algebraic loop: a cycle in the variable graph made of the connections (output -> input)
   and the ModelStructure dependencies (input -> output of the same FMU); an FMU whose
   outputs are state outputs (``dependencies=""``) breaks the cycle. The message lists the
@@ -42,7 +44,7 @@ from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 
 from fmpy import read_model_description
 
-from .scenario import Scenario, ScenarioError, resolve_parameters, split_reference
+from .scenario import Scenario, ScenarioError, check_start_pose, resolve_parameters, split_reference
 
 
 class SystemError_(ScenarioError):
@@ -243,6 +245,9 @@ def build_system(scenario: Scenario, fmu_dir: Optional[Path] = None,
         declared = {v.name: v.type for v in inst.variables.values() if v.causality == "parameter"}
         inst.parameters = resolve_parameters(scenario, name, declared, inst.model_identifier)
         instances[name] = inst
+    check_start_pose(scenario, {n: i.parameters for n, i in instances.items()},
+                     {n: {v.name: v.start for v in i.variables.values() if v.causality == "parameter"}
+                      for n, i in instances.items()})
 
     links = _links(scenario, instances)
     _check_inputs(instances, links)

@@ -13,7 +13,7 @@ from .planning import StudyInterrupted, load, select
 
 
 def cli_run(path, out=None, quiet=False, fmu_dir=None, algorithm=None, controllers=None, cases=None,
-            seeds=None, workers=None, reuse=False, experiment=None, scheduler=None) -> int:
+            seeds=None, workers=None, reuse=False, experiment=None, scheduler=None, overrides=None) -> int:
     """Run a study file from the command line; exit status as :mod:`orchestrator.cli`
     (SIGTERM stops the study as Ctrl-C does, exit 143)."""
     import signal
@@ -34,19 +34,19 @@ def cli_run(path, out=None, quiet=False, fmu_dir=None, algorithm=None, controlle
                 if main else {})
     try:
         return _cli_run(path, out, quiet, fmu_dir, algorithm, controllers, cases, seeds, workers, reuse,
-                        experiment, log, received, scheduler)
+                        experiment, log, received, scheduler, overrides)
     finally:
         for s, old in previous.items():
             signal.signal(s, old if old is not None else signal.SIG_DFL)
 
 
 def _cli_run(path, out, quiet, fmu_dir, algorithm, controllers, cases, seeds, workers, reuse, experiment,
-             log, received, scheduler=None) -> int:
+             log, received, scheduler=None, overrides=None) -> int:
     import signal
 
     try:
         study = select(load(path), controllers=controllers, cases=cases, seeds=seeds, workers=workers,
-                       experiment=experiment, scheduler=scheduler)
+                       experiment=experiment, scheduler=scheduler, overrides=overrides)
         outcome = run_study(study, out_dir=out, fmu_dir=fmu_dir, reuse=reuse, quiet=quiet,
                             algorithm=algorithm, log=log)
     except ValueError as exc:
@@ -85,6 +85,9 @@ def main(argv: Optional[List[str]] = None) -> int:
                    help="submit to this running Dask scheduler (e.g. tcp://10.0.0.5:8786) instead of a local cluster")
     p.add_argument("--stop", type=float, default=None, help="override experiment.stop (s)")
     p.add_argument("--warmup", type=float, default=None, help="override experiment.warmup (s)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="set a scenario key in every run, e.g. mission.depth=12 (repeatable; checked as in the "
+                        "scenario files; recorded in study.json; not the keys the study sets: sea.state, the seeds)")
     p.add_argument("--reuse", action="store_true", help="keep runs already done with the same scenario and FMUs")
     p.add_argument("--quiet", action="store_true")
     p.add_argument("--fmu-dir", type=Path, default=None)
@@ -92,7 +95,7 @@ def main(argv: Optional[List[str]] = None) -> int:
     experiment = {k: v for k, v in (("stop", a.stop), ("warmup", a.warmup)) if v is not None}
     return cli_run(a.study, out=a.out, quiet=a.quiet, fmu_dir=a.fmu_dir, controllers=_csv(a.controllers),
                    cases=_csv(a.cases), seeds=a.seeds, workers=a.workers, reuse=a.reuse, experiment=experiment,
-                   scheduler=a.scheduler)
+                   scheduler=a.scheduler, overrides=a.set)
 
 
 if __name__ == "__main__":

@@ -456,7 +456,7 @@ def _manifest(study: Study, out: Path, entries, results, wall: float, hashes, ex
         "study": study.data.get("study", {}),
         "cases": list(study.cases), "seeds": study.seeds, "wave_seed": study.wave_seed,
         "noise_seed": study.noise_seed, "workers": study.workers, "experiment_overrides": study.experiment,
-        "physics": study.physics,
+        "overrides": study.overrides, "physics": study.physics,
         "controllers": {n: {"scenario": c.scenario, "label": c.label, "parameters": c.parameters,
                             "physics": c.physics}
                         for n, c in study.controllers.items()},

@@ -151,6 +151,7 @@ class Study:
     data: Dict[str, Any] = field(repr=False, default_factory=dict)
     physics: Dict[str, str] = field(default_factory=dict)   # [study.physics]
     scheduler: Optional[str] = None                 # a Dask scheduler's address, None: local
+    overrides: Dict[str, Any] = field(default_factory=dict)  # --set: scenario key -> value, every run
 
 
 @dataclass(frozen=True)
@@ -345,12 +346,25 @@ def _seed_range(seeds: int, wave_seed: int, noise_seed: int) -> None:
 
 
 # ---------------------------------------------------------------------------- selection and plan
+# Scenario keys a study sets in each run itself (its cases and seeds): not for --set.
+STUDY_OWNED = {"name": "each run's name is its key", "sea.state": "each run's sea state is its case (--cases)",
+               "sea.seed": "each run's seeds are the study's (--seeds, study.wave_seed)",
+               "noise.seed": "each run's seeds are the study's (--seeds, study.noise_seed)"}
+
+
 def select(study: Study, controllers: Optional[Sequence[str]] = None, cases: Optional[Sequence[str]] = None,
            seeds: Optional[int] = None, workers: Optional[int] = None,
-           experiment: Optional[Dict[str, Any]] = None, scheduler: Optional[str] = None) -> Study:
+           experiment: Optional[Dict[str, Any]] = None, scheduler: Optional[str] = None,
+           overrides=None) -> Study:
     """The same study restricted to some controllers and cases, with another number of
-    seeds or workers, another scheduler, or further experiment overrides (the command
-    line's options)."""
+    seeds or workers, another scheduler, further experiment overrides, or scenario keys set
+    in every run (``overrides``: ``--set KEY=VALUE``, orchestrator.overrides; checked with
+    each run's scenario before any run starts) (the command line's options)."""
+    from ..overrides import normalise
+    pairs = normalise(overrides or {})
+    for key, _ in pairs:
+        if key in STUDY_OWNED:
+            raise StudyError(f"--set {key}: the study sets it in every run: {STUDY_OWNED[key]}")
     ctrl = dict(study.controllers)
     if controllers is not None:
         unknown = [c for c in controllers if c not in ctrl]
@@ -378,7 +392,8 @@ def select(study: Study, controllers: Optional[Sequence[str]] = None, cases: Opt
                  _int("workers", workers, 1) if workers is not None else study.workers,
                  study.run_figures, exp, compare, figures, study.base_dir, study.source, study.data,
                  study.physics,
-                 _scheduler("scheduler", scheduler) if scheduler is not None else study.scheduler)
+                 _scheduler("scheduler", scheduler) if scheduler is not None else study.scheduler,
+                 {**study.overrides, **dict(pairs)})
 
 
 def plan(study: Study) -> List[RunSpec]:
@@ -402,7 +417,8 @@ def plan(study: Study) -> List[RunSpec]:
 def scenario_data(study: Study, spec: RunSpec, fmu_paths: Optional[Dict[str, Path]] = None) -> Dict[str, Any]:
     """The TOML data of one run: the controller's scenario file with the case as sea state,
     the run's seeds, the study's experiment overrides and the controller's parameter
-    overrides and the study's and controller's [physics]; FMU model identifiers replaced by the paths in ``fmu_paths`` (if given)."""
+    overrides and the study's and controller's [physics], then the ``--set`` overrides; FMU
+    model identifiers replaced by the paths in ``fmu_paths`` (if given)."""
     data = copy.deepcopy(read_toml(spec.scenario_path, "scenario", StudyError))
     data["name"] = spec.key
     data.setdefault("sea", {})
@@ -421,6 +437,10 @@ def scenario_data(study: Study, spec: RunSpec, fmu_paths: Optional[Dict[str, Pat
             raise StudyError(f"study.controllers.{spec.controller}.parameters: scenario {spec.scenario_path} "
                              f"has no instance {inst!r}; its instances: {list(fmus)}")
         fmus[inst].setdefault("parameters", {}).update(values)
+    if study.overrides:
+        from ..overrides import apply
+        data = apply(data, study.overrides)
+        fmus = data.get("fmus")
     for inst, entry in fmus.items():
         fmu = entry.get("fmu") if isinstance(entry, dict) else None
         if not isinstance(fmu, str):

@@ -29,6 +29,8 @@ seed = 2
 [geometry]
 buoy_distance = 50.0
 water_depth = 54.0
+[mission]
+leg_duration = 5.0      # the whole square in the 20 s after the warm-up
 [fmus.waves]
 fmu = "WaveField"
 [fmus.vehicle]

@@ -47,7 +47,8 @@ def test_declared_defaults_are_the_parsers_defaults():
 
 # A valid value of the keys outside the plain sections (the experiment's must fit stop = 1).
 SAMPLE = {"experiment.start": "0.0", "experiment.step": "0.1", "experiment.warmup": "0.0",
-          "experiment.algorithm": '"jacobi"', "output.record": '["a.y"]', "physics.predictor": "{}"}
+          "experiment.algorithm": '"jacobi"', "output.record": '["a.y"]', "physics.predictor": "{}",
+          "mission.side": "2.0"}   # (12 m would lift the square's top side out of the water)
 
 
 @pytest.mark.parametrize("key", [k for k in keys.SCENARIO_KEYS if k.section in sc._SECTIONS

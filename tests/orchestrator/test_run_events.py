@@ -24,11 +24,14 @@ warmup = 0.0
 [sea]
 state = "W1"
 seed = 1
+[mission]
+depth = {depth}         # the vehicle starts here, at the mission's start
+side = 0.2
 [fmus.waves]
 fmu = "WaveField"
 [fmus.vehicle]
 fmu = "Vehicle"
-parameters = {{ "x0.depth" = {depth}, "x0.q" = {q} }}
+parameters = {{ "x0.q" = {q} }}
 [fmus.reference]
 fmu = "Reference"
 [[connections]]
@@ -92,7 +95,7 @@ def test_a_breach_stops_the_run_as_an_outcome(tmp_path, fmu_dir):
     assert {"kind": "breach", "time": pytest.approx(t_breach)} in summary["events"]
     assert summary["steps_done"] == round(t_breach / 0.1)
     assert summary["metrics"]["window_covered"][1] == pytest.approx(t_breach)
-    # (lost from t = 0 already: the vehicle starts 7.7 m off the reference's depth)
+    # (the breach itself is a loss of control)
     assert summary["control_lost"] and summary["metrics"]["loss_of_control"]["lost_control"]
 
 
@@ -144,9 +147,7 @@ def test_a_tumble_says_so_and_the_run_goes_on(tmp_path, fmu_dir, capsys):
 
 
 def test_a_run_without_loss_passes_fail_on_loss(tmp_path, fmu_dir, capsys):
-    paper_mission = TEMPLATE.replace('fmu = "Reference"\n', 'fmu = "Reference"\nparameters = {{ mission_duration = 300.0 }}\n')
-    code, lines = cli_run(tmp_path, fmu_dir, capsys, "--fail-on-loss", template=paper_mission, stop=1.2, depth=8.0,
-                          q=0.0)
+    code, lines = cli_run(tmp_path, fmu_dir, capsys, "--fail-on-loss", stop=1.2, depth=8.0, q=0.0)
     assert code == 0
     assert lines[0].startswith("s: 12 steps in ") and lines[-1] == f"results in {tmp_path / 'out'}"
     assert not any(line.startswith(("BREACH", "TUMBLE")) for line in lines)
@@ -155,7 +156,9 @@ def test_a_run_without_loss_passes_fail_on_loss(tmp_path, fmu_dir, capsys):
 def test_a_run_that_ends_at_its_first_point_does_not_claim_steps(tmp_path, fmu_dir, capsys):
     """The vehicle starts above the surface (no mission to contradict it): the run ends at t_0,
     and the console says so instead of "0 steps ... 0x real time"."""
-    no_reference = TEMPLATE.replace('[fmus.reference]\nfmu = "Reference"\n', "")
+    no_reference = (TEMPLATE.replace('[fmus.reference]\nfmu = "Reference"\n', "")
+                    .replace("[mission]\ndepth = {depth}", "[mission]")
+                    .replace('parameters = {{ "x0.q" = {q} }}', 'parameters = {{ "x0.depth" = {depth}, "x0.q" = {q} }}'))
     code, lines = cli_run(tmp_path, fmu_dir, capsys, template=no_reference, stop=1.2, depth=-0.5, q=0.0)
     assert code == 0
     assert lines[0] == "s: stopped at t = 0 s, before the first step (breach): nothing was simulated"

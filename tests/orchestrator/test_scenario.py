@@ -109,14 +109,16 @@ water_depth = 30.0
 
 
 def test_bindings_follow_the_documented_table():
-    s = sc.loads(FULL.replace("stop = 1.0", "stop = 20.0\nwarmup = 8.0\nstep = 0.05"))
+    s = sc.loads(FULL.replace("stop = 1.0", "stop = 20.0\nwarmup = 8.0\nstep = 0.05")
+                 + "[mission]\ndepth = 6.0\nside = 2.0\nleg_duration = 3.0\n")
     declared = {"sea_state": "String", "wave_seed": "Integer", "noise_seed": "Integer",
                 "water_depth": "Real", "buoy_distance": "Real", "start_x": "Real", "x0.x": "Real",
+                "start_depth": "Real", "x0.depth": "Real", "side": "Real",
                 "mission_start": "Real", "mission_duration": "Real", "dt": "Real", "other": "Real"}
     values = sc.resolve_parameters(s, "a", declared)
     assert values == {"sea_state": "W2", "wave_seed": 5, "noise_seed": 9, "water_depth": 30.0,
-                      "buoy_distance": 40.0, "start_x": 40.0, "x0.x": 40.0, "mission_start": 8.0,
-                      "mission_duration": 12.0, "dt": 0.05}
+                      "buoy_distance": 40.0, "start_x": 40.0, "x0.x": 40.0, "start_depth": 6.0, "x0.depth": 6.0,
+                      "side": 2.0, "mission_start": 8.0, "mission_duration": 12.0, "dt": 0.05}
     assert isinstance(values["start_x"], float) and isinstance(values["wave_seed"], int)
 
 
@@ -143,20 +145,27 @@ def test_parameter_names_and_types_are_checked(params, declared, culprit):
         sc.resolve_parameters(s, "a", declared, "Probe")
 
 
-@pytest.mark.parametrize("experiment, ok", [("stop = 20.0\nwarmup = 8.0", True),      # 12 s = 30 x 0.4 s
-                                            ("stop = 20.5\nwarmup = 8.0", False),     # 12.5 s
-                                            ("stop = 8.2\nwarmup = 8.0", False)])     # shorter than 4 dt
-def test_a_mission_that_is_not_a_whole_number_of_four_steps_is_refused_before_any_fmu(experiment, ok):
+@pytest.mark.parametrize("mission, ok", [("leg_duration = 3.0", True),      # 30 steps of 0.1 s
+                                         ("leg_duration = 3.05", False),    # 30.5 steps
+                                         ("leg_duration = 0.05", False)])   # half a step
+def test_a_leg_that_is_not_a_whole_number_of_steps_is_refused_before_any_fmu(mission, ok):
     # The square's corners lie on the sample grid; the Reference FMU would refuse it at t = 0.
-    s = sc.loads(FULL.replace("stop = 1.0", experiment))
+    s = sc.loads(FULL.replace("stop = 1.0", "stop = 20.0\nwarmup = 8.0") + f"[mission]\n{mission}\n")
     declared = {"mission_start": "Real", "mission_duration": "Real", "dt": "Real"}
     assert "mission_duration" in sc.resolve_parameters(s, "a", declared, "Probe")   # not the Reference
     if ok:
         assert sc.resolve_parameters(s, "a", declared, "Reference")["mission_duration"] == 12.0
     else:
-        with pytest.raises(ValueError, match=r"fmus.a: mission_duration must be a positive multiple of "
-                                             r"4\*dt = 0.4.*experiment.stop - experiment.warmup"):
+        with pytest.raises(ValueError, match=r"mission.leg_duration = .* s is not a whole number of steps of 0.1 s "
+                                             r"\(fmus.a's dt\)"):
             sc.resolve_parameters(s, "a", declared, "Reference")
+
+
+def test_a_mission_that_starts_at_the_runs_end_is_refused():
+    s = sc.loads(FULL.replace("stop = 1.0", "stop = 20.0\nwarmup = 20.0"))
+    with pytest.raises(ValueError, match=r"the mission starts at t = 20.0 s .* none of it is in the run"):
+        sc.resolve_parameters(s, "a", {"mission_start": "Real", "mission_duration": "Real", "dt": "Real"},
+                              "Reference")
 
 
 def test_a_binding_of_the_wrong_type_names_the_binding():

@@ -129,7 +129,7 @@ def test_the_ssd_read_with_pyssp_has_the_scenarios_system(unpacked):
                                "drag": ("String", "absolute"), "wave_inertia": ("String", "paper"),
                                "strip_velocity": ("String", "centre"), "fluid_acceleration": ("String", "earth"),
                                "froude_krylov_moment": ("String", "none")}
-    assert values["vehicle"] == {"noise_seed": ("Integer", "5"), "x0.x": ("Real", "50.0")}
+    assert values["vehicle"] == {"noise_seed": ("Integer", "5"), "x0.x": ("Real", "50.0"), "x0.depth": ("Real", "8.0")}
     assert values["reference"]["mission_start"] == ("Real", repr(WARMUP))
     assert values["reference"]["mission_duration"] == ("Real", "300.0")   # the instance's own
     assert values["controller"] == {"dt": ("Real", "0.1")}

@@ -351,17 +351,18 @@ def test_the_dashboard_link_is_shown_only_when_it_answers():
 
 
 def test_a_study_refused_before_its_first_run_leaves_no_folder_behind(tmp_path, study_fmu_dir):
-    """A mission the Reference FMU cannot fly (stop - warmup = 0.9 s, not a multiple of
-    4 dt) is refused before any run: no study folder and no FMU copies are left; in a
-    folder that held files already, only what the refused study added goes."""
+    """A mission the Reference FMU cannot fly (--set mission.leg_duration=0.25: 2.5 steps, its
+    corners off the sample grid) is refused before any run: no study folder and no FMU copies
+    are left; in a folder that held files already, only what the refused study added goes."""
     path = study_file(tmp_path, stop=2.9, seeds=1, controllers=("cpd",))
+    study = st.select(st.load(path), overrides=["mission.leg_duration=0.25"])
     out = tmp_path / "new"
-    with pytest.raises(ValueError, match="mission_duration must be a positive multiple"):
-        st.run_study(st.load(path), out_dir=out, fmu_dir=study_fmu_dir)
+    with pytest.raises(ValueError, match="mission.leg_duration = 0.25 s is not a whole number of steps"):
+        st.run_study(study, out_dir=out, fmu_dir=study_fmu_dir)
     assert not out.exists()
     kept = tmp_path / "kept"
     kept.mkdir()
     (kept / "notes.txt").write_text("mine")
-    with pytest.raises(ValueError, match="mission_duration must be a positive multiple"):
-        st.run_study(st.load(path), out_dir=kept, fmu_dir=study_fmu_dir)
+    with pytest.raises(ValueError, match="mission.leg_duration = 0.25 s is not a whole number of steps"):
+        st.run_study(study, out_dir=kept, fmu_dir=study_fmu_dir)
     assert sorted(p.name for p in kept.iterdir()) == ["notes.txt"]

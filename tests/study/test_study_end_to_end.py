@@ -49,7 +49,9 @@ def outcome(tmp_path_factory, study_fmu_dir):
     folder = tmp_path_factory.mktemp("study")
     path = folder / "reduced.toml"
     path.write_text(study_text())
-    return st.run_study(st.load(path), out_dir=folder / "out", fmu_dir=study_fmu_dir)
+    # An override every run takes (--set; the step it already has, so the runs are the study's own)
+    study = st.select(st.load(path), overrides=["experiment.step=0.1"])
+    return st.run_study(study, out_dir=folder / "out", fmu_dir=study_fmu_dir)
 
 
 def independent_metrics(run_dir: Path) -> dict:
@@ -103,6 +105,8 @@ def test_every_run_succeeds_and_every_report_file_is_written(outcome):
                 assert summary["seeds"] == {"sea.seed": 1 + i, "noise.seed": 2 + i}
                 assert summary["scenario"]["sea"]["state"] == case
                 assert summary["experiment"]["stop"] == STOP and summary["experiment"]["warmup"] == WARMUP
+                assert summary["scenario"]["experiment"]["step"] == 0.1          # the override
+    assert json.loads((out / "study.json").read_text())["overrides"] == {"experiment.step": 0.1}
     # runs.csv carries each run's outcome and first event as its summary.json has them
     import csv
     with open(out / "runs.csv") as f:
