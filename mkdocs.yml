@@ -20,7 +20,10 @@ nav:
   - How to:
       - guide/index.md
       - guide/scenarios.md
+      - guide/mission-and-overrides.md
       - guide/studies.md
+      - guide/python-api.md
+      - guide/own-controller.md
       - guide/command-line.md
   - FMUs in other tools:
       - fmi/index.md
