@@ -43,7 +43,6 @@ WIRING = (
     (("reference", "x_ref"), ("controller", "x_ref")),
     (("controller", "mu"), ("vehicle", "mu")),
 )
-_FMI_TYPES = {float: "Real", int: "Integer", bool: "Boolean", str: "String"}
 
 
 def slave_class(model_identifier: str):
@@ -59,8 +58,10 @@ def slave_class(model_identifier: str):
 
 
 def declared_parameters(cls) -> Dict[str, str]:
-    """FMI parameter name -> FMI type of an FMU class."""
-    return {name: _FMI_TYPES[p.kind] for p in cls.PARAMETERS for name in p.fmi_names()}
+    """FMI parameter name -> FMI type of an FMU class; a choice is an "Enumeration" here, so
+    that its item names pass as they are to the class's ``make_model``."""
+    return {name: "Enumeration" if p.choices else p.fmi_type() for p in cls.PARAMETERS
+            for name in p.fmi_names()}
 
 
 @dataclass

@@ -290,7 +290,8 @@ class Recorder(Series):
             "wall_time": result.wall,
             "real_time_factor": _rtf(result.steps * exp.step, result.wall.get("loop", 0.0)),
             "fmus": {name: {"fmu": inst.fmu, "path": str(inst.path),
-                            "model_identifier": inst.model_identifier, "parameters": inst.parameters}
+                            "model_identifier": inst.model_identifier,
+                            "parameters": inst.readable_parameters()}
                      for name, inst in self.system.instances.items()},
             "metrics": self.metrics.result() if self.metrics is not None else None,
             # A run that completed but in which the vehicle lost control (metrics.loss_of_control).

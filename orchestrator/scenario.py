@@ -278,10 +278,24 @@ _PREDICTOR_BINDINGS: Tuple[Binding, ...] = tuple(
 _STRICT = {"munk", "drag", "wave_inertia"}
 
 
-def coerce_parameter(where: str, name: str, fmi_type: str, value: Any) -> Any:
+def coerce_parameter(where: str, name: str, fmi_type: str, value: Any,
+                     items: Optional[Mapping[str, int]] = None) -> Any:
     """``value`` as the Python value of an FMI parameter of type ``fmi_type``; raise naming
-    ``where`` and ``name`` if it has the wrong type."""
+    ``where`` and ``name`` if it has the wrong type. An Enumeration takes an item's name (the
+    scenario's text form, ``"W2"``) or its value, and so does an Integer choice (a parameter
+    with ``items``); with its ``items`` (name -> value) known, the value is returned, else the
+    name or value as given."""
     ok = False
+    if fmi_type in ("Integer", "Enumeration") and items is not None or (
+            fmi_type == "Enumeration" and isinstance(value, str)):
+        if items is None:
+            return value
+        if isinstance(value, str) and value in items:
+            return int(items[value])
+        if isinstance(value, int) and not isinstance(value, bool) and value in items.values():
+            return int(value)
+        listed = ", ".join(f"{n!r} ({v})" for n, v in items.items())
+        raise ScenarioError(f"{where}: parameter {name} takes one of {listed}, got {value!r}")
     if fmi_type == "Real":
         ok = isinstance(value, (int, float)) and not isinstance(value, bool)
         out = float(value) if ok else None
@@ -304,10 +318,13 @@ def coerce_parameter(where: str, name: str, fmi_type: str, value: Any) -> Any:
 
 
 def resolve_parameters(scenario: Scenario, instance: str, declared: Mapping[str, str],
-                       fmu_label: str = "") -> Dict[str, Any]:
+                       fmu_label: str = "", items: Optional[Mapping[str, Mapping[str, int]]] = None
+                       ) -> Dict[str, Any]:
     """The parameter values to set on ``instance``: its own ``parameters`` and the bound
     scenario-level values (table in the module docstring), checked against ``declared``
-    (FMI parameter name -> FMI type name) and converted to the declared types."""
+    (FMI parameter name -> FMI type name) and converted to the declared types; a choice's
+    item names to their values where ``items`` (parameter -> item name -> value) gives them."""
+    items = items or {}
     spec = scenario.fmus[instance]
     where = f"fmus.{instance}.parameters"
     label = fmu_label or spec.fmu
@@ -316,7 +333,7 @@ def resolve_parameters(scenario: Scenario, instance: str, declared: Mapping[str,
         if name not in declared:
             raise ScenarioError(f"{where}: FMU {label} has no parameter {name!r}; its parameters: "
                                 f"{sorted(declared)}")
-        values[name] = coerce_parameter(where, name, declared[name], value)
+        values[name] = coerce_parameter(where, name, declared[name], value, items.get(name))
     bindings = BINDINGS
     if label == PREDICTOR_FMU:
         bindings = tuple(b for b in BINDINGS if not b.source.startswith("physics.")) + _PREDICTOR_BINDINGS
@@ -327,8 +344,10 @@ def resolve_parameters(scenario: Scenario, instance: str, declared: Mapping[str,
         for target in binding.targets:
             if target in declared and target not in values:
                 values[target] = coerce_parameter(
-                    f"{binding.source} bound to instance {instance}", target, declared[target], value)
-            elif target in _STRICT and target in values and values[target] != value:
+                    f"{binding.source} bound to instance {instance}", target, declared[target], value,
+                    items.get(target))
+            elif (target in _STRICT and target in values
+                  and values[target] != coerce_parameter("", target, declared[target], value, items.get(target))):
                 raise ScenarioError(
                     f"{where}.{target} = {values[target]!r} contradicts {binding.source} = {value!r} "
                     f"(from [physics]): set it in [physics] so that every model uses it")

@@ -398,6 +398,7 @@ def _read(root: Path, label: str, source: Path) -> Scenario:
         for binding in (bindings if bindings is not None else ()):
             if isinstance(binding.tag, str):
                 params.update(_binding(root, binding, f"{at(binding)}: component {name!r}"))
+        params = _item_names(params, fmu)
         # relative to the extracted archive, the scenario's base folder (the summary shows
         # the archive's own source)
         fmus[name] = {"fmu": fmu.relative_to(root).as_posix(), "parameters": params}
@@ -494,6 +495,20 @@ def _binding(root: Path, binding, where: str) -> Dict[str, Any]:
             raise SspError(f"{here}: values of type {kind} are not supported")
         values[name] = value
     return values
+
+
+def _item_names(params: Dict[str, Any], fmu: Path) -> Dict[str, Any]:
+    """``params`` with each choice's value replaced by its item's name, the text form a TOML
+    scenario gives (values that are no item stay, for the system's check to refuse)."""
+    from .system import choice_items
+
+    items = choice_items(fmu)
+    out = dict(params)
+    for name, value in params.items():
+        names = {v: n for n, v in items.get(name, {}).items()}
+        if isinstance(value, int) and value in names:
+            out[name] = names[value]
+    return out
 
 
 def _experiment(doc, ns: Dict[str, str], where: str) -> Tuple[Dict[str, Any], Optional[list], Dict[str, str]]:

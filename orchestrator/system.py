@@ -80,6 +80,12 @@ class Instance:
     model_description: Any
     variables: Dict[str, Variable]   # model-description order
     parameters: Dict[str, Any]       # values to set at initialisation, converted to their types
+    items: Dict[str, Dict[str, int]] = field(default_factory=dict)   # choices: item -> value
+
+    def readable_parameters(self) -> Dict[str, Any]:
+        """The parameter values, a choice's as its item's name (as a scenario gives it)."""
+        names = {p: {v: n for n, v in items.items()} for p, items in self.items.items()}
+        return {k: names[k].get(v, v) if k in names else v for k, v in self.parameters.items()}
 
     @property
     def model_identifier(self) -> str:
@@ -215,6 +221,19 @@ def read_instance(name: str, spec: str, path: Path) -> Instance:
     return Instance(name, spec, Path(path), md, variables, {})
 
 
+def choice_items(path) -> Dict[str, Dict[str, int]]:
+    """Variable -> item name -> value of the choices an FMU file declares (the project's
+    Integer choices and FMI Enumerations; :func:`components.fmi.adapter.choice_items`)."""
+    import xml.etree.ElementTree as ET
+
+    from components.fmi.adapter import choice_items as items_of
+    try:
+        with zipfile.ZipFile(path) as z:
+            return items_of(ET.fromstring(z.read("modelDescription.xml")))
+    except (OSError, KeyError, zipfile.BadZipFile, ET.ParseError):   # the checks say what is wrong
+        return {}
+
+
 def _check_archive(name: str, path: Path) -> None:
     """The FMU file is a zip archive whose entries all extract inside its folder."""
     try:
@@ -241,7 +260,8 @@ def build_system(scenario: Scenario, fmu_dir: Optional[Path] = None,
     for name, spec in scenario.fmus.items():
         inst = read_instance(name, spec.fmu, paths[f"fmus.{name}"])
         declared = {v.name: v.type for v in inst.variables.values() if v.causality == "parameter"}
-        inst.parameters = resolve_parameters(scenario, name, declared, inst.model_identifier)
+        inst.items = choice_items(inst.path)
+        inst.parameters = resolve_parameters(scenario, name, declared, inst.model_identifier, inst.items)
         instances[name] = inst
 
     links = _links(scenario, instances)

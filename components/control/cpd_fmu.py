@@ -9,11 +9,11 @@ from components.fmi.table_ii import rov_from, rov_params
 GAINS = (
     Param("gains", "custom", description="custom: Kp, Kd, Kv as given (default: the designed set); or a named "
           "set, with Kp, Kd, Kv left at their defaults: " + ", ".join(cpd.GAIN_SETS) + " (components.control.cpd)",
-          kind=str),
+          choices=("custom",) + tuple(cpd.GAIN_SETS)),
     Param("Kp", cpd.KP_DEFAULT, ("1/s", "1/s", "1/s"), "position gain (velocity demand per unit error)", DOF_LABELS),
     Param("Kd", cpd.KD_DEFAULT, "1", "derivative gain (see derivative)", DOF_LABELS),
     Param("Kv", cpd.KV_DEFAULT, ("s/m", "s/m", "s/rad"), "velocity gain (mu per unit velocity error)", DOF_LABELS),
-    Param("derivative", cpd.DERIVATIVE_DEFAULT, description="difference: e_k - e_{k-1}; rate: (e_k - e_{k-1}) / dt", kind=str),
+    Param("derivative", cpd.DERIVATIVE_DEFAULT, description="difference: e_k - e_{k-1}; rate: (e_k - e_{k-1}) / dt", choices=cpd.DERIVATIVES),
     Param("dt", 0.1, "s", "controller sample time"),
 )
 # Compensation of a known exchange lag (components.control.lag), shared by the three controllers.

@@ -1,5 +1,5 @@
 """FMU adapter of the NMPC with disturbance preview (:class:`components.control.nmpc.NMPC`)."""
-from components.control import nmpc
+from components.control import nmpc, nmpc_ocp
 from components.control.cpd_fmu import LAG
 from components.fmi.adapter import (DOF_LABELS, HORIZON_MAX, LOAD_JACOBIAN_LABELS, LOAD_JACOBIAN_UNITS, LOAD_LABELS,
                                     LOAD_UNITS, POSE_LABELS, POSE_UNITS, STATE_LABELS, STATE_UNITS, ComponentSlave,
@@ -28,12 +28,13 @@ class NMPC(ComponentSlave):
         Param("P", nmpc.PAPER_WEIGHTS["P"], "1", "terminal weight on the pose error (per m^2, m^2, rad^2)", POSE_LABELS),
         Param("R", nmpc.PAPER_WEIGHTS["R"], "1", "weight on mu", DOF_LABELS),
         Param("R_delta", nmpc.PAPER_WEIGHTS["R_delta"], "1", "weight on the change of mu between steps", DOF_LABELS),
-        Param("terminal", "soft", description="terminal set: soft (exact penalty) or hard", kind=str),
+        Param("terminal", "soft", description="terminal set: soft (exact penalty) or hard", choices=nmpc_ocp.TERMINALS),
         Param("terminal_radius", 0.5, "m", "radius of the terminal disc about the reference position"),
         Param("terminal_weight", 1.0e3, "1", "penalty on the terminal slack (per m^2), soft terminal set"),
-        Param("solver", "ipopt", description="ipopt (the paper's) or sqpmethod", kind=str),
-        Param("qp_solver", "qrqp", description="QP solver of sqpmethod", kind=str),
-        Param("hessian", "auto", description="exact, gauss-newton, or auto (the solver's default)", kind=str),
+        Param("solver", "ipopt", description="ipopt (the paper's) or sqpmethod", choices=nmpc_ocp.SOLVERS),
+        Param("qp_solver", "qrqp", description="QP solver of sqpmethod", choices=nmpc_ocp.QP_SOLVERS),
+        Param("hessian", "auto", description="exact, gauss-newton, or auto (the solver's default)",
+              choices=nmpc_ocp.HESSIANS + ("auto",)),
         Param("max_iter", -1, description="solver iteration limit; -1: the solver's default", kind=int),
         Param("tol", 0.0, "1", "solver tolerance (sqpmethod: primal); 0: the solver's default"),
         Param("tol_du", 0.0, "1", "sqpmethod stationarity tolerance; 0: the solver's default"),
@@ -42,10 +43,10 @@ class NMPC(ComponentSlave):
               "CasADi's virtual machine, with a warning)", kind=bool),
         Param("use_preview", True, description="use tau_pred when preview_valid (false: zero load)", kind=bool),
         Param("load_velocity", "linearised", description="linearised: stage k's load tau_pred[k] + dtau_dnu[k] "
-              "(nu_k - nu_hat) on the plan's velocity; held: tau_pred[k] as given", kind=str),
+              "(nu_k - nu_hat) on the plan's velocity; held: tau_pred[k] as given", choices=nmpc.LOAD_VELOCITY),
         Param("time_limit", 0.0, "s", "solve wall-time limit; 0: none"),
         Param("time_limit_action", "count", description="count: only count overruns; fallback: treat as failed",
-              kind=str),
+              choices=nmpc.TIME_LIMIT_ACTIONS),
         Param("timing", True, description="report solve wall times (false: stats.solve_time = 0)", kind=bool),
     ) + rov_params() + (LAG,)
     INPUTS = (

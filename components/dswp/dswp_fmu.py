@@ -1,5 +1,5 @@
 """FMU adapter of the DSWP wave predictor (:class:`components.dswp.predictor.DSWP`)."""
-from components.dswp import predictor
+from components.dswp import predictor, window
 from components.fmi.adapter import (HORIZON_MAX, LOAD_JACOBIAN_LABELS, LOAD_JACOBIAN_UNITS, LOAD_LABELS,
                                     LOAD_UNITS, STATE_LABELS, STATE_UNITS, ComponentSlave, Param, Port,
                                     horizon_port)
@@ -20,15 +20,15 @@ class DSWP(ComponentSlave):
         Param("record_length", predictor.RECORD_LENGTH_DEFAULT, "s", "length T_M of the buoy record"),
         Param("dt", 0.1, "s", "sample time of the record and of the horizon"),
         Param("update_interval", 1, description="steps between two estimates of the spectrum", kind=int),
-        Param("estimator", "ls", description="ls: least-squares fit; fft: the paper's plain FFT", kind=str),
+        Param("estimator", "ls", description="ls: least-squares fit; fft: the paper's plain FFT", choices=predictor.ESTIMATORS),
         Param("oversampling", 2, description="least-squares frequency grid: this many times finer than the FFT's", kind=int),
         Param("ridge", 1e-3, "1", "least-squares ridge, relative to the diagonal of the normal equations"),
         Param("f_min", predictor.F_MIN_DEFAULT, "Hz", "frequency threshold: lowest component"),
         Param("f_max", predictor.F_MAX_DEFAULT, "Hz", "frequency threshold: highest component"),
         Param("amplitude_threshold", predictor.AMPLITUDE_THRESHOLD_DEFAULT, "1",
               "amplitude threshold, relative to the largest component"),
-        Param("dispersion", "finite", description="finite: omega^2 = g k tanh kd; deep: k = omega^2 / g", kind=str),
-        Param("window_velocity", "group", description="speed bounding the predictable window: group or phase", kind=str),
+        Param("dispersion", "finite", description="finite: omega^2 = g k tanh kd; deep: k = omega^2 / g", choices=window.DISPERSIONS),
+        Param("window_velocity", "group", description="speed bounding the predictable window: group or phase", choices=window.VELOCITIES),
         Param("N", predictor.N_DEFAULT, description=f"horizon steps predicted (<= {HORIZON_MAX})", kind=int),
         Param("buoy_x", 0.0, "m", "x of the wave buoy"),
         Param("water_depth", 54.0, "m", "water depth d"),

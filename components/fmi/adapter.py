@@ -43,6 +43,28 @@ from pythonfmu.enums import Fmi2Initial, Fmi2Status
 from ..component import Component
 from . import teardown
 
+# The VendorAnnotations tool whose <Choices><Choice variable=...><Item name=... value=.../>
+# elements list the items of each choice parameter (Param.choices).
+CHOICES_TOOL = "org.wave-preview-nmpc.choices"
+
+
+def choice_items(xml_root) -> Dict[str, Dict[str, int]]:
+    """Variable -> item name -> value of every choice of a model description (an ElementTree
+    root): this project's Integer choices (:data:`CHOICES_TOOL`) and FMI Enumerations."""
+    out: Dict[str, Dict[str, int]] = {}
+    types = {t.get("name"): {i.get("name"): int(i.get("value")) for i in t.iterfind("Enumeration/Item")}
+             for t in xml_root.iterfind("TypeDefinitions/SimpleType")}
+    for sv in xml_root.iterfind("ModelVariables/ScalarVariable"):
+        enum = sv.find("Enumeration")
+        if enum is not None and types.get(enum.get("declaredType")):
+            out[sv.get("name")] = types[enum.get("declaredType")]
+    for tool in xml_root.iterfind("VendorAnnotations/Tool"):
+        if tool.get("name") == CHOICES_TOOL:
+            for choice in tool.iterfind("Choices/Choice"):
+                out[choice.get("variable")] = {i.get("name"): int(i.get("value")) for i in choice.iterfind("Item")}
+    return out
+
+
 def _all_finite(x: np.ndarray) -> bool:
     return bool(np.logical_and.reduce(np.isfinite(x), axis=None))
 
@@ -96,14 +118,62 @@ UNITS: Dict[str, Dict[str, float]] = {
 
 @dataclass(frozen=True)
 class Param:
-    """An FMU parameter: a scalar, or a vector whose elements are named ``name.label``."""
+    """An FMU parameter: a scalar, or a vector whose elements are named ``name.label``.
+
+    A choice (one of a few named values) gives ``choices``, the item names, in one tuple
+    constant of its model module: ``Param("solver", "ipopt", description=..., choices=SOLVERS)``.
+    Its FMI variable is an Integer, item k having the value k + 1, so a tool that drops String
+    parameters still carries it; the items are listed in its description and, machine-readable,
+    in the model description's ``VendorAnnotations`` (:data:`CHOICES_TOOL`), and a value that is
+    no item is refused. Not an FMI Enumeration: libcosim ignores Enumeration variables (with a
+    warning), which would drop the choice as OMSimulator drops Strings. ``build`` receives the
+    item's name, as for a ``kind=str`` parameter; a scenario gives the name (``"W2"``), an SSP
+    archive the value.
+    """
 
     name: str
     start: Any
     unit: Any = "1"  # one unit, or one per element of a vector parameter
     description: str = ""
     labels: Sequence[str] = ()
-    kind: type = float  # float, int, bool or str
+    kind: type = float  # float, int, bool or str (a choice: str)
+    choices: Sequence[str] = ()
+
+    def __post_init__(self):
+        if self.choices:
+            object.__setattr__(self, "kind", str)
+            object.__setattr__(self, "choices", tuple(self.choices))
+            bad = [s for s in self.starts() if s not in self.choices]
+            if bad or len(set(self.choices)) != len(self.choices):
+                raise ValueError(f"parameter {self.name}: start {self.start!r} must be one of the "
+                                 f"distinct items {self.choices}")
+
+    def fmi_type(self) -> str:
+        """The FMI 2.0 type of the parameter's variables."""
+        if self.choices:
+            return "Integer"
+        return {float: "Real", int: "Integer", bool: "Boolean", str: "String"}[self.kind]
+
+    def fmi_description(self) -> str:
+        """The description, with a choice's items and their values."""
+        if not self.choices:
+            return self.description
+        items = ", ".join(f"{k + 1} {n}" for k, n in enumerate(self.choices))
+        return f"{self.description} (Integer: {items})"
+
+    def item_value(self, name: str) -> int:
+        """The Enumeration value of a choice's item name."""
+        return self.choices.index(name) + 1
+
+    def item_name(self, x: Any) -> str:
+        """The item a choice's value (an int) or name stands for; ValueError naming the items."""
+        if isinstance(x, str):
+            if x in self.choices:
+                return x
+        elif not isinstance(x, bool) and isinstance(x, (int, np.integer)) and 1 <= int(x) <= len(self.choices):
+            return self.choices[int(x) - 1]
+        items = ", ".join(f"{k + 1} ({n})" for k, n in enumerate(self.choices))
+        raise ValueError(f"{x!r} is not an item of {self.name}: {items}")
 
     def fmi_names(self) -> List[str]:
         return [f"{self.name}.{lab}" for lab in self.labels] if self.labels else [self.name]
@@ -272,16 +342,23 @@ class ComponentSlave(Fmi2Slave):
         return float(next(p.start for p in cls.PARAMETERS if p.name == cls.FIXED_STEP))
 
     def _register_param(self, p: Param, me) -> None:
-        cls = {float: Real, int: Integer, bool: Boolean, str: String}[p.kind]
+        cls = {"Real": Real, "Integer": Integer, "Boolean": Boolean, "String": String}[p.fmi_type()]
         values = self._params[p.name]
         for i, name in enumerate(p.fmi_names()):
-            def getter(v=values, i=i):
-                return v[i]
+            if p.choices:     # an Integer to pythonfmu, the item's name to the model
+                def getter(v=values, i=i):
+                    return p.item_value(v[i])
 
-            def setter(x, i=i, name=name, kind=p.kind):
-                me()._set_param(name, values, i, kind, x)
+                def setter(x, i=i, name=name):
+                    me()._set_param(name, values, i, p.item_name, x)
+            else:
+                def getter(v=values, i=i):
+                    return v[i]
+
+                def setter(x, i=i, name=name, kind=p.kind):
+                    me()._set_param(name, values, i, kind, x)
             var = cls(name, causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
-                      initial=Fmi2Initial.exact, description=p.description, getter=getter, setter=setter)
+                      initial=Fmi2Initial.exact, description=p.fmi_description(), getter=getter, setter=setter)
             self.register_variable(var, nested=False)
             if p.kind is float:
                 self._reals[var.value_reference] = (values, i, "param", name)
@@ -330,7 +407,8 @@ class ComponentSlave(Fmi2Slave):
             v = p.starts()
             for i, name in enumerate(p.fmi_names()):
                 if name in overrides:
-                    v[i] = p.kind(overrides.pop(name))
+                    x = overrides.pop(name)
+                    v[i] = p.item_name(x) if p.choices else p.kind(x)
             values[p.name] = np.array(v, dtype=float) if p.labels and p.kind is float else (list(v) if p.labels else v[0])
         if overrides:
             raise ValueError(f"{cls.__name__} has no parameter(s) {sorted(overrides)}")
@@ -594,7 +672,7 @@ class ComponentSlave(Fmi2Slave):
         c[i] = x
         self._dirty = True
 
-    def _set_param(self, name: str, values: list, i: int, kind: type, x) -> None:
+    def _set_param(self, name: str, values: list, i: int, kind: Callable, x) -> None:
         try:
             x = kind(x)
         except (TypeError, ValueError) as exc:
@@ -660,10 +738,21 @@ class ComponentSlave(Fmi2Slave):
                 SubElement(unit, "BaseUnit", {k: (repr(e) if k == "factor" else str(e)) for k, e in UNITS[u].items()})
             else:
                 SubElement(unit, "BaseUnit")
-        # UnitDefinitions precedes LogCategories/ModelVariables in the FMI 2.0 schema.
+        # UnitDefinitions and TypeDefinitions precede LogCategories/ModelVariables in the FMI 2.0
+        # schema.
         children = list(root)
         insert_at = next(i for i, c in enumerate(children) if c.tag in ("LogCategories", "DefaultExperiment", "ModelVariables"))
         root.insert(insert_at, unit_defs)
+        choices = [(name, p) for p in self.PARAMETERS if p.choices for name in p.fmi_names()]
+        if choices:   # VendorAnnotations stands just before ModelVariables
+            vendor = Element("VendorAnnotations")
+            # one element in a Tool (the FMI 2.0 schema's xs:any has maxOccurs 1)
+            tool = SubElement(SubElement(vendor, "Tool", {"name": CHOICES_TOOL}), "Choices")
+            for name, p in choices:
+                choice = SubElement(tool, "Choice", {"variable": name})
+                for item in p.choices:
+                    SubElement(choice, "Item", {"name": item, "value": str(p.item_value(item))})
+            root.insert(list(root).index(root.find("ModelVariables")), vendor)
 
         index = {}
         port_of = {}
@@ -693,11 +782,17 @@ class ComponentSlave(Fmi2Slave):
                 unknown_el.set("dependencies", " ".join(map(str, refs)))
                 unknown_el.set("dependenciesKind", " ".join(["dependent"] * len(refs)))
             # Outputs are initial="calculated": a master may read them in Initialization Mode,
-            # where they depend on the parameters and inputs set so far (no dependencies
-            # attribute: on all of them).
+            # where they depend on the inputs they read at every step and on the parameters
+            # (the model is built from them). Listed, because no dependencies attribute means
+            # "on every known", which makes a master see algebraic loops where there are none.
+            params = " ".join(str(index[n]) for p in self.PARAMETERS for n in p.fmi_names())
             initial = SubElement(root.find("ModelStructure"), "InitialUnknowns")
             for unknown_el in outputs:
-                SubElement(initial, "Unknown", {"index": unknown_el.get("index")})
+                deps = " ".join(filter(None, [unknown_el.get("dependencies"), params]))
+                known = sorted(map(int, deps.split()))
+                SubElement(initial, "Unknown", {"index": unknown_el.get("index"),
+                                                "dependencies": " ".join(map(str, known)),
+                                                "dependenciesKind": " ".join(["dependent"] * len(known))})
         root.find("CoSimulation").set("canHandleVariableCommunicationStepSize",
                                       "false" if self.FIXED_STEP is not None else "true")
         return root

@@ -49,7 +49,7 @@ def physics_params() -> Tuple[Param, ...]:
                             "nudot_p plus Froude-Krylov (B/g) nudot_p"}
     default = physics.PRESETS["paper"]
     return tuple(Param(name, getattr(default, name),
-                       description=f"{what[name]}: {' or '.join(allowed)}", kind=str)
+                       description=f"{what[name]}: {' or '.join(allowed)}", choices=allowed)
                  for name, allowed in physics.TERMS.items())
 
 

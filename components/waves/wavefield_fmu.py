@@ -2,7 +2,7 @@
 from components.fmi.adapter import (LOAD_LABELS, LOAD_UNITS, POSE_LABELS, POSE_UNITS, VELOCITY_LABELS,
                                     VELOCITY_UNITS, ComponentSlave, Param, Port)
 from components.fmi.table_ii import physics_from, physics_params, rov_from, rov_params
-from components.waves import field
+from components.waves import field, spectrum
 
 
 class WaveField(ComponentSlave):
@@ -11,7 +11,7 @@ class WaveField(ComponentSlave):
 
     description = "Irregular sea: zeta at the buoy and the wave load tau_E on the vehicle"
     PARAMETERS = (
-        Param("sea_state", "W1", description="W1, W2, W3 (measured buoy spectra, Table I) or JONSWAP", kind=str),
+        Param("sea_state", "W1", description="W1, W2, W3 (measured buoy spectra, Table I) or JONSWAP", choices=field.SEA_STATES),
         Param("wave_seed", 1, description="seed of the random component phases", kind=int),
         Param("water_depth", 54.0, "m", "water depth d"),
         Param("n_components", 0, description="0: the measured bins as they are; >= 2: resampled to this many", kind=int),
@@ -21,7 +21,7 @@ class WaveField(ComponentSlave):
         Param("Hs", 2.78, "m", "JONSWAP significant wave height (sea_state = JONSWAP only)"),
         Param("Tp", 7.1, "s", "JONSWAP peak period (sea_state = JONSWAP only)"),
         Param("gamma", 3.3, "1", "JONSWAP peak enhancement (sea_state = JONSWAP only)"),
-        Param("frequency_spacing", "uniform", description="uniform, geometric or random frequencies where they are generated (JONSWAP, resampling)", kind=str),
+        Param("frequency_spacing", "uniform", description="uniform, geometric or random frequencies where they are generated (JONSWAP, resampling)", choices=spectrum.SPACINGS),
         Param("scale_to_Hs", False, description="scale the sea so that 4 sqrt(m0) equals Table I's Hs (W1-W3) or the JONSWAP Hs", kind=bool),
     ) + physics_params() + rov_params()
     INPUTS = (

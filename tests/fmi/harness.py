@@ -70,6 +70,7 @@ class Instance:
     def __init__(self, path: Path, name: str, params: Dict[str, object], t0: float = 0.0,
                  initialise: bool = True):
         self.md = read_model_description(str(path))
+        self.fmu_path = path
         key = str(path)
         if key not in Instance._extracted:
             Instance._extracted[key] = extract(str(path))
@@ -99,6 +100,9 @@ class Instance:
         v = self.vars[name]
         if v.type == "Real":
             self.fmu.setReal([v.valueReference], [float(value)])
+        elif v.type == "Integer" and isinstance(value, str):    # a choice, by its item's name
+            from orchestrator.system import choice_items
+            self.fmu.setInteger([v.valueReference], [choice_items(self.fmu_path)[name][value]])
         elif v.type == "Integer":
             self.fmu.setInteger([v.valueReference], [int(value)])
         elif v.type == "Boolean":
@@ -155,6 +159,9 @@ def run_isolated(path: Path, case: FmuCase, n_steps: int, tmp: Path) -> dict:
     site processing (so the editable install's path hook is absent), only the third-party
     site-packages on the path, and a working directory outside the checkout."""
     inputs = {k: case.inputs(k, case.t0 + k * case.h) for k in range(n_steps)}
+    from orchestrator.system import choice_items
+    items = choice_items(path)     # a choice's item name to its value, as a master sets it
+    params = {n: items[n][v] if n in items and isinstance(v, str) else v for n, v in case.params.items()}
     script = tmp / "isolated.py"
     script.write_text(textwrap.dedent(f"""
         import json, sys
@@ -174,7 +181,7 @@ def run_isolated(path: Path, case: FmuCase, n_steps: int, tmp: Path) -> dict:
         fmu.instantiate()
         fmu.setupExperiment(startTime={case.t0})
         fmu.enterInitializationMode()
-        params = json.loads({json.dumps(json.dumps(case.params))})
+        params = json.loads({json.dumps(json.dumps(params))})
         for n, val in params.items():
             v = vars[n]
             if v.type == "Real": fmu.setReal([v.valueReference], [float(val)])

@@ -56,6 +56,27 @@ def test_model_structure_lists_feedthrough_dependencies(toy):
     assert {"m", "m/s", "1"} <= units
 
 
+def test_a_choice_is_an_integer_whose_items_the_description_lists(toy):
+    """Item k is the value k + 1 (the model description's annotation and the variable's own
+    description say so); the model receives the item; a value that is no item is refused
+    with the items named, and the model keeps its choice."""
+    from components.fmi.adapter import choice_items
+    root = ET.fromstring(zipfile.ZipFile(toy).read("modelDescription.xml"))
+    assert choice_items(root) == {"sign": {"plus": 1, "minus": 2}}
+    sv = next(sv for sv in root.find("ModelVariables") if sv.get("name") == "sign")
+    assert sv[0].tag == "Integer" and sv[0].get("start") == "1"
+    assert "1 plus, 2 minus" in sv.get("description")
+    inst = Instance(toy, "minus", {"gain": 1.5, "sign": 2}, initialise=False)
+    inst.set("u.v", 2.0)
+    assert inst.get_outputs()[1] == -3.0                    # y = x - gain u
+    inst.set("sign", 3)
+    assert any("3 is not an item of sign: 1 (plus), 2 (minus)" in m for m in inst.log), inst.log
+    assert inst.fmu.getInteger([inst.vars["sign"].valueReference]) == [2]
+    inst.fmu.exitInitializationMode()
+    assert inst.get_outputs()[1] == -3.0
+    inst.close()
+
+
 DISCARD = 2
 
 

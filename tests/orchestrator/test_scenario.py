@@ -159,6 +159,22 @@ def test_a_mission_that_is_not_a_whole_number_of_four_steps_is_refused_before_an
             sc.resolve_parameters(s, "a", declared, "Reference")
 
 
+def test_a_choice_keeps_its_text_form_and_becomes_its_items_value():
+    """An Integer choice (its items known from the FMU): the scenario's name, or the value
+    itself, gives the item's value; anything else is refused naming every item."""
+    items = {"sea_state": {"W1": 1, "W2": 2, "W3": 3, "JONSWAP": 4}}
+    s = sc.loads(FULL)
+    assert sc.resolve_parameters(s, "a", {"sea_state": "Integer"}, "", items) == {"sea_state": 2}
+    own = 'fmu = "A.fmu"\nparameters = { sea_state = %s }'
+    as_value = sc.loads(FULL.replace('fmu = "A.fmu"', own % "3"))
+    assert sc.resolve_parameters(as_value, "a", {"sea_state": "Integer"}, "", items) == {"sea_state": 3}
+    for bad in ('"W5"', "5", "true"):
+        wrong = sc.loads(FULL.replace('fmu = "A.fmu"', own % bad))
+        with pytest.raises(sc.ScenarioError, match=r"sea_state takes one of 'W1' \(1\), 'W2' \(2\), "
+                                                   r"'W3' \(3\), 'JONSWAP' \(4\), got"):
+            sc.resolve_parameters(wrong, "a", {"sea_state": "Integer"}, "", items)
+
+
 def test_a_binding_of_the_wrong_type_names_the_binding():
     s = sc.loads(FULL)
     with pytest.raises(ValueError, match="sea.state bound to instance a: parameter sea_state is of type Real"):

@@ -123,10 +123,17 @@ def test_the_ssd_read_with_pyssp_has_the_scenarios_system(unpacked):
     for f in (unpacked / "resources").glob("*.ssv"):
         values[f.stem] = {p["name"]: (p["type_name"], p["type_value"].parameter["value"])
                           for p in SSV(f, mode="r").parameters}
-    # every value the scenario sets, seeds included, typed as the FMU declares them
-    assert values["waves"] == {"sea_state": ("String", "W2"), "wave_seed": ("Integer", "3"),
-                               "water_depth": ("Real", "54.0"), "munk": ("String", "absolute"),
-                               "drag": ("String", "absolute"), "wave_inertia": ("String", "paper")}
+    # every value the scenario sets, seeds included, typed as the FMU declares them: the
+    # choices as Integers, the values the FMU's model description gives their items (a tool
+    # that drops String parameters still carries them)
+    from orchestrator.system import choice_items
+    items = choice_items(unpacked / "resources" / "WaveField.fmu")
+    assert values["waves"] == {"sea_state": ("Integer", str(items["sea_state"]["W2"])),
+                               "wave_seed": ("Integer", "3"), "water_depth": ("Real", "54.0"),
+                               "munk": ("Integer", str(items["munk"]["absolute"])),
+                               "drag": ("Integer", str(items["drag"]["absolute"])),
+                               "wave_inertia": ("Integer", str(items["wave_inertia"]["paper"]))}
+    assert items["sea_state"]["W2"] != items["sea_state"]["W1"]
     assert values["vehicle"] == {"noise_seed": ("Integer", "5"), "x0.x": ("Real", "50.0")}
     assert values["reference"]["mission_start"] == ("Real", repr(WARMUP))
     assert values["reference"]["mission_duration"] == ("Real", "300.0")   # the instance's own
@@ -163,9 +170,11 @@ def test_the_physics_of_a_scenario_survives_the_round_trip(fmu_dir, tmp_path):
     written = back.fmus["waves"].parameters
     assert {k: written[k] for k in ("munk", "drag", "wave_inertia")} == {
         "munk": "relative", "drag": "absolute", "wave_inertia": "full"}
-    declared = {"sea_state": "String", "wave_seed": "Integer", "water_depth": "Real",
-                "munk": "String", "drag": "String", "wave_inertia": "String"}
-    sc.resolve_parameters(back, "waves", declared)   # no contradiction with [physics]
+    declared = {"sea_state": "Integer", "wave_seed": "Integer", "water_depth": "Real",
+                "munk": "Integer", "drag": "Integer", "wave_inertia": "Integer"}
+    from orchestrator.system import choice_items
+    items = choice_items(back.base_dir / back.fmus["waves"].fmu)
+    sc.resolve_parameters(back, "waves", declared, "", items)   # no contradiction with [physics]
 
 
 def test_an_archive_without_this_projects_annotation_gets_the_toml_defaults(exported, tmp_path):
