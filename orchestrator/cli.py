@@ -2,7 +2,7 @@
 
     python -m orchestrator run SCENARIO [--out DIR] [--quiet] [--algorithm jacobi] [--fmu-dir DIR]
     python -m orchestrator run FILE.ssp [...]        (an SSP archive: see orchestrator.ssp)
-    python -m orchestrator export SCENARIO --ssp FILE.ssp [--fmu-dir DIR] [--quiet]
+    python -m orchestrator export SCENARIO --ssp FILE.ssp [--master jacobi] [--fmu-dir DIR] [--quiet]
     python -m orchestrator run STUDY [--out DIR] [--quiet] [--fmu-dir DIR]   (a file with [study]:
                                       see orchestrator.study; more options: python -m orchestrator.study)
     python -m orchestrator list [--scenarios DIR]
@@ -117,7 +117,8 @@ def cmd_export(args) -> int:
         return 2
     try:
         system = ssp.export(args.scenario, args.ssp, fmu_dir=args.fmu_dir,
-                            log=None if args.quiet else (lambda m: print(m, file=sys.stderr)))
+                            log=None if args.quiet else (lambda m: print(m, file=sys.stderr)),
+                            master=args.master)
     except ScenarioError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -205,6 +206,9 @@ def parser() -> argparse.ArgumentParser:
     e.add_argument("--ssp", type=Path, required=True, help="the .ssp file to write")
     e.add_argument("--quiet", action="store_true", help="no build messages")
     e.add_argument("--fmu-dir", type=Path, default=None, help="where FMUs are built (default fmus/)")
+    e.add_argument("--master", choices=ALGORITHMS, default=None,
+                   help="the master the archive is made for: jacobi (libcosim) sets the controllers' lag "
+                        "compensation (lag_steps = 2) and the algorithm; default: the scenario as it is")
     e.set_defaults(func=cmd_export)
     ls = sub.add_parser("list", help="list the scenarios and the FMUs that can be built")
     ls.add_argument("--scenarios", type=Path, default=None, help="scenario folder (default scenarios/)")

@@ -96,6 +96,10 @@ FMU_TYPE = "application/x-fmu-sharedlibrary"
 SSV_TYPE = "application/x-ssp-parameter-set"
 OSP_TYPE = "com.opensimulationplatform"
 OSP_NS = "http://opensimulationplatform.com/SSP/OSPAnnotations"
+OMS_TYPE = "org.openmodelica"
+# OMSimulator matches its annotation's elements by their qualified names (oms:...), so the
+# prefix is part of the format.
+OMS_NS = "https://raw.githubusercontent.com/OpenModelica/OMSimulator/master/schema/oms.xsd"
 OWN_TYPE = "org.wave-preview-nmpc.scenario"
 OWN_NS = "urn:wave-preview-nmpc:ssp-scenario:1"
 GENERATOR = "wave-preview-nmpc (orchestrator.ssp)"
@@ -162,14 +166,26 @@ def _value_text(fmi_type: str, value: Any) -> str:
 
 # ---------------------------------------------------------------------------- export
 def export(scenario: Union[Scenario, str, Path], ssp_path, fmu_dir=None,
-           log: Optional[Callable[[str], None]] = None) -> System:
+           log: Optional[Callable[[str], None]] = None, master: Optional[str] = None) -> System:
     """Write ``scenario`` (a :class:`Scenario` or a path to its TOML file) as the SSP 1.0
     archive ``ssp_path`` (module docstring); the FMUs are built first if needed. Returns the
     checked system that was written. Scenario errors raise :class:`ScenarioError` before
-    anything is written."""
+    anything is written.
+
+    ``master`` is the master the archive is made for: ``"jacobi"`` (libcosim, and any master
+    that reads every output before it sets an input) sets the controllers' lag compensation
+    to the two steps of delay such a master adds (``lag_steps`` = :data:`JACOBI_LAG_STEPS`,
+    where the scenario leaves it unset) and the algorithm to Jacobi; ``"gauss-seidel"`` (or
+    None) exports the scenario as it is. The annotation records it."""
     if not isinstance(scenario, Scenario):
         scenario = scenario_mod.load(scenario)
+    if master not in (None,) + scenario_mod.ALGORITHMS:
+        raise SspError(f"master must be one of {list(scenario_mod.ALGORITHMS)}, got {master!r}")
+    if master is not None:
+        scenario = scenario.with_algorithm(master)
     system = build_system(scenario, fmu_dir=fmu_dir, log=log)
+    if master == "jacobi":
+        _compensate_lag(system, log)
     ssp_path = Path(ssp_path)
     with tempfile.TemporaryDirectory(prefix="wave_nmpc_ssp_") as tmp:
         root = Path(tmp) / "archive"
@@ -177,7 +193,7 @@ def export(scenario: Union[Scenario, str, Path], ssp_path, fmu_dir=None,
         sources = _copy_fmus(system, root / "resources")
         for name, inst in system.instances.items():
             ssv = root / "resources" / f"{name}.ssv"
-            _write_ssv(inst, ssv)
+            _write_ssv(inst, ssv, system.scenario.name)
             validate(ssv, "ssv", f"{ssv.name} of instance {name}")
         ssd = root / SSD_NAME
         _write_ssd(system, sources, ssd)
@@ -194,6 +210,26 @@ def export(scenario: Union[Scenario, str, Path], ssp_path, fmu_dir=None,
             partial.unlink(missing_ok=True)
             raise SspError(f"cannot write the SSP file {str(ssp_path)!r}: {exc.strerror or exc}") from None
     return system
+
+
+# The steps of exchange delay between a measurement and the command acting on the vehicle that
+# a Jacobi master adds in the controller loops (docs/fmi/jacobi.md): the lag compensation of
+# the controllers (components.control.lag) an archive made for such a master sets.
+JACOBI_LAG_STEPS = 2
+
+
+def _compensate_lag(system: System, log) -> None:
+    """Set ``lag_steps`` on every instance that declares it and whose scenario leaves it unset."""
+    for name, inst in system.instances.items():
+        v = inst.variables.get("lag_steps")
+        if v is None or v.causality != "parameter":
+            continue
+        if "lag_steps" in system.scenario.fmus[name].parameters:
+            if log:
+                log(f"fmus.{name}: lag_steps = {inst.parameters['lag_steps']} as the scenario sets it "
+                    f"(a Jacobi master needs {JACOBI_LAG_STEPS})")
+            continue
+        inst.parameters["lag_steps"] = JACOBI_LAG_STEPS
 
 
 def _copy_fmus(system: System, dest: Path) -> Dict[str, str]:
@@ -214,12 +250,12 @@ def _copy_fmus(system: System, dest: Path) -> Dict[str, str]:
     return out
 
 
-def _write_ssv(inst: Instance, path: Path) -> None:
+def _write_ssv(inst: Instance, path: Path, set_name: str) -> None:
     from pyssp_standard import SSV
 
     units = _unit_definitions([inst])
     with SSV(path, mode="w") as ssv:
-        ssv.ssv_elem.name = inst.name
+        ssv.ssv_elem.name = set_name
         ssv.ssv_elem.top_level_metadata.generationTool = GENERATOR
         for pname, value in inst.parameters.items():
             var = inst.variables[pname]
@@ -279,6 +315,7 @@ def _annotations(scenario: Scenario):
     algorithm = ET.SubElement(osp.root, f"{{{OSP_NS}}}Algorithm")
     ET.SubElement(algorithm, f"{{{OSP_NS}}}FixedStepAlgorithm", baseStepSize=_real(exp.step))
     own = Annotation(OWN_TYPE)
+    # algorithm: the master the archive is made for (its parameters set for it)
     elem = ET.SubElement(own.root, f"{{{OWN_NS}}}Scenario", warmup=_real(exp.warmup),
                          algorithm=exp.algorithm)
     for ref in scenario.record or ():
@@ -286,6 +323,19 @@ def _annotations(scenario: Scenario):
     for role in scenario.explicit_roles:
         ET.SubElement(elem, f"{{{OWN_NS}}}Metric", role=role, variable=scenario.roles[role])
     return osp, own
+
+
+def _oms_annotation(scenario: Scenario):
+    """OMSimulator's system annotation: a weakly coupled system stepped by its fixed-step
+    master ("oms-ma") with the communication step. Its importer takes the system's type from
+    it; without it the command-line tool refuses the archive."""
+    from pyssp_standard import Annotation
+
+    oms = Annotation(OMS_TYPE)
+    info = ET.SubElement(ET.SubElement(oms.root, f"{{{OMS_NS}}}Annotations"), f"{{{OMS_NS}}}SimulationInformation")
+    ET.SubElement(info, f"{{{OMS_NS}}}FixedStepMaster", description="oms-ma",
+                  stepSize=_real(scenario.experiment.step), relativeTolerance="0.0001")
+    return oms
 
 
 def _write_ssd(system: System, sources: Dict[str, str], path: Path) -> None:
@@ -313,6 +363,7 @@ def _write_ssd(system: System, sources: Dict[str, str], path: Path) -> None:
             top.connections.append(Connection(
                 start_element=link.source.instance, start_connector=link.source.name,
                 end_element=link.target.instance, end_connector=link.target.name))
+        top.annotations.add_annotation(_oms_annotation(scenario))
         ssd.system = top
         for unit in _units(system):
             ssd.units.add_unit(unit)
@@ -331,7 +382,7 @@ def _write_ssd(system: System, sources: Dict[str, str], path: Path) -> None:
     if units_elem is not None and exp_elem is not None:
         exp_elem.addprevious(units_elem)
     ET.cleanup_namespaces(tree, top_nsmap={"ssd": _ns()["ssd"], "ssc": _ns()["ssc"],
-                                           "osp": OSP_NS, "wpn": OWN_NS})
+                                           "osp": OSP_NS, "oms": OMS_NS, "wpn": OWN_NS})
     tree.write(str(path), pretty_print=True, encoding="utf-8", xml_declaration=True)
 
 

@@ -65,6 +65,13 @@ def choice_items(xml_root) -> Dict[str, Dict[str, int]]:
     return out
 
 
+# A discrete-time FMU's step: its sample time within this relative rounding, or (what a master
+# that accumulates t += dt leaves at the end of a run) a step shorter than SHORT_STEP seconds,
+# which is a no-op.
+STEP_RTOL = 1e-9
+SHORT_STEP = 1e-9
+
+
 def _all_finite(x: np.ndarray) -> bool:
     return bool(np.logical_and.reduce(np.isfinite(x), axis=None))
 
@@ -261,7 +268,8 @@ class ComponentSlave(Fmi2Slave):
     * invalid parameters: the model is not built, outputs read NaN, every step is refused;
     * a fixed parameter set after ``fmi2ExitInitializationMode``: the value is ignored (it
       reads back unchanged) and an error is logged;
-    * a step size other than ``FIXED_STEP``'s value, or a communication point that is not
+    * a step size other than ``FIXED_STEP``'s value (within :data:`STEP_RTOL`; a step shorter
+      than :data:`SHORT_STEP` is a no-op, outputs held), or a communication point that is not
       where the last step ended (a time jump): the step is refused;
     * a model failure while stepping or computing outputs: the step is refused, or the
       outputs read NaN.
@@ -476,11 +484,21 @@ class ComponentSlave(Fmi2Slave):
 
     def do_step(self, current_time, step_size):
         try:
-            refusal = self._refusal(float(current_time), float(step_size))
+            t, h = float(current_time), float(step_size)
+            refusal = self._refusal(t, h)
             if refusal:
                 self._error(f"step from t = {current_time:g} s refused: {refusal}")
                 return False
-            self.model.advance(float(current_time), float(step_size), self._inputs)
+            if self.FIXED_STEP is not None and h < SHORT_STEP:
+                # What is left of a run by a master that accumulates t += dt: nothing to
+                # sample, the outputs are held.
+                self.log(f"{self.instance_name}: step of {h:.3g} s from t = {t:.12g} s (< {SHORT_STEP:g} s, "
+                         f"left by rounding of the communication time) taken as a no-op: outputs held")
+                self._time = t + h
+                return True
+            # A discrete-time model steps with its own sample time, the master's clock is kept.
+            self.model.advance(t, float(self._params[self.FIXED_STEP][0]) if self.FIXED_STEP else h,
+                               self._inputs)
         except Exception as exc:
             self._error(f"step from t = {current_time:g} s failed: {_describe(exc)}")
             return False
@@ -508,9 +526,10 @@ class ComponentSlave(Fmi2Slave):
                     f"{t:.12g} s (steps must be contiguous)")
         if self.FIXED_STEP is not None:
             dt = float(self._params[self.FIXED_STEP][0])
-            if not abs(h - dt) <= 1e-9 * dt:
+            if not (abs(h - dt) <= STEP_RTOL * dt or 0.0 < h < SHORT_STEP):
                 return (f"step size {h:.12g} s: this discrete-time FMU steps only with its sample time "
-                        f"{self.FIXED_STEP} = {dt:g} s (canHandleVariableCommunicationStepSize=false)")
+                        f"{self.FIXED_STEP} = {dt:g} s (within {STEP_RTOL:g} relative; a step shorter than "
+                        f"{SHORT_STEP:g} s is a no-op) (canHandleVariableCommunicationStepSize=false)")
         if not h > 0.0:
             return f"step size {h!r} s must be > 0"
         return ""

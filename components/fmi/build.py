@@ -43,8 +43,6 @@ from pythonfmu.builder import FmuBuilder
 PACKAGE_DIR = Path(components.__file__).resolve().parent
 REQUIREMENTS = ("numpy", "scipy", "casadi")
 DISTRIBUTION = "wave-preview-nmpc"
-# Tools that build and check FMUs, not needed inside one: left out of the bundle and its hash.
-BUILD_ONLY = ("checker",)
 # The model options every FMU declares; canHandleVariableCommunicationStepSize comes from the
 # slave class (ComponentSlave.FIXED_STEP).
 MODEL_OPTIONS = dict(canGetAndSetFMUstate=True, canSerializeFMUstate=True, needsExecutionTool=True)
@@ -100,8 +98,7 @@ def source_hash() -> str:
 
 def _bundled_files() -> Iterable[Path]:
     for f in PACKAGE_DIR.rglob("*"):
-        if (f.is_file() and "__pycache__" not in f.parts and not set(BUILD_ONLY) & set(f.parts)
-                and f.suffix in (".py", ".csv", ".txt", ".json")):
+        if f.is_file() and "__pycache__" not in f.parts and f.suffix in (".py", ".csv", ".txt", ".json"):
             yield f
 
 
@@ -151,7 +148,7 @@ def rewrite_imports(source: str, package: str) -> str:
 def _bundle_package(dest: Path, package: str) -> Path:
     """Copy the package to ``dest/package`` with its imports rewritten."""
     pkg = dest / package
-    shutil.copytree(PACKAGE_DIR, pkg, ignore=shutil.ignore_patterns("__pycache__", "*.pyc", *BUILD_ONLY))
+    shutil.copytree(PACKAGE_DIR, pkg, ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
     for f in pkg.rglob("*.py"):
         f.write_text(rewrite_imports(f.read_text(), package))
     return pkg
@@ -324,12 +321,9 @@ def main(argv: Optional[List[str]] = None) -> int:
     b.add_argument("--out", type=Path, default=None, help="destination folder (default: fmus/)")
     b.add_argument("--force", action="store_true", help="rebuild even if up to date")
     sub.add_parser("list", help="list the FMUs that can be built")
+    # ``check`` is the checker's (the fmucheck package, which knows nothing of the build):
+    # fmus/__main__.py hands it over before this parser sees it.
     sub.add_parser("check", help="check FMUs in child processes (python -m fmus check -h)", add_help=False)
-    import sys
-    argv = list(sys.argv[1:] if argv is None else argv)
-    if argv[:1] == ["check"]:
-        from components.fmi.checker import main as check_main
-        return check_main(argv[1:])
     args = parser.parse_args(argv)
     if args.cmd == "list":
         for name, src in discover().items():

@@ -7,7 +7,9 @@ import os
 
 import pytest
 
-from components.fmi.checker import CHECKS
+from fmucheck import CHECKS
+from fmucheck.checks import GROUNDS, POLICY_CHECKS
+from fmucheck.cli import USAGE
 
 from .conftest import run_check, statuses
 from .variants import VARIANTS
@@ -15,7 +17,7 @@ from .variants import VARIANTS
 DEFECTS = [d for d, check in VARIANTS.items() if check]
 
 
-@pytest.mark.parametrize("defect", ["none", "minimal"])
+@pytest.mark.parametrize("defect", ["none", "minimal", "euler"])
 def test_correct_fmus_pass_every_check(verdict, defect):
     code, doc, out = verdict(defect)
     st = statuses(doc)
@@ -28,6 +30,10 @@ def test_correct_fmus_pass_every_check(verdict, defect):
         assert ev["simulate"].startswith("no DefaultExperiment")
         assert "refused h/2" in ev["variable-step"]
         assert doc["experiment"]["notes"] == ["no DefaultExperiment"]
+    elif defect == "euler":   # results depend on the step, and converge as it halves
+        ev = {r["check"]: r["evidence"] for r in doc["results"]}
+        assert "results converge as the step halves" in ev["variable-step"], ev["variable-step"]
+        assert "SKIP" not in st.values(), out
     else:
         assert "SKIP" not in st.values(), out
 
@@ -41,10 +47,14 @@ def test_each_defect_fails_exactly_its_check(verdict, defect):
     if defect == "casadi_exit" and st["exit-c"] == "SKIP":
         pytest.skip("no C host here: " + next(r["evidence"] for r in doc["results"] if r["check"] == "exit-c"))
     assert failed == {expected}, out
-    assert code == len(failed) == doc["failures"]
+    if expected in POLICY_CHECKS:   # reported apart, not counted without --strict
+        assert code == 0 == doc["failures"]
+        assert "[policy, not counted" in out and "1 policy check failed, not counted" in out, out
+    else:
+        assert code == len(failed) == doc["failures"]
     # The one line of evidence names what went wrong.
     evidence = next(r["evidence"] for r in doc["results"] if r["check"] == expected)
-    assert {"exit-c": "did not exit 0", "variable-step": "differ from one of",
+    assert {"exit-c": "did not exit 0", "variable-step": "do not converge as the step halves",
             "tunable-parameter": "no output changed", "instances": "differs from its run alone",
             "nan-input": "Fatal", "dependencies": "y moved when u",
             "fixed-parameter": "accepted with status OK, reads back 0.6",
@@ -77,7 +87,7 @@ def test_unknown_input_column_is_a_usage_error(variant_fmu, tmp_path):
     csv = tmp_path / "bad.csv"
     csv.write_text("time,v\n0.0,1.0\n1.0,1.0\n")
     proc = run_check(variant_fmu("none"), "--inputs", csv)
-    assert proc.returncode == 2
+    assert proc.returncode == USAGE
     assert "not inputs" in proc.stderr
 
 
@@ -120,11 +130,11 @@ def test_all_checks_every_fmu_of_the_fmu_folder(variant_fmu, tmp_path):
 def test_all_without_built_fmus_says_so(tmp_path):
     env = dict(os.environ, WAVE_NMPC_FMU_DIR=str(tmp_path))
     proc = run_check("--all", env=env)
-    assert proc.returncode == 2 and "python -m fmus build" in proc.stderr
+    assert proc.returncode == USAGE and "python -m fmus build" in proc.stderr
 
 
 def test_a_hung_child_is_killed_and_reported(tmp_path):
-    from components.fmi.checker import children
+    from fmucheck import children
     rc, out, err, seconds = children._run(["sleep", "30"], tmp_path, children.child_env(), timeout=0.5)
     assert rc is None and seconds < 10
     c = children.Child(None, rc, "fmi2DoStep t = 0.3 h = 0.1", "", seconds)
@@ -133,14 +143,14 @@ def test_a_hung_child_is_killed_and_reported(tmp_path):
 
 def test_an_unknown_check_is_a_usage_error(variant_fmu):
     proc = run_check(variant_fmu("none"), "--checks", "validate,speed")
-    assert proc.returncode == 2 and "unknown check(s) ['speed']" in proc.stderr
+    assert proc.returncode == USAGE and "unknown check(s) ['speed']" in proc.stderr
 
 
 def test_an_fmu_in_c_passes_every_check(variant_dir, tmp_path):
     # Not a pythonfmu FMU: no Python in the FMU, none preloaded in the C host.
     import sys
 
-    from components.fmi.checker.children import c_compiler, fmi_headers
+    from fmucheck.children import c_compiler, fmi_headers
 
     from .variants import build_c_fmu
     if not sys.platform.startswith("linux") or c_compiler() is None or fmi_headers() is None:
@@ -167,3 +177,39 @@ def test_a_crash_is_a_finding_not_the_end(variant_fmu, tmp_path):
     assert "the process died (SIGABRT) during 'fmi2DoStep t = 0.5 h = 0.1'" in ev["simulate"][1]
     assert "SIGABRT" in ev["state"][1]
     assert ev["validate"][0] == "PASS"
+
+
+def test_strict_counts_the_policy_checks(variant_fmu, tmp_path):
+    out = tmp_path / "r.json"
+    proc = run_check(variant_fmu("nan_raise"), "--checks", "nan-input,validate", "--strict", "--json", out)
+    doc = json.loads(out.read_text())
+    assert proc.returncode == 1 == doc["failures"] and doc["strict"], proc.stdout
+    assert "[policy" not in proc.stdout
+
+
+def test_every_check_says_what_it_is_grounded_on(variant_fmu):
+    """An FMI 2.0 clause, or this project's policy (nan-input only); the help lists them, and
+    a usage error exits with a code that no failure count gives."""
+    from fmucheck.cli import MAX_FAILURES
+    assert set(GROUNDS) == set(CHECKS)
+    assert all(g.startswith(("FMI 2.0 ", "policy: ")) for g in GROUNDS.values())
+    assert POLICY_CHECKS == ("nan-input",)
+    assert USAGE > MAX_FAILURES
+    proc = run_check("--help")
+    assert proc.returncode == 0 and "[policy: a non-finite input is refused" in " ".join(proc.stdout.split())
+    assert run_check(variant_fmu("none"), "--repeat", "0").returncode == USAGE
+    assert run_check(variant_fmu("none"), "--no-such-option").returncode == USAGE
+
+
+def test_the_checker_and_the_build_do_not_import_each_other():
+    """The checker is a tool for any FMU: importing it brings in none of the models' package,
+    and the build does not import the checker."""
+    import subprocess
+    import sys
+    probe = ("import sys, importlib; importlib.import_module(sys.argv[1]); "
+             "print(sorted({m.split('.')[0] for m in sys.modules} & {'components', 'fmucheck', 'orchestrator'}))")
+    seen = {mod: subprocess.run([sys.executable, "-c", probe, mod], capture_output=True, text=True,
+                                check=True).stdout.strip()
+            for mod in ("fmucheck", "fmucheck.cli", "components.fmi.build")}
+    assert seen == {"fmucheck": "['fmucheck']", "fmucheck.cli": "['fmucheck']",
+                    "components.fmi.build": "['components']"}

@@ -12,6 +12,7 @@ TEMPLATE = Path(__file__).resolve().parent / "fmus" / "checkee.py"
 VARIANTS: Dict[str, str] = {
     "none": "",
     "minimal": "",
+    "euler": "",
     "casadi_exit": "exit-c",
     "step_lie": "variable-step",
     "late_param": "tunable-parameter",
@@ -50,7 +51,7 @@ def build_c_fmu(dest: Path) -> Path:
     import subprocess
     import zipfile
 
-    from components.fmi.checker.children import c_compiler, fmi_headers
+    from fmucheck.children import c_compiler, fmi_headers
     here = TEMPLATE.parent
     so = Path(dest) / "CFmu.so"
     subprocess.run([c_compiler(), "-shared", "-fPIC", "-O1", "-o", str(so), str(here / "cfmu.c"),

@@ -19,8 +19,9 @@
  * communication point phase 1 (visits
  * in order: fmi2SetReal of the inputs whose sources were read, fmi2GetReal of the outputs),
  * the record, phase 2 (fmi2SetReal of the remaining inputs), phase 3 (fmi2DoStep of every
- * instance); then fmi2Terminate and fmi2FreeInstance, and main returns. Nothing specific to
- * one FMU generator is called and no library is unloaded.
+ * instance); then fmi2Terminate and fmi2FreeInstance (FMI2_HOST_EXIT=no-free skips the
+ * latter, =no-terminate both), and main returns. Nothing specific to one FMU generator is
+ * called and no library is unloaded.
  *
  * A call returning fmi2Discard, fmi2Error or fmi2Fatal stops the run with a message naming
  * the instance, the function and the time; the rows written so far stay in OUT.csv, every
@@ -460,11 +461,16 @@ int main(int argc, char **argv) {
     }
     fclose(out);
 
+    /* FMI2_HOST_EXIT=no-free skips fmi2FreeInstance, =no-terminate skips both calls: a host
+       that exits with its instances still allocated. */
+    const char *how = getenv("FMI2_HOST_EXIT");
+    int skip_free = how && (!strcmp(how, "no-free") || !strcmp(how, "no-terminate"));
+    int skip_terminate = how && !strcmp(how, "no-terminate");
     for (int i = 0; i < n_inst; i++) {
         Instance *x = &inst[i];
         if (!x->c) continue;
-        if (!x->broken && x->api.terminate(x->c) > fmi2Warning) x->broken = 1;
-        x->api.freeInstance(x->c);
+        if (!skip_terminate && !x->broken && x->api.terminate(x->c) > fmi2Warning) x->broken = 1;
+        if (!skip_free) x->api.freeInstance(x->c);
     }
     if (failed) return FAIL_FMI;
     fprintf(stderr, "fmi2_host: %ld steps of %d instances done\n", n_steps, n_inst);

@@ -160,3 +160,49 @@ def test_c_host_runs_the_consistent_nmpc_loop_with_its_load_jacobian(host, tmp_p
     err = np.abs(out[:, 1:] - ref)
     k, j = np.unravel_index(np.argmax(err), err.shape)
     assert err.max() <= TOL, f"{names[j]} at t = {times[k]:g} s: C host {out[k, 1 + j]!r}, master {ref[k, j]!r}"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("how", ["no-free", "no-terminate"])
+def test_a_host_that_exits_without_freeing_the_fmus_exits_cleanly(host, tmp_path, how):
+    """The C host returning from main with every instance still allocated (fmi2FreeInstance
+    skipped, or fmi2Terminate too), on 2 s of the NMPC loop (all five of its CasADi-using
+    FMUs): exit code 0, every run. The FMUs' exit path (components/fmi/teardown.py) was set up
+    when they were initialised, so nothing depends on the host's last calls."""
+    wiring = w.write_wiring(w.system_of(w.shortened(w.ROOT / "scenarios" / "nmpc_W1.toml", 2.0)), tmp_path)
+    codes = [w.run_host(host, wiring, tmp_path / f"out{i}.csv", env={"FMI2_HOST_EXIT": how}).returncode
+             for i in range(EXIT_RUNS)]
+    assert codes == [0] * EXIT_RUNS, codes
+    assert len(w.read_csv(tmp_path / "out0.csv")[1]) == 21
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("how", ["no-free", "no-terminate"])
+def test_an_fmpy_host_that_exits_without_freeing_the_fmus_exits_cleanly(tmp_path, how):
+    """The same in a Python host: FMPy instances of the Vehicle and NMPC FMUs stepped and left
+    allocated (and not terminated) when the interpreter exits."""
+    import subprocess
+    import sys
+
+    from components.fmi import build
+    paths = build.ensure_built(["Vehicle", "NMPC"], log=None)
+    script = tmp_path / "leave.py"
+    script.write_text(
+        "import sys\n"
+        "from fmpy import extract, read_model_description\n"
+        "from fmpy.fmi2 import FMU2Slave\n"
+        "keep = []\n"
+        "for path in sys.argv[2:]:\n"
+        "    md = read_model_description(path)\n"
+        "    f = FMU2Slave(guid=md.guid, unzipDirectory=extract(path),\n"
+        "                  modelIdentifier=md.coSimulation.modelIdentifier, instanceName='x')\n"
+        "    f.instantiate(); f.setupExperiment(startTime=0.0)\n"
+        "    f.enterInitializationMode(); f.exitInitializationMode()\n"
+        "    for k in range(3):\n"
+        "        f.doStep(0.1 * k, 0.1)\n"
+        "    if sys.argv[1] == 'no-free':\n"
+        "        f.terminate()\n"
+        "    keep.append(f)\n")
+    codes = [subprocess.run([sys.executable, str(script), how, *map(str, paths.values())],
+                            capture_output=True, text=True, timeout=600).returncode for _ in range(EXIT_RUNS)]
+    assert codes == [0] * EXIT_RUNS, codes

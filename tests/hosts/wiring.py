@@ -211,9 +211,12 @@ def host_env() -> Dict[str, str]:
     return env
 
 
-def run_host(exe, wiring, out_csv, init_csv=None, timeout: float = 600.0) -> subprocess.CompletedProcess:
+def run_host(exe, wiring, out_csv, init_csv=None, timeout: float = 600.0,
+             env: Optional[Dict[str, str]] = None) -> subprocess.CompletedProcess:
+    """Run the host; ``env`` adds to its environment (``FMI2_HOST_EXIT``, ``fmi2_host.c``)."""
     cmd = [str(exe), str(wiring), str(out_csv)] + ([str(init_csv)] if init_csv else [])
-    return subprocess.run(cmd, env=host_env(), capture_output=True, text=True, timeout=timeout)
+    return subprocess.run(cmd, env={**host_env(), **(env or {})}, capture_output=True, text=True,
+                          timeout=timeout)
 
 
 def read_csv(path) -> Tuple[List[str], np.ndarray]:

@@ -99,6 +99,28 @@ def test_the_ssd_and_ssvs_validate_against_the_ssp_1_0_schema(unpacked):
     xmlschema.XMLSchema10(str(ModelicaStandard.schemas["ssd"])).validate(str(unpacked / "SystemStructure.ssd"))
 
 
+def test_the_step_is_where_libcosim_and_omsimulator_look_for_it(unpacked):
+    """OSP's algorithm annotation on the DefaultExperiment (libcosim) and OpenModelica's on the
+    system (OMSimulator takes the system's type, weakly coupled with its fixed-step master,
+    from it), both with the scenario's step; every parameter set has the scenario's name, so a
+    master that applies sets by name applies them all with one name."""
+    from lxml import etree
+
+    doc = etree.parse(str(unpacked / "SystemStructure.ssd")).getroot()
+    ns = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
+          "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon", "osp": ssp.OSP_NS, "oms": ssp.OMS_NS}
+    osp = doc.find("ssd:DefaultExperiment/ssd:Annotations/ssc:Annotation[@type='com.opensimulationplatform']"
+                   "/osp:Algorithm/osp:FixedStepAlgorithm", ns)
+    oms = doc.find("ssd:System/ssd:Annotations/ssc:Annotation[@type='org.openmodelica']/oms:Annotations"
+                   "/oms:SimulationInformation/oms:FixedStepMaster", ns)
+    assert float(osp.get("baseStepSize")) == float(oms.get("stepSize")) == short_cpd().experiment.step
+    assert oms.get("description") == "oms-ma"
+    # OMSimulator matches qualified names: the prefix must be "oms" (declared on the root)
+    assert etree.tostring(doc).count(b"<oms:FixedStepMaster ") == 1
+    names = {etree.parse(str(f)).getroot().get("name") for f in (unpacked / "resources").glob("*.ssv")}
+    assert names == {short_cpd().name}
+
+
 def test_the_ssd_read_with_pyssp_has_the_scenarios_system(unpacked):
     from pyssp_standard import SSD, SSV
 
@@ -365,3 +387,69 @@ def test_libcosim_runs_the_exported_file_as_the_jacobi_master(exported, fmu_dir,
     for name in pose:
         np.testing.assert_allclose(lc[name], ja[name], rtol=0, atol=1e-9, err_msg=name)
     assert ours.summary["metrics"]["loss_of_control"]["lost_control"] is False
+
+
+# ---------------------------------------------------------------------------- made for a master
+def _ssv_values(archive, instance):
+    from pyssp_standard import SSV
+    with zipfile.ZipFile(archive) as z, z.open(f"resources/{instance}.ssv") as f:
+        data = f.read()
+    tmp = Path(str(archive) + f".{instance}.ssv.xml")
+    tmp.write_bytes(data)
+    return {p["name"]: p["type_value"].parameter["value"] for p in SSV(tmp, mode="r").parameters}
+
+
+@pytest.mark.slow
+def test_an_archive_made_for_jacobi_compensates_the_lag_and_says_so(exported, fmu_dir, tmp_path):
+    """--master jacobi: the controller's lag_steps = 2 (the two steps of delay a Jacobi master
+    adds), nothing else changed, the annotation's algorithm is jacobi (our master reads it back
+    and runs Jacobi); a lag_steps the scenario sets is kept."""
+    plain, jacobi = exported, tmp_path / "jacobi.ssp"
+    ssp.export(short_cpd(), jacobi, fmu_dir=fmu_dir, master="jacobi")
+    for inst in ("waves", "vehicle", "ekf", "reference"):
+        assert _ssv_values(jacobi, inst) == _ssv_values(plain, inst)
+    assert _ssv_values(jacobi, "controller") == {**_ssv_values(plain, "controller"),
+                                                 "lag_steps": str(ssp.JACOBI_LAG_STEPS)}
+    back = ssp.load(jacobi, tmp_path / "j")
+    assert back.experiment.algorithm == "jacobi" and back.fmus["controller"].parameters["lag_steps"] == 2
+    data = dict(short_cpd().data)
+    data["fmus"] = {**data["fmus"], "controller": {**data["fmus"]["controller"], "parameters": {"lag_steps": 1}}}
+    own = sc.parse(data, default_name="own_lag", base_dir=ROOT / "scenarios")
+    ssp.export(own, tmp_path / "own.ssp", fmu_dir=fmu_dir, master="jacobi")
+    assert _ssv_values(tmp_path / "own.ssp", "controller")["lag_steps"] == "1"
+    with pytest.raises(ssp.SspError, match="master must be one of"):
+        ssp.export(short_cpd(), tmp_path / "x.ssp", fmu_dir=fmu_dir, master="parallel")
+
+
+@needs_libcosim
+@pytest.mark.slow
+def test_every_w1_loop_made_for_jacobi_keeps_control_in_libcosim_for_600_s(tmp_path):
+    """The C-PD, FF and NMPC W1 scenarios as they are (600 s), exported with --master jacobi and
+    run in libcosim (the three at once, each in its own process): none loses control
+    (orchestrator.outcome: |pitch| <= 90 deg, position error <= 2.5 m, no breach)."""
+    from orchestrator.outcome import loss_of_control
+
+    build.ensure_built(None, None, log=None)
+    pose = [f"vehicle.{p}" for p in POSE]
+    ref = [f"reference.x_ref.{p}" for p in ("x", "depth", "theta")]
+    procs = {}
+    for loop in ("cpd", "ff", "nmpc"):
+        scenario = sc.load(ROOT / "scenarios" / f"{loop}_W1.toml")
+        archive = tmp_path / f"{loop}_W1.ssp"
+        ssp.export(scenario, archive, master="jacobi")
+        n = scenario.experiment.n_steps
+        assert n == 6000
+        procs[loop] = subprocess.Popen(
+            [sys.executable, str(Path(__file__).with_name("libcosim_run.py")), str(archive),
+             str(tmp_path / f"{loop}.csv"), str(n), *pose, *ref],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env={**os.environ, "PYTHONPATH": ""})
+    verdicts = {}
+    for loop, proc in procs.items():
+        _, err = proc.communicate(timeout=1800)
+        assert proc.returncode == 0, f"{loop}: {err[-3000:]}"
+        c = columns(tmp_path / f"{loop}.csv")
+        assert c["time"][-1] == pytest.approx(600.0)
+        verdicts[loop] = loss_of_control(c["time"], np.column_stack([c[v] for v in pose]),
+                                         np.column_stack([c[v] for v in ref]))
+    lost = {loop: v for loop, v in verdicts.items() if v["lost_control"]}
+    assert not lost, lost

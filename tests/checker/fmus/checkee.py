@@ -14,7 +14,9 @@ Correct behaviour, which the checker expects of any FMU:
   False (fmi2Discard), and the instance keeps answering;
 * the FMU state is the instance's own, and get/set/serialise restores it exactly;
 * the step is exact for any step size (so it may declare a variable step size); the
-  ``minimal`` variant declares a fixed step size and refuses any other.
+  ``minimal`` variant declares a fixed step size and refuses any other; the ``euler`` variant
+  integrates x' = 1 + u - x with explicit Euler, so that its results depend on the step
+  (legitimately: they converge as the step halves).
 
 Defects (one per variant):
 
@@ -167,7 +169,8 @@ class Checkee(Fmi2Slave):
             import os
             os.abort()
         h = FIXED_STEP if DEFECT == "step_lie" else step_size
-        self.state = self.state + h * (1.0 + self.u)
+        decay = self.state if DEFECT == "euler" else 0.0
+        self.state = self.state + h * (1.0 + self.u - decay)
         return True
 
     def _get_fmu_state(self):

@@ -1,4 +1,4 @@
-"""The command line of ``python -m fmus check``."""
+"""The command line of ``python -m fmus check`` (also ``python -m fmucheck``)."""
 from __future__ import annotations
 
 import argparse
@@ -7,15 +7,17 @@ import sys
 from pathlib import Path
 from typing import List, Optional
 
-from .checks import CHECKS, DEFAULT_TIMEOUT, DEFAULT_TOLERANCE, FAIL, Result, Settings, check_fmu, results_json
+from .checks import (CHECKS, DEFAULT_TIMEOUT, DEFAULT_TOLERANCE, FAIL, GROUNDS, POLICY_CHECKS, Result, Settings,
+                     check_fmu, counted, results_json)
 
 
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="python -m fmus check",
         description="Check FMI 2.0 co-simulation FMUs, each check in child processes. Prints PASS, FAIL "
-                    "or SKIP and one line of evidence per check; the exit code is the number of failures.",
-        epilog="checks: " + "; ".join(f"{k}: {v[1]}" for k, v in CHECKS.items()))
+                    "or SKIP and one line of evidence per check; the exit code is the number of failures "
+                    "(at most 250), 255 for a usage error.",
+        epilog="checks: " + "; ".join(f"{k}: {v[1]} [{GROUNDS[k]}]" for k, v in CHECKS.items()))
     p.add_argument("fmus", nargs="*", type=Path, metavar="PATH.fmu", help="the FMU(s) to check")
     p.add_argument("--all", action="store_true", help="check every built FMU of the project (fmus/*.fmu)")
     p.add_argument("--inputs", type=Path, metavar="FILE",
@@ -31,42 +33,71 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--timeout", type=float, default=DEFAULT_TIMEOUT, metavar="S",
                    help="seconds before a child process counts as hung (default: %(default)g)")
     p.add_argument("--checks", metavar="NAMES", help="comma-separated subset of the checks")
+    p.add_argument("--strict", action="store_true",
+                   help=f"count the policy checks' failures too ({', '.join(POLICY_CHECKS)}: this project's "
+                        f"policy, not FMI 2.0's)")
     return p
 
 
-def _line(r: Result) -> str:
-    return f"{r.status}  {r.check:<18s} {r.evidence}"
+# Exit codes: the number of failures, at most MAX_FAILURES; a usage error is USAGE, which no
+# failure count gives.
+MAX_FAILURES = 250
+USAGE = 255
 
 
-def main(argv: Optional[List[str]] = None) -> int:
+def _line(r: Result, strict: bool = False) -> str:
+    policy = r.check in POLICY_CHECKS
+    mark = " [policy, not counted: --strict counts it]" if policy and r.status == FAIL and not strict else ""
+    return f"{r.status}  {r.check:<18s} {r.evidence}{mark}"
+
+
+def main(argv: Optional[List[str]] = None, fmu_dir: Optional[Path] = None) -> int:
+    """Check the FMUs ``argv`` names; ``fmu_dir`` is the folder ``--all`` checks (default
+    ``./fmus``). Returns the number of failures (at most :data:`MAX_FAILURES`), or
+    :data:`USAGE` for a usage error."""
     parser = _parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:      # -h (0) or a usage error (argparse's 2)
+        return 0 if exc.code == 0 else USAGE
+    try:
+        return _run(args, fmu_dir)
+    except _UsageError as exc:
+        parser.print_usage(sys.stderr)
+        print(f"{parser.prog}: error: {exc}", file=sys.stderr)
+        return USAGE
+
+
+class _UsageError(Exception):
+    pass
+
+
+def _run(args, fmu_dir: Optional[Path]) -> int:
     paths: List[Path] = list(args.fmus)
     if args.all:
-        from components.fmi.build import default_fmu_dir
-        folder = default_fmu_dir()
+        folder = Path(fmu_dir) if fmu_dir is not None else Path.cwd() / "fmus"
         built = sorted(folder.glob("*.fmu"))
         if not built:
-            parser.error(f"no FMU in {folder}: build them first (python -m fmus build)")
+            raise _UsageError(f"no FMU in {folder}: build them first (python -m fmus build)")
         paths += built
     if not paths:
-        parser.error("give an FMU or --all")
+        raise _UsageError("give an FMU or --all")
     if args.inputs is not None and len(paths) > 1:
-        parser.error("--inputs applies to one FMU")
+        raise _UsageError("--inputs applies to one FMU")
     only = None
     if args.checks:
         only = [c.strip() for c in args.checks.split(",") if c.strip()]
         unknown = [c for c in only if c not in CHECKS]
         if unknown:
-            parser.error(f"unknown check(s) {unknown}; known: {', '.join(CHECKS)}")
+            raise _UsageError(f"unknown check(s) {unknown}; known: {', '.join(CHECKS)}")
     if args.repeat < 1:
-        parser.error("--repeat must be at least 1")
+        raise _UsageError("--repeat must be at least 1")
     settings = Settings(stop=args.stop, inputs=args.inputs.resolve() if args.inputs else None,
                         repeat=args.repeat, tolerance=args.tolerance, timeout=args.timeout)
     if settings.inputs is not None:
         err = _check_inputs(paths[0], settings.inputs)
         if err:
-            parser.error(err)
+            raise _UsageError(err)
 
     reports = []
     table = {}
@@ -74,16 +105,19 @@ def main(argv: Optional[List[str]] = None) -> int:
     for path in paths:
         print(f"{path}", flush=True)
         try:
-            ctx, results = check_fmu(path, settings, only, report=lambda r: print("  " + _line(r), flush=True))
+            ctx, results = check_fmu(path, settings, only,
+                                     report=lambda r: print("  " + _line(r, args.strict), flush=True))
         except (ValueError, OSError) as e:
             print(f"  cannot check: {e}", flush=True)
             failures += 1
             reports.append({"fmu": str(path), "error": str(e), "failures": 1})
             continue
-        n_fail = sum(r.status == FAIL for r in results)
+        n_fail = counted(results, args.strict)
         failures += n_fail
-        print(f"  {n_fail} of {len(results)} checks failed ({ctx.experiment})", flush=True)
-        reports.append(results_json(ctx, results))
+        policy = sum(r.status == FAIL for r in results) - n_fail
+        apart = f"; {policy} policy check{'s' if policy > 1 else ''} failed, not counted" if policy else ""
+        print(f"  {n_fail} of {len(results)} checks failed{apart} ({ctx.experiment})", flush=True)
+        reports.append(results_json(ctx, results, args.strict))
         table[ctx.cs.modelIdentifier] = {r.check: r.status for r in results}
     if len(paths) > 1 and table:
         print()
@@ -91,7 +125,7 @@ def main(argv: Optional[List[str]] = None) -> int:
     if args.json:
         doc = reports[0] if len(reports) == 1 and not args.all else {"fmus": reports, "failures": failures}
         args.json.write_text(json.dumps(doc, indent=1) + "\n")
-    return min(failures, 255)
+    return min(failures, MAX_FAILURES)
 
 
 def summary_table(table) -> str:

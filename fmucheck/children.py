@@ -115,7 +115,7 @@ def run_probe(request: Dict[str, Any], workdir: Path, timeout: float) -> Child:
 
 C_HOST = r"""
 /* A plain FMI 2.0 co-simulation host: load, instantiate, initialise, step, terminate, free,
-   unload, exit. Written by the FMU checker (components/fmi/checker). */
+   unload, exit. Written by the FMU checker (the fmucheck package). */
 #include <dlfcn.h>
 #include <stdarg.h>
 #include <stdio.h>
@@ -212,7 +212,8 @@ def build_c_host(workdir: Path) -> Tuple[Optional[Path], str]:
     src = workdir / "c_host.c"
     exe = workdir / "c_host"
     src.write_text(C_HOST)
-    proc = subprocess.run([cc, "-o", str(exe), str(src), f"-I{headers}", "-ldl"],
+    # linked as real hosts are (libm, libpthread): an FMU may rely on the host for them
+    proc = subprocess.run([cc, "-o", str(exe), str(src), f"-I{headers}", "-ldl", "-lm", "-lpthread"],
                           capture_output=True, text=True)
     if proc.returncode != 0:
         return None, f"{Path(cc).name} failed: {_tail(proc.stderr)}"

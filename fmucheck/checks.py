@@ -545,6 +545,10 @@ def check_start_values(ctx: Context) -> Result:
 
 
 def check_variable_step(ctx: Context) -> Result:
+    """FMI 2.0 (section 4.3.1, canHandleVariableCommunicationStepSize): an FMU that declares it
+    accepts a step other than the first; its results may depend on the step (an explicit
+    integrator inside), but they must converge as the step halves. One that does not declare
+    it may refuse the step (below Fatal)."""
     if not ctx.outputs:
         return Result("variable-step", SKIP, "no outputs to compare")
     h, n = ctx.h, ctx.n_short
@@ -555,45 +559,58 @@ def check_variable_step(ctx: Context) -> Result:
     except NotRun as e:
         return Result("variable-step", FAIL, str(e))
     t_half = ctx.t0 + (n - 1) * h
-    child = ctx.trajectory([h] * (n - 1) + [h / 2, h / 2], apply=[True] * n + [False])
-    a = child.answer
-    if a is None:
-        return Result("variable-step", FAIL, f"{flag}; a step of h/2 = {_fmt(h / 2)} s: {child.died()}")
     at = f"h/2 = {_fmt(h / 2)} s at t = {_fmt(t_half)} s"
-    if a.get("failed"):
-        f = a["failed"]
-        at_half = f["call"].startswith("fmi2DoStep") and f.get("t") is not None and f["t"] >= t_half - 1e-9 * h
-        if not at_half:
-            return Result("variable-step", FAIL, f"{flag}; before the half step: {ctx.failure(a)}")
-        st = STATUS[f["status"]]
-        if f["status"] == FATAL:
-            return Result("variable-step", FAIL, f"{flag}; {at} refused with Fatal (the instance is lost; "
-                                                 f"a refusal is Discard or Error)")
-        if declared:
-            return Result("variable-step", FAIL, f"{flag} but refused {at} with {st}")
-        return Result("variable-step", PASS, f"{flag} and refused {at} with {st}")
-    rows = a["rows"]
+    split = {}
+    for parts in (2, 4):   # the last step as 2 steps of h/2, then 4 of h/4, inputs held
+        child = ctx.trajectory([h] * (n - 1) + [h / parts] * parts, apply=[True] * n + [False] * (parts - 1))
+        a = child.answer
+        if a is None:
+            return Result("variable-step", FAIL, f"{flag}; steps of h/{parts} = {_fmt(h / parts)} s: {child.died()}")
+        if a.get("failed"):
+            f = a["failed"]
+            at_split = f["call"].startswith("fmi2DoStep") and f.get("t") is not None and f["t"] >= t_half - 1e-9 * h
+            if not at_split:
+                return Result("variable-step", FAIL, f"{flag}; before the split step: {ctx.failure(a)}")
+            st = STATUS[f["status"]]
+            if f["status"] == FATAL:
+                return Result("variable-step", FAIL, f"{flag}; h/{parts} at t = {_fmt(t_half)} s refused with "
+                                                     f"Fatal (the instance is lost; a refusal is Discard or Error)")
+            if declared:
+                return Result("variable-step", FAIL, f"{flag} but refused h/{parts} at t = {_fmt(t_half)} s with {st}")
+            return Result("variable-step", PASS, f"{flag} and refused {at} with {st}")
+        if not declared:
+            return Result("variable-step", FAIL, f"{flag} but accepted {at} with status OK")
+        split[parts] = a["rows"][-1]
     tol = ctx.settings.tolerance
-    names = ctx.out_names()
     noisy = set(ctx.noisy())
-    pairs = [(nm, x, y) for nm, x, y in zip(names, rows[-1], full[-1]) if nm not in noisy]
-    worst = max((abs(x - y) / (1.0 + abs(y)) for _, x, y in pairs), default=0.0)
-    diff = [(nm, x, y) for nm, x, y in pairs if _differ(x, y, tol)]
-    if not declared:
-        same = "the result equals one step" if not diff else "the result differs from one step"
-        return Result("variable-step", FAIL, f"{flag} but accepted {at} with status OK ({same})")
     t_end = _fmt(ctx.t0 + n * h)
-    details = {"differ": {nm: [x, y] for nm, x, y in diff}, "largest_relative_difference": worst}
-    if diff:
-        nm, x, y = diff[0]
-        more = f" (and {len(diff) - 1} more: {', '.join(d[0] for d in diff[1:4])}{', ...' if len(diff) > 4 else ''})" \
-            if len(diff) > 1 else ""
-        return Result("variable-step", FAIL, f"{flag}; two steps of h/2 from t = {_fmt(t_half)} s differ from "
-                                             f"one of {_fmt(h)} s: {nm} at t = {t_end} s is {x!r} vs {y!r}{more} "
-                                             f"(tolerance {tol:g}){ctx.noisy_note()}", details)
-    return Result("variable-step", PASS, f"{flag}; two steps of h/2 from t = {_fmt(t_half)} s equal one of "
-                                         f"{_fmt(h)} s within {tol:g} (largest relative difference {worst:.2g}){ctx.noisy_note()}",
-                  details)
+    # e1 = |y(h/2) - y(h)|, e2 = |y(h/4) - y(h/2)|: converging when e2 is below e1 (a first-order
+    # method halves it, a step-independent FMU has both within the tolerance)
+    worst, slowest, diverging = 0.0, None, []
+    for nm, y1, y2, y4 in zip(ctx.out_names(), full[-1], split[2], split[4]):
+        if nm in noisy:
+            continue
+        scale = 1.0 + abs(y4)
+        e1, e2 = abs(y2 - y1) / scale, abs(y4 - y2) / scale
+        worst = max(worst, e1)
+        if e2 <= tol:
+            continue
+        if not e2 <= 0.75 * e1:
+            diverging.append((nm, y1, y2, y4))
+        elif slowest is None or e2 / e1 > slowest[1]:
+            slowest = (nm, e2 / e1)
+    details = {"not_converging": {nm: [y1, y2, y4] for nm, y1, y2, y4 in diverging},
+               "largest_relative_difference": worst}
+    if diverging:
+        nm, y1, y2, y4 = diverging[0]
+        more = f" (and {len(diverging) - 1} more)" if len(diverging) > 1 else ""
+        return Result("variable-step", FAIL, f"{flag}; the results do not converge as the step halves: {nm} at "
+                                             f"t = {t_end} s is {y1!r} (h), {y2!r} (h/2), {y4!r} (h/4){more}"
+                                             f"{ctx.noisy_note()}", details)
+    how = (f"results within {tol:g} of one step (largest relative difference {worst:.2g})" if slowest is None
+           else f"results converge as the step halves (slowest: {slowest[0]}, difference ratio {slowest[1]:.2g})")
+    return Result("variable-step", PASS, f"{flag}; steps of h/2 and h/4 from t = {_fmt(t_half)} s accepted, "
+                                         f"{how}{ctx.noisy_note()}", details)
 
 
 def _parameters(ctx: Context, variability: str) -> List[Any]:
@@ -760,12 +777,41 @@ CHECKS: Dict[str, Tuple[Callable[[Context], Result], str]] = {
     "instances": (check_instances, "two instances in one process are independent"),
     "reset": (check_reset, "fmi2Reset returns an instance to its state after instantiation"),
     "start-values": (check_start_values, "the declared start values are what a fresh instance reads"),
-    "variable-step": (check_variable_step, "a half step is accepted (equal to one full step) or refused, as declared"),
+    "variable-step": (check_variable_step, "shorter steps are accepted (results converging as the step halves) or "
+                                           "refused, as declared"),
     "fixed-parameter": (check_fixed_parameter, "a fixed parameter set after initialisation is refused"),
     "tunable-parameter": (check_tunable_parameter, "a tunable parameter set after initialisation is applied"),
     "nan-input": (check_nan_input, "a NaN input is refused below Fatal and the instance still answers"),
     "dependencies": (check_dependencies, "perturbing an input moves only the outputs that declare it"),
 }
+
+
+# What each check is grounded on: a clause of the FMI 2.0 standard, or a policy (this
+# project's, not FMI's). A policy check is reported apart and counted only with --strict.
+GROUNDS: Dict[str, str] = {
+    "validate": "FMI 2.0 model description schema (fmiModelDescription)",
+    "simulate": "FMI 2.0 co-simulation calling sequence (fmi2Instantiate ... fmi2DoStep ... fmi2Terminate)",
+    "init-outputs": 'FMI 2.0 state machine: outputs with initial="calculated" are readable in '
+                    "Initialization Mode",
+    "exit-python": "FMI 2.0 fmi2FreeInstance: after it the host may unload the library and exit",
+    "exit-c": "FMI 2.0 fmi2FreeInstance: after it the host may unload the library and exit",
+    "state": "FMI 2.0 fmi2GetFMUstate/fmi2SetFMUstate/fmi2SerializeFMUstate (canGetAndSetFMUstate, "
+             "canSerializeFMUstate)",
+    "instances": "FMI 2.0 fmi2Instantiate (canBeInstantiatedOnlyOncePerProcess = false)",
+    "reset": "FMI 2.0 fmi2Reset: the instance as after fmi2Instantiate",
+    "start-values": "FMI 2.0 ScalarVariable start (initial exact or approx)",
+    "variable-step": "FMI 2.0 CoSimulation canHandleVariableCommunicationStepSize",
+    "fixed-parameter": 'FMI 2.0 variability="fixed": not changed after initialisation',
+    "tunable-parameter": 'FMI 2.0 variability="tunable": changed between steps',
+    "nan-input": "policy: a non-finite input is refused (FMI 2.0 says nothing of NaN)",
+    "dependencies": "FMI 2.0 ModelStructure/Outputs dependencies",
+}
+POLICY_CHECKS = tuple(name for name, ground in GROUNDS.items() if ground.startswith("policy"))
+
+
+def counted(results: List[Result], strict: bool = False) -> int:
+    """The failures that count: every FMI check's, a policy check's only when ``strict``."""
+    return sum(r.status == FAIL and (strict or r.check not in POLICY_CHECKS) for r in results)
 
 
 def check_fmu(fmu: Path, settings: Optional[Settings] = None, only: Optional[List[str]] = None,
@@ -795,7 +841,7 @@ def check_fmu(fmu: Path, settings: Optional[Settings] = None, only: Optional[Lis
         shutil.rmtree(tmp, ignore_errors=True)
 
 
-def results_json(ctx: Context, results: List[Result]) -> Dict[str, Any]:
+def results_json(ctx: Context, results: List[Result], strict: bool = False) -> Dict[str, Any]:
     return {
         "fmu": str(ctx.fmu),
         "model": ctx.cs.modelIdentifier,
@@ -803,6 +849,7 @@ def results_json(ctx: Context, results: List[Result]) -> Dict[str, Any]:
                        "notes": ctx.experiment_notes},
         "settings": {"repeat": ctx.settings.repeat, "tolerance": ctx.settings.tolerance,
                      "inputs": str(ctx.settings.inputs) if ctx.settings.inputs else None},
-        "results": [asdict(r) for r in results],
-        "failures": sum(r.status == FAIL for r in results),
+        "results": [dict(asdict(r), ground=GROUNDS.get(r.check, "")) for r in results],
+        "failures": counted(results, strict),
+        "strict": strict,
     }
