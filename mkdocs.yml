@@ -29,6 +29,7 @@ nav:
       - fmi/libcosim.md
       - fmi/c-host.md
       - fmi/jacobi.md
+      - fmi/omsimulator.md
       - fmi/checker.md
       - fmi/nmpc-solver.md
   - Results:

@@ -478,8 +478,9 @@ class ComponentSlave(Fmi2Slave):
             self._ensure_model()
         except Exception as exc:   # pragma: no cover - _ensure_model catches the model's errors
             self._error(f"initialisation failed: {_describe(exc)}")
+        # Outputs computed in Initialization Mode stay valid (same model, inputs and time; a
+        # rebuilt model marked them stale): no second prediction or solve for the same inputs.
         self._mode = "step"
-        self._dirty = True
         teardown.protect_exit()
 
     def do_step(self, current_time, step_size):
@@ -561,8 +562,9 @@ class ComponentSlave(Fmi2Slave):
         docstring)."""
         if not self._dirty or self._mode == "terminated":
             return
-        self._dirty = False
-        if self._mode != "step" and not self._ensure_model():
+        built = self._mode == "step" or self._ensure_model()
+        self._dirty = False      # after a build, which marks the outputs stale
+        if not built:
             self._set_outputs_nan()
             return
         if self.model is None:

@@ -26,3 +26,47 @@ class TestDswpFftFmu(FmuContract):
                                    "noise_seed": 7, "drag": "relative"}, inputs=buoy_and_estimate,
                    n_steps=30)
     other_params = {"estimator": "ls"}
+
+
+def test_one_prediction_per_communication_point_and_set_of_inputs():
+    """The prediction (the model's outputs) is computed once per set of inputs at a
+    communication point: the outputs read in Initialization Mode serve after it too; a
+    Gauss-Seidel or Jacobi master makes one per step, a host that reads before and after
+    setting the inputs two (two sets); re-reading costs none."""
+    from .harness import slave_class
+
+    case = TestDswpFmu.case
+    slave = slave_class(case)(instance_name="count")
+    vr = {v.name: v.value_reference for v in slave.vars.values()}
+    for name, value in SHORT.items():
+        (slave.set_integer if name == "N" else slave.set_real)([vr[name]], [value])
+    slave.setup_experiment(0.0)
+    slave.enter_initialization_mode()
+    outputs = [vr[n] for p in slave.OUTPUTS for n in p.fmi_names()]
+    values = buoy_and_estimate(0, 0.0)
+    slave.set_real([vr[n] for n in values], list(values.values()))
+    slave.get_real(outputs)
+    calls = []
+    output = slave.model.output
+    slave.model.output = lambda t, inputs: calls.append(t) or output(t, inputs)
+    slave.exit_initialization_mode()
+    slave.get_real(outputs)
+    assert calls == []
+    t = 0.0
+    for order, per_step in (("gauss-seidel", 1), ("jacobi", 1), ("get-set-get", 2)):
+        for _ in range(3):
+            k = int(round(t / 0.1)) + 1
+            values = buoy_and_estimate(k, t + 0.1)
+            assert slave.do_step(t, 0.1)
+            t += 0.1
+            before = len(calls)
+            def put():
+                slave.set_real([vr[n] for n in values], list(values.values()))
+
+            def get():
+                slave.get_real(outputs)
+                slave.get_real(outputs)    # a second read of the same outputs costs none
+            steps = {"gauss-seidel": (put, get), "jacobi": (get, put), "get-set-get": (get, put, get)}[order]
+            for call in steps:
+                call()
+            assert len(calls) - before == per_step, (order, calls)

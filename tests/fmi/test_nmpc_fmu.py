@@ -144,3 +144,69 @@ def test_re_sent_inputs_keep_the_outputs_and_a_changed_one_recomputes():
     slave.set_real(vrs, list(values.values()))
     again = slave.get_real(outputs)
     assert len(calls) == 2 and again[output_index("mu.surge")] != first[output_index("mu.surge")]
+
+
+def _count_solves(slave):
+    """A list that grows by one per OCP solve of the slave's NMPC (either problem)."""
+    solves = []
+    for ocp in {id(o): o for o in (slave.model.ocp, slave.model._ocp_linearised)}.values():
+        solve = ocp.solve
+        ocp.solve = lambda *a, _solve=solve, **k: solves.append(1) or _solve(*a, **k)
+    return solves
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("lag_steps", [0, 2])
+@pytest.mark.parametrize("order", ["gauss-seidel", "jacobi", "get-set-get", "scalar-sets"])
+def test_at_most_one_solve_per_communication_point_and_set_of_inputs(order, lag_steps):
+    """Whatever order a master calls get, set and step in: Gauss-Seidel (set, get, step),
+    Jacobi (get, set, step), a host that reads the outputs before and after setting the inputs,
+    libcosim's one value per fmi2SetReal. A solve per distinct set of inputs the outputs are
+    read with or a step is taken with, at most: with lag_steps = 0 the outputs read before the
+    inputs are set come from the last step's inputs (a second set, a second solve: FMI's direct
+    feedthrough, and what a Jacobi master applies); with the lag compensation the outputs are
+    the held command and only the step solves, once."""
+    slave = slave_class(TestNmpcFmu.case)(instance_name="count")
+    vr = {v.name: v.value_reference for v in slave.vars.values()}
+    slave.set_integer([vr["lag_steps"]], [lag_steps])
+    slave.set_boolean([vr["timing"]], [False])
+    slave.setup_experiment(0.0)
+    slave.enter_initialization_mode()
+    slave.exit_initialization_mode()
+    solves = _count_solves(slave)
+    outputs = [vr[n] for p in slave.OUTPUTS for n in p.fmi_names()]
+    per_step, sets = [], []
+    for k in range(4):
+        values = estimate_reference_preview(k, 0.1 * k)
+        vrs, xs = [vr[n] for n in values], list(values.values())
+        seen = set()
+
+        def get():
+            seen.add(tuple(slave._input_block.tolist()))
+            slave.get_real(outputs)
+
+        def put():
+            if order == "scalar-sets":
+                for v, x in zip(vrs, xs):
+                    slave.set_real([v], [x])
+            else:
+                slave.set_real(vrs, xs)
+        before = len(solves)
+        steps = {"gauss-seidel": (put, get), "jacobi": (get, put), "get-set-get": (get, put, get),
+                 "scalar-sets": (get, put)}[order]
+        for call in steps:
+            call()
+        seen.add(tuple(slave._input_block.tolist()))      # the step's inputs
+        assert slave.do_step(0.1 * k, 0.1)
+        per_step.append(len(solves) - before)
+        sets.append(len(seen))
+    # The lag mode's first step decides twice on one set of inputs: the plain law's command
+    # for now and the command it holds for the next step (from the predicted estimate).
+    extra = [1 if lag_steps and k == 0 else 0 for k in range(4)]
+    assert all(n <= m + e for n, m, e in zip(per_step, sets, extra)), (per_step, sets)
+    reads_first = order != "gauss-seidel"
+    if lag_steps == 0:
+        expected = [2 if reads_first else 1] * 4
+    else:
+        expected = [3 if reads_first else 2] + [1] * 3
+    assert per_step == expected, per_step
