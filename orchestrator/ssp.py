@@ -23,9 +23,15 @@ scenario, its ``description``):
   ``resources/<instance>.ssv``, an ``ssv:ParameterSet`` with every parameter value the
   scenario sets on that instance: its own ``parameters`` and the bound scenario-level values
   (sea state, wave and noise seeds, geometry, mission timing, ``dt``), typed as the FMU
-  declares them. Reals are written with ``repr`` (17 significant digits), so they read back
+  declares them (a choice, ``sea_state = "W2"``, as the Integer value of its item, read back
+  as the name). Reals are written with ``repr`` (17 significant digits), so they read back
   bit for bit. One file per instance, not one file with prefixed names, because SSP tools
-  (libcosim) apply a component's parameter set by plain variable names;
+  (libcosim) apply a component's parameter set by plain variable names; every set is named
+  after the scenario, so that a master that applies sets by a name chosen at start applies
+  all of them with one name;
+* on the system, OpenModelica's annotation (``type="org.openmodelica"``,
+  ``oms:SimulationInformation/oms:FixedStepMaster description="oms-ma" stepSize=...``), from
+  which OMSimulator's importer takes the system's type and step;
 * ``ssd:Units`` for every unit a connector uses (the FMUs' base-unit definitions), placed
   before ``ssd:DefaultExperiment`` as the schema orders them (pyssp-standard writes it last);
 * ``ssd:DefaultExperiment`` with ``startTime`` and ``stopTime`` and two annotations:
@@ -39,7 +45,8 @@ scenario, its ``description``):
     (none: every output is recorded) and a ``wpn:Metric role="..." variable="..."`` per
     ``[metrics]`` entry given in the scenario. libcosim has no choice of algorithm: it
     exchanges values Jacobi style, which the master's ``--algorithm jacobi`` reproduces
-    (:mod:`orchestrator.master`).
+    (:mod:`orchestrator.master`). ``algorithm`` is also the master the archive is made for:
+    ``export(..., master="jacobi")`` sets the controllers' lag compensation for it.
 
 Every namespace is declared on the root element: libcosim's XML reader treats a namespace
 declaration on an inner element as an attribute and then misreads the annotation.
