@@ -12,7 +12,10 @@
   the paper's smallest NMPC-against-FF reductions for reference (axis from -150 % to 100 %,
   a lower mean labelled with its value).
 
-Bars are means over the seeds with their 95 % confidence intervals as error bars.
+Bars are means over the seeds with their 95 % confidence intervals as error bars, stopped at
+zero for the quantities that cannot be negative; every figure is titled with the study, its
+seeds, a subset run (fewer controllers, cases or seeds than the file) and, below 5 seeds, a
+warning that the intervals are wide.
 """
 from __future__ import annotations
 
@@ -24,7 +27,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from .results import DOFS, PAPER, Run, find as _find
+from .results import DOFS, FEW_SEEDS, PAPER, Run, figure_title, find as _find
 
 POSE = ("vehicle.eta.x", "vehicle.eta.depth", "vehicle.eta.theta")
 REF = ("reference.x_ref.x", "reference.x_ref.depth", "reference.x_ref.theta")
@@ -88,6 +91,7 @@ def trajectory(out_dir: Path, manifest, runs, case: str) -> Optional[Path]:
     ax.set_title(f"Trajectory tracking, case {case} (seed {', '.join(map(str, sorted(seeds)))})")
     ax.grid(True, alpha=0.3)
     ax.legend(loc="best", fontsize=8)
+    _title(fig, manifest)
     fig.tight_layout()
     return _save(fig, out_dir / "trajectory.png")
 
@@ -129,6 +133,7 @@ def time_history(out_dir: Path, manifest, runs, case: str, segment: Optional[Seq
         ax.grid(True, alpha=0.3)
     axes[1].legend(loc="upper right", fontsize=8, ncol=len(series))
     axes[-1].set_xlabel("t (s)")
+    _title(fig, manifest)
     fig.tight_layout()
     return _save(fig, out_dir / "time_history.png")
 
@@ -145,12 +150,26 @@ def _bars(ax, manifest, results, metric: str, title: str, ylabel: str) -> None:
             means.append(r["mean"] if r and r["mean"] is not None else math.nan)
             h = r["half"] if r else None
             halves.append(h if h is not None and math.isfinite(h) else 0.0)
-        ax.bar(x + (j - (len(ctrls) - 1) / 2) * width, means, width, yerr=halves, capsize=2,
-               color=f"C{j}", label=manifest["controllers"][ctrl]["label"])
+        ax.bar(x + (j - (len(ctrls) - 1) / 2) * width, means, width, yerr=nonnegative_errors(means, halves),
+               capsize=2, color=f"C{j}", label=manifest["controllers"][ctrl]["label"])
     ax.set_xticks(x, cases)
     ax.set_title(title, fontsize=9, loc="left")
     ax.set_ylabel(ylabel, fontsize=8)
     ax.grid(True, axis="y", alpha=0.3)
+
+
+def nonnegative_errors(means: Sequence[float], halves: Sequence[float]) -> np.ndarray:
+    """Error bars (2, n: below, above) of mean +- half for a quantity that cannot be negative
+    (an RMSE, an error, a power): the bar below stops at zero, where a symmetric Student t
+    interval of few seeds would reach below it."""
+    means, halves = np.asarray(means, dtype=float), np.asarray(halves, dtype=float)
+    below = np.minimum(halves, np.where(np.isfinite(means), np.maximum(means, 0.0), 0.0))
+    return np.vstack([below, halves])
+
+
+def _title(fig: Figure, manifest) -> None:
+    """The study, its seeds, a subset and the few-seed warning above the figure."""
+    fig.suptitle(figure_title(manifest), fontsize=9, color="C3" if manifest["seeds"] < FEW_SEEDS else "k")
 
 
 def tracking_bars(out_dir: Path, manifest, analysis) -> Path:
@@ -162,6 +181,7 @@ def tracking_bars(out_dir: Path, manifest, analysis) -> Path:
         _bars(axes[d, 0], manifest, analysis["results"], f"{dof}_rmse", f"({next(tags)}) {dof} RMSE", unit)
         _bars(axes[d, 1], manifest, analysis["results"], f"{dof}_max", f"({next(tags)}) {dof} maximum error", unit)
     axes[0, 0].legend(fontsize=8)
+    _title(fig, manifest)
     fig.tight_layout()
     return _save(fig, out_dir / "tracking_bars.png")
 
@@ -173,6 +193,7 @@ def power_bars(out_dir: Path, manifest, analysis) -> Path:
     _bars(axes[1], manifest, analysis["results"], "ratio_position", "(b) power x position RMSE", "W m")
     _bars(axes[2], manifest, analysis["results"], "ratio_pitch", "(c) power x pitch RMSE", "W rad")
     axes[0].legend(fontsize=8)
+    _title(fig, manifest)
     fig.tight_layout()
     return _save(fig, out_dir / "power_bars.png")
 
@@ -211,6 +232,7 @@ def reduction_bars(out_dir: Path, manifest, analysis) -> Optional[Path]:
         ax.grid(True, axis="y", alpha=0.3)
     axes[-1].set_xticks(x, cases)
     axes[0].legend(fontsize=7, ncol=2)
+    _title(fig, manifest)
     fig.tight_layout()
     return _save(fig, out_dir / "reductions.png")
 

@@ -31,7 +31,10 @@ cases, not the magnitude.
 
 Statistics over the seeds: :mod:`orchestrator.study.statistics` (mean +- the 95 % Student t
 half-width; reductions paired by seed). Runs whose status is not "ok" are listed and left
-out of the statistics.
+out of the statistics. A study run on fewer controllers, cases or seeds than its file says
+so in the title ("subset: ..."), and one of fewer than 5 seeds opens with a warning that
+its intervals are wide (:func:`orchestrator.study.results.subset_note`, ``warnings``; both
+also in report.json and above every figure).
 
 Loss of control (the run's ``metrics.loss_of_control`` in summary.json,
 :func:`orchestrator.outcome.loss_of_control` on the true pose and reference over the mission
@@ -51,7 +54,7 @@ from typing import Any, Dict, List, Optional, Sequence
 
 from . import statistics as rs
 from .results import (DOF_UNIT, DOFS, FINAL_COLUMNS, METRICS, OK, PAPER, REDUCED, Run,  # noqa: F401 - re-exported
-                      find as _find, load_runs, run_values)
+                      find as _find, load_runs, run_values, subset_note, warnings)
 
 # ---------------------------------------------------------------------------- analysis
 def samples(runs: Sequence[Run], controller: str, case: str, metric: str) -> Dict[int, float]:
@@ -224,7 +227,10 @@ def markdown(manifest, runs: Sequence[Run], analysis, figures: Sequence[Path]) -
     label = {k: v["label"] for k, v in ctrls.items()}
     ok = [r for r in runs if r.ok]
     exp = _experiment(runs)
-    L = [f"# Study {manifest['name']}", ""]
+    subset = subset_note(manifest)
+    L = [f"# Study {manifest['name']}" + (f" (subset: {subset})" if subset else ""), ""]
+    for warning in warnings(manifest):
+        L += [f"> **Warning:** {warning}", ""]
     if manifest.get("description"):
         L += [manifest["description"], ""]
     M = manifest["seeds"]
@@ -430,7 +436,8 @@ def write_report(out_dir, figures: bool = True) -> List[Path]:
            "results": analysis["results"],
            "reductions": [{k: v for k, v in r.items() if k != "samples"}
                           | {"samples": {str(i): x for i, x in r["samples"].items()}} for r in analysis["reductions"]],
-           "claims": analysis["claims"], "loss_of_control": analysis["loss_of_control"], "paper": PAPER, "figures": [p.name for p in figs]}
+           "claims": analysis["claims"], "loss_of_control": analysis["loss_of_control"], "paper": PAPER, "figures": [p.name for p in figs],
+           "subset": subset_note(manifest), "warnings": warnings(manifest)}
     (out_dir / "report.json").write_text(json.dumps(_finite(doc), indent=2, allow_nan=False, default=str) + "\n")
     files.append(out_dir / "report.json")
     (out_dir / "report.md").write_text(markdown(manifest, runs, analysis, figs))

@@ -12,6 +12,8 @@ from typing import Any, Dict, List, Optional, Tuple
 
 import numpy as np
 
+from . import statistics as rs
+
 DOFS = ("surge", "heave", "pitch")
 DOF_UNIT = {"surge": "m", "heave": "m", "pitch": "deg"}
 # metric -> (unit, description)
@@ -170,3 +172,53 @@ def find(rows, **keys) -> Optional[Dict[str, Any]]:
     return None
 
 
+# What a study folder ran of its file, and the report's warnings about its reach.
+# Below this many seeds the report warns that its intervals are wide (t(0.975, 3) = 3.2
+# standard errors at 4 seeds, 12.7 at 2, against 2.0 at 30).
+FEW_SEEDS = 5
+
+
+def subset_note(manifest: Dict[str, Any]) -> Optional[str]:
+    """What the study ran of its file when the command selected fewer controllers, cases or
+    seeds than the file's [study] table (study.json's "study" is that table): e.g.
+    "controllers cpd, ff of cpd, ff, nmpc; 2 of 30 seeds"; None for the whole study."""
+    table = manifest.get("study")
+    if not isinstance(table, dict) or not table:
+        return None
+    parts = []
+    ran, full = list(manifest["controllers"]), list(table.get("controllers") or {})
+    if full and len(ran) < len(full):
+        parts.append(f"controllers {', '.join(ran)} of {', '.join(full)}")
+    ran, full = list(manifest["cases"]), list(table.get("cases") or [])
+    if full and len(ran) < len(full):
+        parts.append(f"cases {', '.join(ran)} of {', '.join(full)}")
+    ran, full = manifest["seeds"], table.get("seeds", 1)
+    if isinstance(full, int) and ran < full:
+        parts.append(f"{ran} of {full} seeds")
+    return "; ".join(parts) or None
+
+
+def warnings(manifest: Dict[str, Any]) -> List[str]:
+    """The report's warnings about its own reach (shown at the top of report.md and in the
+    figures)."""
+    M = manifest["seeds"]
+    if M >= FEW_SEEDS:
+        return []
+    if M < 2:
+        return [f"one seed: no confidence interval; the values are a single run's (at least {FEW_SEEDS} "
+                f"seeds for intervals worth reading)"]
+    return [f"only {M} seeds: the 95 % intervals are wide (half-width {rs.t_quantile(M):.3g} standard errors, "
+            f"against {rs.t_quantile(30):.3g} with 30 seeds); run at least {FEW_SEEDS} seeds (--seeds) before "
+            f"reading differences from them"]
+
+
+def figure_title(manifest: Dict[str, Any]) -> str:
+    """The study figures' title: the study, its seeds, the subset and the few-seed warning."""
+    subset = subset_note(manifest)
+    title = f"Study {manifest['name']}, M = {manifest['seeds']} seed{'s' if manifest['seeds'] != 1 else ''}"
+    if subset:
+        title += f" (subset: {subset})"
+    if manifest["seeds"] < FEW_SEEDS:
+        title += ("\nfewer than %d seeds: the intervals are wide" % FEW_SEEDS if manifest["seeds"] > 1
+                  else "\none seed: no intervals")
+    return title
