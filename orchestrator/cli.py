@@ -1,6 +1,7 @@
 """Command line of the master::
 
     python -m orchestrator run SCENARIO [--out DIR] [--quiet] [--algorithm jacobi] [--fmu-dir DIR]
+                                      [--record VARIABLE ...]   (more columns: orchestrator.plot)
     python -m orchestrator run FILE.ssp [...]        (an SSP archive: see orchestrator.ssp)
     python -m orchestrator export SCENARIO --ssp FILE.ssp [--fmu-dir DIR] [--quiet]
     python -m orchestrator run STUDY [--out DIR] [--quiet] [--fmu-dir DIR]   (a file with [study]:
@@ -8,6 +9,8 @@
     python -m orchestrator list [--scenarios DIR]
     python -m orchestrator describe FMU [--all] [--fmu-dir DIR]
     python -m orchestrator build [NAMES ...] [--fmu-dir DIR]
+    python -m orchestrator plot RUN_DIR [--out DIR]          (a run's figures: orchestrator.plot)
+    python -m orchestrator compare RUN_DIR... [--csv FILE] [--figure FILE]   (orchestrator.compare)
 
 Exit status: 0 on success, 1 when a run failed while stepping (an FMU error; the results up
 to the failure are written; also a full disk), 2 for a scenario error, an unreadable input
@@ -25,6 +28,7 @@ import tomllib
 from pathlib import Path
 from typing import List, Optional
 
+from . import compare, plot
 from .scenario import ALGORITHMS, ScenarioError
 
 
@@ -46,6 +50,10 @@ def cmd_run(args) -> int:
         with tempfile.TemporaryDirectory(prefix="wave_nmpc_ssp_") as workdir:
             return _run(args, workdir)
     if study.is_study(args.scenario):   # a study file ([study] table): the whole matrix
+        if getattr(args, "record", None):
+            print("error: --record applies to a scenario; a study records what its scenario files list",
+                  file=sys.stderr)
+            return 2
         return study.cli_run(args.scenario, out=args.out, quiet=args.quiet, fmu_dir=args.fmu_dir,
                              algorithm=args.algorithm)
     return _run(args)
@@ -60,6 +68,10 @@ def _run(args, ssp_workdir: Optional[str] = None) -> int:
             from . import ssp
 
             scenario = ssp.load(args.scenario, ssp_workdir)
+        if getattr(args, "record", None):
+            from .plot import with_record
+
+            scenario = with_record(scenario, args.record)
         outcome = run(scenario, out_dir=args.out, algorithm=args.algorithm, quiet=args.quiet,
                       fmu_dir=args.fmu_dir, log=lambda m: print(m, file=sys.stderr))
     except ScenarioError as exc:
@@ -188,6 +200,7 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("--quiet", action="store_true", help="no progress bar, no build messages")
     r.add_argument("--algorithm", choices=ALGORITHMS, default=None, help="override the scenario's master algorithm")
     r.add_argument("--fmu-dir", type=Path, default=None, help="where FMUs are built (default fmus/)")
+    plot.add_record_option(r)
     r.set_defaults(func=cmd_run)
     e = sub.add_parser("export", help="write a scenario as an SSP 1.0 archive (FMUs, system, parameters)")
     e.add_argument("scenario", type=Path, help="scenario TOML file")
@@ -207,6 +220,8 @@ def parser() -> argparse.ArgumentParser:
     b.add_argument("names", nargs="*")
     b.add_argument("--fmu-dir", type=Path, default=None)
     b.set_defaults(func=cmd_build)
+    plot.add_parser(sub)
+    compare.add_parser(sub)
     return p
 
 

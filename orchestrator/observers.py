@@ -84,7 +84,9 @@ TIMESERIES, PARTIAL, WALLTIME, SUMMARY = ("timeseries.csv", "timeseries.partial.
                                          "summary.json")
 WALL_PARTIAL = "walltime.partial.csv"
 # Files of an earlier run in the folder that would look current next to a new run's.
-STALE = (TIMESERIES, PARTIAL, WALLTIME, WALL_PARTIAL, "trajectory.png", "errors.png")
+# (The figures are orchestrator.figures.NAMES, listed here without importing matplotlib.)
+STALE = (TIMESERIES, PARTIAL, WALLTIME, WALL_PARTIAL, "trajectory.png", "errors.png", "thrust.png", "waves.png",
+         "preview.png")
 RESERVE = ".space-reserve"       # freed to write the summary when the disk fills up
 RESERVE_BYTES = 256 * 1024
 _OUT_OF_SPACE = (errno.ENOSPC, errno.EFBIG, getattr(errno, "EDQUOT", errno.ENOSPC))

@@ -1,5 +1,5 @@
 """One run end to end: scenario -> checked system -> co-simulation -> results folder
-(``timeseries.csv``, ``summary.json``, ``trajectory.png``, ``errors.png``)."""
+(``timeseries.csv``, ``summary.json`` and the figures of :mod:`orchestrator.figures`)."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -177,7 +177,7 @@ def run(scenario: Union[Scenario, str, Path], out_dir=None, algorithm: Optional[
 
         with deferred_signals() as caught:
             try:
-                files += figures_mod.write_all(metrics, out)
+                files += figures_mod.write_all(out)   # from the files just written, as `plot`
             except OSError as exc:
                 result.status = "failed" if result.status == "ok" else result.status
                 result.message = result.message or f"cannot write the figures in {out}: {exc.strerror or exc}"
