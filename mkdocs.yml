@@ -21,6 +21,7 @@ nav:
       - guide/index.md
       - guide/scenarios.md
       - guide/studies.md
+      - guide/look-and-compare.md
       - guide/command-line.md
   - FMUs in other tools:
       - fmi/index.md
