@@ -15,7 +15,6 @@ differ are refused, naming both (exit status 2, as for a folder that is not a fi
 from __future__ import annotations
 
 import csv
-import json
 import math
 import sys
 from dataclasses import dataclass
@@ -79,15 +78,13 @@ class RunSummary:
 
 
 def load(folder) -> RunSummary:
+    from .figures import RunFolderError, read_summary   # (matplotlib only when comparing)
+
     folder = Path(folder)
-    if (folder / "study.json").is_file():
-        raise CompareError(f"{folder} is a study folder; compare its runs ({folder / 'runs'}/*) or read its report")
     try:
-        summary = json.loads((folder / "summary.json").read_text())
-    except FileNotFoundError:
-        raise CompareError(f"{folder} is not a run's results folder (no summary.json)") from None
-    except (OSError, ValueError) as exc:
-        raise CompareError(f"{folder / 'summary.json'} cannot be read: {exc}") from None
+        summary = read_summary(folder)
+    except RunFolderError as exc:
+        raise CompareError(str(exc)) from None
     if summary.get("status") == "running":
         raise CompareError(f"{folder}: the run has not finished (or was killed): summary.json says running")
     return RunSummary(folder, summary)

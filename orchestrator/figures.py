@@ -155,19 +155,25 @@ def _read_columns(path: Path, summary: dict) -> Dict[str, np.ndarray]:
     return {h: data[:, i] for i, h in enumerate(names)}
 
 
-def load(folder) -> RunData:
-    """The run in ``folder``: its summary and its time series (``timeseries.csv``, or the
-    partial file a failed or killed run left, as the summary names it)."""
-    folder = Path(folder)
+def read_summary(folder: Path) -> dict:
+    """A run folder's summary.json; :class:`RunFolderError` for a study folder, a folder
+    without one, or one that cannot be read."""
     if (folder / "study.json").is_file():
-        raise RunFolderError(f"{folder} is a study folder: its figures are the report's "
+        raise RunFolderError(f"{folder} is a study folder: its figures and tables are the report's "
                              f"(python -m orchestrator.report {folder}); a run is one of {folder / 'runs'}/*")
     try:
-        summary = json.loads((folder / "summary.json").read_text())
+        return json.loads((folder / "summary.json").read_text())
     except FileNotFoundError:
         raise RunFolderError(f"{folder} is not a run's results folder (no summary.json)") from None
     except (OSError, ValueError) as exc:
         raise RunFolderError(f"{folder / 'summary.json'} cannot be read: {exc}") from None
+
+
+def load(folder) -> RunData:
+    """The run in ``folder``: its summary and its time series (``timeseries.csv``, or the
+    partial file a failed or killed run left, as the summary names it)."""
+    folder = Path(folder)
+    summary = read_summary(folder)
     notes = []
     named = (summary.get("files") or {}).get("timeseries") or "timeseries.csv"
     for candidate in dict.fromkeys((named, "timeseries.csv", "timeseries.partial.csv")):

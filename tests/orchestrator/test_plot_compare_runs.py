@@ -7,23 +7,21 @@ layout); recording more columns leaves the others' values as they were."""
 import copy
 import csv
 import json
-import math
 import tomllib
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from components.parameters import TABLE_II
 from orchestrator import cli, compare, figures, plot, scenario as sc
 from orchestrator.run import run
+from tests.support import independent as support
 
 pytestmark = pytest.mark.slow
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 WARMUP, STOP = 42.0, 54.0
 EXTRA = ("dswp.tau_pred[10]", "dswp.tau_pred[20]", "dswp.zeta_pred[10]", "dswp.zeta_pred[20]")
-T200_C = 390.0 / (5.25 * 9.80665) ** 1.5
 
 
 def short(name: str) -> sc.Scenario:
@@ -46,7 +44,7 @@ def runs(tmp_path_factory, project_fmu_dir):
 
 
 def read(path: Path):
-    """The CSV by the csv module: name -> column (a second reading)."""
+    """The CSV by the csv module: name -> column (a second reading, beside numpy's)."""
     with open(path) as f:
         rows = list(csv.reader(f))
     return {h: np.array([float(r[i]) for r in rows[1:]]) for i, h in enumerate(rows[0])}
@@ -102,21 +100,7 @@ def test_the_preview_at_1_and_2_s_is_the_recorded_row_against_the_truth_later(ru
 
 
 def independent(folder: Path) -> dict:
-    c = read(folder / "timeseries.csv")
-    t = c["time"]
-    window = (t > WARMUP - 1e-6) & (t < STOP + 1e-6)
-    out = {}
-    for dof, lab, scale in (("surge", "x", 1.0), ("heave", "depth", 1.0), ("pitch", "theta", 180 / math.pi)):
-        e = (c[f"vehicle.eta.{lab}"] - c[f"reference.x_ref.{lab}"])[window] * scale
-        out[f"{dof}_rmse"] = math.sqrt(float(np.mean(e ** 2)))
-        out[f"{dof}_max"] = float(np.max(np.abs(e)))
-    held = (t > WARMUP - 1e-6) & (t < STOP - 1e-6)
-    mu = np.clip(np.column_stack([c[f"controller.mu.{d}"] for d in ("surge", "heave", "pitch")])[held], -1, 1)
-    T = TABLE_II.T_max
-    p = T200_C * (4 * np.abs(mu[:, 0] * T) ** 1.5 + 2 * np.abs(T * (mu[:, 1] + mu[:, 2])) ** 1.5
-                  + 2 * np.abs(T * (mu[:, 1] - mu[:, 2])) ** 1.5)
-    out["power"] = float(p.mean())
-    return out
+    return support.metrics(folder, WARMUP, STOP)
 
 
 def test_compare_gives_the_numbers_of_the_time_series(runs, tmp_path):

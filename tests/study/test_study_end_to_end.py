@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from components.parameters import TABLE_II
 from orchestrator import study as st
+from tests.support import independent
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 CASES = ("W1", "W2")
@@ -24,8 +24,6 @@ CONTROLLERS = ("cpd", "ff") + (("nmpc",) if HAS_NMPC else ())
 REPORT_FILES = ("study.json", "report.md", "results.csv", "runs.csv", "reductions.csv", "report.json",
                 "trajectory.png", "time_history.png", "tracking_bars.png", "power_bars.png", "reductions.png")
 
-# T200 datasheet at 16 V: 5.25 kgf of thrust at 390 W; electrical power ~ |T|^1.5.
-T200_C = 390.0 / (5.25 * 9.80665) ** 1.5
 
 
 def study_text() -> str:
@@ -54,28 +52,7 @@ def outcome(tmp_path_factory, study_fmu_dir):
 
 def independent_metrics(run_dir: Path) -> dict:
     """RMSE, max error (pitch in degrees) and mean power of one run from its CSV columns."""
-    with open(run_dir / "timeseries.csv") as f:
-        header = f.readline().strip().split(",")
-    data = np.loadtxt(run_dir / "timeseries.csv", delimiter=",", skiprows=1)
-    col = {h: data[:, i] for i, h in enumerate(header)}
-    t = col["time"]
-    window = (t > WARMUP - 1e-6) & (t < STOP + 1e-6)
-    out = {}
-    for dof, eta, ref, scale in (("surge", "x", "x", 1.0), ("heave", "depth", "depth", 1.0),
-                                 ("pitch", "theta", "theta", 180.0 / math.pi)):
-        e = (col[f"vehicle.eta.{eta}"] - col[f"reference.x_ref.{ref}"])[window] * scale
-        out[f"{dof}_rmse"] = math.sqrt(float(np.mean(e ** 2)))
-        out[f"{dof}_max"] = float(np.max(np.abs(e)))
-    # Held control: the samples in [warmup, stop). Each horizontal thruster gives mu_x T_max,
-    # the vertical pairs T_max (mu_z +- mu_theta) (minimum-norm split of each channel).
-    held = (t > WARMUP - 1e-6) & (t < STOP - 1e-6)
-    mu = np.clip(np.column_stack([col[f"controller.mu.{d}"] for d in ("surge", "heave", "pitch")])[held], -1, 1)
-    T = TABLE_II.T_max
-    p = T200_C * (4 * np.abs(mu[:, 0] * T) ** 1.5 + 2 * np.abs(T * (mu[:, 1] + mu[:, 2])) ** 1.5
-                  + 2 * np.abs(T * (mu[:, 1] - mu[:, 2])) ** 1.5)
-    out["power"] = float(p.mean())
-    out["ratio_position"] = out["power"] * math.hypot(out["surge_rmse"], out["heave_rmse"])
-    return out
+    return independent.metrics(run_dir, WARMUP, STOP)
 
 
 def read_csv(path: Path):
