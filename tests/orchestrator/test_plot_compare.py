@@ -216,3 +216,17 @@ def test_run_record_adds_columns_to_the_scenarios_own(tmp_path, toy_fmus, capsys
         ["a.y", "a.s", "a.clock"]
     assert cli.main(["run", str(path), "--out", str(tmp_path / "bad"), "--quiet", "--record", "a.nothing"]) == 2
     assert "output.record[1] (a.nothing)" in capsys.readouterr().err
+
+
+def test_a_killed_runs_partial_rows_are_drawn_with_a_note(tmp_path, capsys):
+    """A killed run leaves timeseries.partial.csv beside a summary saying "running" (no
+    experiment yet): plot draws what there is, over the whole record, and says so."""
+    run = write_run(tmp_path / "run")
+    (run / "timeseries.csv").rename(run / "timeseries.partial.csv")
+    (run / "summary.json").write_text(json.dumps({"name": "killed", "status": "running", "pid": 1}))
+    assert cli.main(["plot", str(run)]) == 0
+    captured = capsys.readouterr()
+    assert "timeseries.partial.csv: the run did not finish (running); drawn up to its last row" in captured.err
+    assert (run / "errors.png").is_file() and (run / "trajectory.png").is_file()
+    assert cli.main(["compare", str(run), str(run)]) == 2
+    assert "the run has not finished" in capsys.readouterr().err
