@@ -12,3 +12,7 @@ Subpackages, one concern each:
 Shared by all: ``parameters`` (Table II), ``frames`` (the one place where frames are
 converted), ``checks`` (input validation).
 """
+
+# The package's version (pyproject.toml reads it from here): every FMU's model description and
+# every run's summary.json carry it. The scheme: CHANGELOG.md.
+__version__ = "0.2.0.dev0"

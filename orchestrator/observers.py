@@ -46,7 +46,10 @@ _GRID_TOL = 1e-6
 
 
 def versions() -> Dict[str, str]:
-    out = {"python": platform.python_version()}
+    """This package's version (also every FMU's), Python's and the third-party packages'."""
+    from components import __version__
+
+    out = {"wave-preview-nmpc": __version__, "python": platform.python_version()}
     for pkg in PACKAGES:
         try:
             out[pkg] = metadata.version(pkg)

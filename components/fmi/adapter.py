@@ -40,6 +40,7 @@ from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Intege
 from pythonfmu.default_experiment import DefaultExperiment
 from pythonfmu.enums import Fmi2Initial, Fmi2Status
 
+from .. import __version__
 from ..component import Component
 from . import teardown
 
@@ -204,6 +205,7 @@ class ComponentSlave(Fmi2Slave):
     DEFAULT_STOP: ClassVar[float] = 10.0
     author = "wave-preview-nmpc contributors"
     license = "MIT"
+    version = __version__     # the model description's version: the package's
 
     @staticmethod
     def build(params: Dict[str, Any]) -> Component:  # pragma: no cover - abstract

@@ -101,3 +101,11 @@ def test_a_build_after_a_loaded_fmu_is_made_in_a_fresh_process(tmp_path):
     assert "/resources/pythonfmu/" in proc.stdout      # the bundled copy was the one imported
     assert "binaries: True" in proc.stdout
     assert fmi_build.is_current(tmp_path / "Reference.fmu")
+
+
+def test_every_fmu_carries_the_package_version(fmus):
+    from fmpy import read_model_description
+
+    import components
+    for path in fmus.values():
+        assert read_model_description(str(path)).version == components.__version__, path.name
