@@ -150,11 +150,10 @@ def test_the_ssd_read_with_pyssp_has_the_scenarios_system(unpacked):
     # that drops String parameters still carries them)
     from orchestrator.system import choice_items
     items = choice_items(unpacked / "resources" / "WaveField.fmu")
-    assert values["waves"] == {"sea_state": ("Integer", str(items["sea_state"]["W2"])),
-                               "wave_seed": ("Integer", "3"), "water_depth": ("Real", "54.0"),
-                               "munk": ("Integer", str(items["munk"]["absolute"])),
-                               "drag": ("Integer", str(items["drag"]["absolute"])),
-                               "wave_inertia": ("Integer", str(items["wave_inertia"]["paper"]))}
+    chosen = {"sea_state": "W2", "munk": "absolute", "drag": "absolute", "wave_inertia": "paper",
+              "strip_velocity": "centre", "fluid_acceleration": "earth", "froude_krylov_moment": "none"}
+    assert values["waves"] == {"wave_seed": ("Integer", "3"), "water_depth": ("Real", "54.0"),
+                               **{k: ("Integer", str(items[k][v])) for k, v in chosen.items()}}
     assert items["sea_state"]["W2"] != items["sea_state"]["W1"]
     assert values["vehicle"] == {"noise_seed": ("Integer", "5"), "x0.x": ("Real", "50.0")}
     assert values["reference"]["mission_start"] == ("Real", repr(WARMUP))
@@ -193,7 +192,7 @@ def test_the_physics_of_a_scenario_survives_the_round_trip(fmu_dir, tmp_path):
     assert {k: written[k] for k in ("munk", "drag", "wave_inertia")} == {
         "munk": "relative", "drag": "absolute", "wave_inertia": "full"}
     declared = {"sea_state": "Integer", "wave_seed": "Integer", "water_depth": "Real",
-                "munk": "Integer", "drag": "Integer", "wave_inertia": "Integer"}
+                **{term: "Integer" for term in sc.PHYSICS_TERMS}}
     from orchestrator.system import choice_items
     items = choice_items(back.base_dir / back.fmus["waves"].fmu)
     sc.resolve_parameters(back, "waves", declared, "", items)   # no contradiction with [physics]
