@@ -444,7 +444,7 @@ def test_every_w1_loop_made_for_jacobi_keeps_control_in_libcosim_for_600_s(tmp_p
             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env={**os.environ, "PYTHONPATH": ""})
     verdicts = {}
     for loop, proc in procs.items():
-        _, err = proc.communicate(timeout=1800)
+        _, err = proc.communicate(timeout=3600)   # about 30 s each on two free cores
         assert proc.returncode == 0, f"{loop}: {err[-3000:]}"
         c = columns(tmp_path / f"{loop}.csv")
         assert c["time"][-1] == pytest.approx(600.0)
