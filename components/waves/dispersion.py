@@ -7,6 +7,8 @@ approximation, to machine precision); ``depth=math.inf`` gives the deep-water br
 k = omega^2 / g, which the DSWP predictor of the paper uses (k_n = omega_n^2 / g).
 ``phase_velocity`` c = omega / k and ``group_velocity`` c_g = c/2 (1 + 2kd / sinh 2kd)
 fix the predictable window of the predictor (eq. `dswp_time_period`).
+``shallow_water_frequency`` is the lowest frequency the finite-depth sea supports: below it
+(k d < pi / 10, d / L < 1/20) the waves are shallow-water waves.
 
 All functions are vectorised over ``omega`` (any shape) and take one scalar depth.
 """
@@ -20,6 +22,10 @@ from .. import checks
 from ..parameters import GRAVITY
 
 _MAX_NEWTON = 60
+# The boundary of shallow water, d / L = 1/20 (k d = pi / 10): below it the waves are no longer
+# described by the sea of eqs. `WaveEquation`, `ParticleVelocityX/Z` (the second-order terms,
+# ~ 1 / sinh^4 kd, grow without bound; the waves there are cnoidal, not Stokes waves).
+SHALLOW_WATER_KD = math.pi / 10.0
 
 
 def _omega(omega) -> np.ndarray:
@@ -91,3 +97,14 @@ def group_velocity(omega, depth, g: float = GRAVITY) -> np.ndarray:
     # no cancellation for small kd.
     ratio = 4.0 * y * np.exp(-2.0 * y) / -np.expm1(-4.0 * y)
     return 0.5 * c * (1.0 + ratio)
+
+
+def shallow_water_frequency(depth, g: float = GRAVITY) -> float:
+    """The lowest frequency [Hz] of a finite-depth sea on water of ``depth`` [m]: that of
+    k d = ``SHALLOW_WATER_KD`` (0.021 Hz at 54 m); 0 for deep water (``math.inf``)."""
+    d = _depth(depth)
+    g = checks.positive("g", g)
+    if math.isinf(d):
+        return 0.0
+    k = SHALLOW_WATER_KD / d
+    return math.sqrt(g * k * math.tanh(SHALLOW_WATER_KD)) / (2.0 * math.pi)

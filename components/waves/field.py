@@ -1,8 +1,10 @@
 """The true sea: a ``Component`` giving the buoy elevation and the wave load on the vehicle.
 
 The sea is a random-phase realisation (``WaveComponents.from_spectrum``) of a measured buoy
-spectrum (cases W1, W2, W3 of the paper's Table I) or of a JONSWAP spectrum, on water of
-depth d (the paper: 54 m). Its outputs are eq. `WaveEquation` at the buoy and at the
+spectrum (cases W1, W2, W3 of the paper's Table I, or one read from a file:
+``components.waves.measured``) or of a JONSWAP spectrum, on water of depth d (the paper:
+54 m); or the linear sea fitted to a measured elevation record at the buoy
+(``components.waves.record``), propagated from the buoy with the dispersion relation. Its outputs are eq. `WaveEquation` at the buoy and at the
 vehicle, eqs. `ParticleVelocityX/Z` at the vehicle, and eq. `wave_forces` at the true pose
 (``components.waves.loads`` documents the load conventions).
 
@@ -30,11 +32,13 @@ import numpy as np
 from .. import checks
 from ..component import Component
 from ..parameters import TABLE_II, BlueROV2
-from . import loads, spectrum
+from . import dispersion, loads, measured, record, spectrum
 from .kinematics import WaveComponents
 from .physics import Physics, from_flags, resolve
 
-SEA_STATES = spectrum.BUOY_CASES + ("JONSWAP",)
+# "spectrum": a measured spectrum given as (f, S); "record": the components fitted to a
+# measured elevation record, given at the buoy as (f, a, phase).
+SEA_STATES = spectrum.BUOY_CASES + ("JONSWAP", "spectrum", "record")
 
 # JONSWAP with n_components = 0: this many uniformly spaced frequencies over
 # [JONSWAP_F_RANGE[0] f_p, JONSWAP_F_RANGE[1] f_p], which hold all but ~0.5 % of m0.
@@ -45,8 +49,14 @@ JONSWAP_F_RANGE = (0.5, 4.0)
 class WaveField(Component):
     """Uni-directional irregular sea on finite depth (see the module docstring).
 
-    sea_state: "W1" | "W2" | "W3" (measured buoy spectra) or "JONSWAP" (needs Hs [m],
-    Tp [s], gamma; these three are not used by the measured sea states).
+    sea_state: "W1" | "W2" | "W3" (measured buoy spectra), "JONSWAP" (needs Hs [m],
+    Tp [s], gamma; these three are not used by the other sea states), "spectrum" (needs
+    ``measured_spectrum`` = (f [Hz], S [m^2/Hz]), checked by ``measured.check_spectrum``;
+    synthesised like W1-W3) or "record" (needs ``record_components`` = (f [Hz], a [m],
+    phase [rad]), the sea at
+    the buoy zeta(buoy_x, t) = sum a cos(phase - 2 pi f t) of ``record.fit_record``: a
+    deterministic first-order sea, so wave_seed, n_components, frequency_spacing and
+    second_order do not apply to it, and scale_to_Hs must be off).
     wave_seed: seed of the random phases. water_depth [m] > 0. n_components: 0 = the
     measured bins as they are (JONSWAP: JONSWAP_N_DEFAULT frequencies), > 1 = resampled onto
     that many uniform frequencies. second_order: the second-order terms of eqs.
@@ -72,7 +82,7 @@ class WaveField(Component):
                  Hs: float | None = None, Tp: float | None = None, gamma: float = 3.3,
                  munk: str = "absolute", drag: str = "absolute", wave_inertia: str = "paper",
                  frequency_spacing: str = "uniform", scale_to_Hs: bool = False,
-                 params: BlueROV2 = TABLE_II):
+                 measured_spectrum=None, record_components=None, params: BlueROV2 = TABLE_II):
         if sea_state not in SEA_STATES:
             raise ValueError(f"unknown sea_state {sea_state!r}; valid: {list(SEA_STATES)}")
         self.sea_state = sea_state
@@ -100,6 +110,11 @@ class WaveField(Component):
         self.frequency_spacing = frequency_spacing
         self.scale_to_Hs = bool(scale_to_Hs)
         n = self.n_components or None
+        if sea_state == "record":
+            self.Hs = self.Tp = self.gamma = None
+            self.spectrum = None
+            self.waves = self._record_sea(record_components)
+            return
         if sea_state == "JONSWAP":
             if Hs is None or Tp is None:
                 raise ValueError(f"sea_state 'JONSWAP' needs Hs and Tp, got Hs={Hs!r}, "
@@ -111,6 +126,15 @@ class WaveField(Component):
                                      n or JONSWAP_N_DEFAULT, frequency_spacing, self.wave_seed)
             S = spectrum.jonswap(f, self.Hs, self.Tp, self.gamma)
             n = None  # already on its grid
+        elif sea_state == "spectrum":
+            self.Hs = self.Tp = self.gamma = None
+            if self.scale_to_Hs:
+                raise ValueError("scale_to_Hs applies to W1-W3 (Table I's Hs) and JONSWAP; a measured "
+                                 "spectrum is taken as it is")
+            if measured_spectrum is None:
+                raise ValueError("sea_state 'spectrum' needs measured_spectrum = (f, S)")
+            f, S = measured.check_spectrum(*measured_spectrum, depth=self.water_depth, where="spectrum",
+                                           g=self.params.g)
         else:
             self.Hs = self.Tp = self.gamma = None
             f, S = spectrum.buoy_spectrum(sea_state)
@@ -125,6 +149,25 @@ class WaveField(Component):
                                    k=waves.k, phase=waves.phase, depth=waves.depth,
                                    second_order=waves.second_order, g=waves.g)
         self.waves = waves
+
+    def _record_sea(self, components) -> WaveComponents:
+        if components is None:
+            raise ValueError("sea_state 'record' needs record_components = (f, a, phase)")
+        if self.scale_to_Hs:
+            raise ValueError("scale_to_Hs applies to W1-W3 (Table I's Hs) and JONSWAP; a record's sea "
+                             "is the record's")
+        f, a, phase = (checks.finite(name, value) for name, value in
+                       zip(("record frequency", "record amplitude", "record phase"), components))
+        if not f.ndim == a.ndim == phase.ndim == 1 or not f.size == a.size == phase.size:
+            raise ValueError(f"record_components must be three 1-D arrays of one length, got shapes "
+                             f"{f.shape}, {a.shape}, {phase.shape}")
+        if f.size == 0:
+            raise ValueError("record_components hold no component")
+        lo = dispersion.shallow_water_frequency(self.water_depth, self.params.g)
+        if np.any(f < lo) or np.any(np.diff(f) <= 0.0):
+            raise ValueError(f"record frequencies must be strictly increasing and >= {lo:.4g} Hz (the "
+                             f"shallow-water limit on {self.water_depth:g} m of water), got {f!r}")
+        return record.record_waves(f, a, phase, self.water_depth, self.buoy_x, self.params.g)
 
     # ------------------------------------------------------------------ Component
     def _pose(self, inputs: Mapping[str, np.ndarray], above_surface: bool = False):

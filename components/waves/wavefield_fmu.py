@@ -2,8 +2,7 @@
 from components.fmi.adapter import (LOAD_LABELS, LOAD_UNITS, POSE_LABELS, POSE_UNITS, VELOCITY_LABELS,
                                     VELOCITY_UNITS, ComponentSlave, Param, Port)
 from components.fmi.table_ii import physics_from, physics_params, rov_from, rov_params
-from components.waves import field
-
+from components.waves import field, measured, record, tables
 
 class WaveField(ComponentSlave):
     """Uni-directional irregular sea (paper eqs. WaveEquation, dispersion, ParticleVelocityX/Z,
@@ -11,7 +10,9 @@ class WaveField(ComponentSlave):
 
     description = "Irregular sea: zeta at the buoy and the wave load tau_E on the vehicle"
     PARAMETERS = (
-        Param("sea_state", "W1", description="W1, W2, W3 (measured buoy spectra, Table I) or JONSWAP", kind=str),
+        Param("sea_state", "W1", description="W1, W2, W3 (measured buoy spectra, Table I), JONSWAP, spectrum "
+              "(a measured spectrum, parameter spectrum) or record (the sea fitted to a buoy record, "
+              "parameter record_sea)", kind=str),
         Param("wave_seed", 1, description="seed of the random component phases", kind=int),
         Param("water_depth", 54.0, "m", "water depth d"),
         Param("n_components", 0, description="0: the measured bins as they are; >= 2: resampled to this many", kind=int),
@@ -23,6 +24,10 @@ class WaveField(ComponentSlave):
         Param("gamma", 3.3, "1", "JONSWAP peak enhancement (sea_state = JONSWAP only)"),
         Param("frequency_spacing", "uniform", description="uniform, geometric or random frequencies where they are generated (JONSWAP, resampling)", kind=str),
         Param("scale_to_Hs", False, description="scale the sea so that 4 sqrt(m0) equals Table I's Hs (W1-W3) or the JONSWAP Hs", kind=bool),
+        Param("spectrum", "", description=f"sea_state = spectrum: the bins 'f S; f S; ...' (f in Hz, S in "
+              f"m^2/Hz; {measured.MIN_BINS} to {measured.SPECTRUM_BINS_MAX} bins)", kind=str),
+        Param("record_sea", "", description=f"sea_state = record: the components at the buoy, a cos(phase - 2 pi f t), "
+              f"as 'f a phase; ...' (Hz, m, rad; 1 to {record.COMPONENTS_MAX} components)", kind=str),
     ) + physics_params() + rov_params()
     INPUTS = (
         Port("eta", POSE_LABELS, POSE_UNITS, "true vehicle pose [x, depth, theta]", (50.0, 8.0, 0.0)),
@@ -42,4 +47,6 @@ class WaveField(ComponentSlave):
             n_components=p["n_components"], second_order=p["second_order"], n_strips=p["n_strips"],
             buoy_x=p["buoy_x"], **physics_from(p),
             Hs=p["Hs"], Tp=p["Tp"], gamma=p["gamma"], frequency_spacing=p["frequency_spacing"],
-            scale_to_Hs=p["scale_to_Hs"], params=rov_from(p))
+            scale_to_Hs=p["scale_to_Hs"], params=rov_from(p),
+            measured_spectrum=tables.decode(p["spectrum"], 2, "spectrum", measured.SPECTRUM_BINS_MAX),
+            record_components=tables.decode(p["record_sea"], 3, "record_sea", record.COMPONENTS_MAX))

@@ -156,5 +156,5 @@ def test_bad_time_raises():
 
 
 def test_sea_states_listed():
-    assert SEA_STATES == ("W1", "W2", "W3", "JONSWAP")
+    assert SEA_STATES == ("W1", "W2", "W3", "JONSWAP", "spectrum", "record")
     assert WaveField(params=TABLE_II.with_(length=0.3)).params.length == 0.3
