@@ -104,6 +104,8 @@ def _run(args, ssp_workdir: Optional[str] = None) -> int:
             print(f"  LOST CONTROL at t = {lost.get('time')} s ({lost.get('reason')})")
     else:
         print(f"run failed: {result.message}", file=sys.stderr)
+    if outcome.summary.get("sea"):
+        print(f"  sea: {outcome.summary['sea']['line']}")
     print(f"results in {outcome.out_dir}")
     return outcome.exit_code
 

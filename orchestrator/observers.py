@@ -301,7 +301,10 @@ class Recorder(Series):
             "outcome": _outcome(self.metrics),
             "events": self.metrics.events() if self.metrics is not None else [],
             "ended": result.ended,
-            "notes": list(self.system.notes) + (self.metrics.notes if self.metrics is not None else []),
+            # A sea read from a file (orchestrator.measured_sea): what was read, Hs, Tp, the fit.
+            "sea": scenario.measured.summary() if scenario.measured is not None else None,
+            "notes": list(self.system.notes) + (list(scenario.measured.notes) if scenario.measured is not None else [])
+                     + (self.metrics.notes if self.metrics is not None else []),
             "versions": versions(),
             "logs": result.logs,
         }

@@ -62,7 +62,7 @@ class Outcome:
                     text = text if text.startswith(f"{name}:") else f"{name}: {text}"
                     if text not in seen:
                         seen.append(text)
-        seen += [n for n in self.summary.get("notes", []) if n.startswith("preview:")]
+        seen += [n for n in self.summary.get("notes", []) if n.startswith(("preview:", "sea:"))]
         return seen
 
 

@@ -123,7 +123,7 @@ _INSTANCE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 
 _SECTIONS: Dict[str, Tuple[str, ...]] = {
     "experiment": ("start", "stop", "step", "warmup", "algorithm"),
-    "sea": ("state", "seed", "frequency_spacing", "scale_to_Hs"),
+    "sea": ("state", "seed", "frequency_spacing", "scale_to_Hs", "spectrum", "spectrum_time", "record"),
     "noise": ("seed",),
     "geometry": ("buoy_distance", "water_depth"),
     "output": ("record",),
@@ -193,6 +193,7 @@ class Scenario:
     base_dir: Path
     source: Optional[Path]
     data: Dict[str, Any] = field(repr=False)   # the parsed TOML, for the summary
+    measured: Optional[Any] = None             # measured_sea.MeasuredSea: [sea] spectrum / record
 
     def seeds(self) -> Dict[str, Any]:
         return {"sea.seed": self.sea.get("seed"), "noise.seed": self.noise.get("seed")}
@@ -207,7 +208,7 @@ class Scenario:
         return Scenario(self.name, self.description,
                         Experiment(e.start, e.stop, e.step, e.warmup, algorithm), self.sea, self.noise,
                         self.geometry, self.fmus, self.connections, self.record, self.roles,
-                        self.explicit_roles, self.base_dir, self.source, data)
+                        self.explicit_roles, self.base_dir, self.source, data, self.measured)
 
 
 def physics_of(data: Mapping[str, Any], predictor: bool = False):
@@ -252,8 +253,16 @@ class Binding:
     value: Callable[[Scenario], Any]   # None when the value is absent from the scenario
 
 
+def _measured(s: Scenario, name: str):
+    """The WaveField parameter ``name`` of the scenario's measured sea (None without one)."""
+    return None if s.measured is None else s.measured.parameters.get(name)
+
+
 BINDINGS: Tuple[Binding, ...] = (
-    Binding("sea.state", ("sea_state",), lambda s: s.sea.get("state")),
+    Binding("sea.state", ("sea_state",), lambda s: s.sea.get("state") if s.measured is None
+            else _measured(s, "sea_state")),
+    Binding("sea.spectrum", ("spectrum",), lambda s: _measured(s, "spectrum")),
+    Binding("sea.record", ("record_sea",), lambda s: _measured(s, "record_sea")),
     Binding("sea.seed", ("wave_seed",), lambda s: s.sea.get("seed")),
     Binding("sea.frequency_spacing", ("frequency_spacing",), lambda s: s.sea.get("frequency_spacing")),
     Binding("sea.scale_to_Hs", ("scale_to_Hs",), lambda s: s.sea.get("scale_to_Hs")),
@@ -320,6 +329,12 @@ def resolve_parameters(scenario: Scenario, instance: str, declared: Mapping[str,
     bindings = BINDINGS
     if label == PREDICTOR_FMU:
         bindings = tuple(b for b in BINDINGS if not b.source.startswith("physics.")) + _PREDICTOR_BINDINGS
+    if scenario.measured is not None:
+        own = [n for n in ("sea_state", "spectrum", "record_sea") if n in spec.parameters and n in declared]
+        if own:
+            raise ScenarioError(f"{where}.{own[0]} = {spec.parameters[own[0]]!r} contradicts "
+                                f"{scenario.measured.key} (the scenario's sea is read from a file): "
+                                f"remove it from the instance's parameters")
     for binding in bindings:
         value = binding.value(scenario)
         if value is None:
@@ -430,6 +445,9 @@ def parse(data: Mapping[str, Any], default_name: str = "scenario", base_dir=None
 
     fmus = _fmus(data.get("fmus"))
     connections = _connections(data.get("connections", []), fmus)
+    from . import measured_sea
+    measured = measured_sea.load(data, Path(base_dir) if base_dir else Path.cwd(), experiment.start,
+                                 experiment.stop, experiment.step, ScenarioError)
 
     record = None
     if "record" in data.get("output", {}):
@@ -451,7 +469,7 @@ def parse(data: Mapping[str, Any], default_name: str = "scenario", base_dir=None
 
     return Scenario(name, description, experiment, sea, noise, geometry, fmus, connections, record,
                     roles, tuple(explicit), Path(base_dir) if base_dir else Path.cwd(), source,
-                    _plain(data))
+                    _plain(data), measured)
 
 
 def split_reference(ref: str) -> Tuple[str, str]:

@@ -158,16 +158,16 @@ def _more(bad: np.ndarray) -> str:
 
 
 # ---------------------------------------------------------------------------- reading
-def detect_format(path) -> str:
+def detect_format(path, where: str = "spectrum") -> str:
     """"cdip" (a netCDF file), "ndbc" (a header of date columns and frequencies) or "csv"."""
     path = Path(path)
     try:
         with open(path, "rb") as fh:
             head = fh.read(4096)
     except FileNotFoundError:
-        raise SeaDataError(f"spectrum file {str(path)!r} does not exist") from None
+        raise SeaDataError(f"{where} file {str(path)!r} does not exist") from None
     except OSError as exc:
-        raise SeaDataError(f"spectrum file {path} cannot be read: {exc.strerror or exc}") from None
+        raise SeaDataError(f"{where} file {path} cannot be read: {exc.strerror or exc}") from None
     if head[:3] == b"CDF" or head[:8] == b"\x89HDF\r\n\x1a\n":
         return "cdip"
     first = next((line for line in head.decode("utf-8", "replace").splitlines() if line.strip()), "")
@@ -182,13 +182,13 @@ def read_spectrum(path, time: Optional[str] = None, *, depth: float, step: Optio
     """The checked spectrum of ``path`` (module docstring); ``time`` picks one spectrum of an
     NDBC or CDIP file (required when it holds several)."""
     path = Path(path)
-    kind = detect_format(path)
+    kind = detect_format(path, where)
     label = f"{where} {path}"
     if kind == "csv":
         if time is not None:
             raise SeaDataError(f"{label}: spectrum_time = {time!r} is for NDBC and CDIP files, which "
                                f"hold a spectrum per time stamp; a CSV holds one")
-        table = tables.read(path, ("Hz", "m^2/Hz"), "spectrum CSV")
+        table = tables.read(path, ("Hz", "m^2/Hz"), "spectrum CSV", "" if where == "spectrum" else where)
         f, S = table.columns
         f, S = check_spectrum(f, S, depth=depth, step=step, where=label,
                               labels=[f"line {n}" for n in table.lines], g=g)

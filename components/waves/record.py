@@ -123,7 +123,7 @@ def check_record(t, zeta, *, where: str = "record", labels=None) -> Record:
 
 def read_record(path, where: str = "record") -> Record:
     """The checked record of a CSV file (module docstring)."""
-    table = tables.read(path, ("s", "m"), "record CSV")
+    table = tables.read(path, ("s", "m"), "record CSV", "" if where == "record" else where)
     t, zeta = table.columns
     rec = check_record(t, zeta, where=f"{where} {table.path}", labels=[f"line {n}" for n in table.lines])
     return Record(rec.t, rec.zeta, str(path))

@@ -68,12 +68,13 @@ class Table:
     lines: np.ndarray               # the file's line number of each row (1-based)
 
 
-def read(path, units: Sequence[str], what: str) -> Table:
+def read(path, units: Sequence[str], what: str, where: str = "") -> Table:
     """The columns of ``path`` whose units are ``units`` (canonical names of ``UNITS``, one
     column each), as float arrays; ``what`` names the data in errors ("spectrum CSV").
     A cell that is not a number raises naming its line; an empty cell reads NaN (the caller
     decides what a missing value means)."""
     path = Path(path)
+    what = f"{where} {what}" if where else what
     try:
         text = path.read_text("utf-8-sig")
     except FileNotFoundError:
