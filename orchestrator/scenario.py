@@ -20,6 +20,10 @@ Format
     seed = 1
     frequency_spacing = "geometric" # optional: "uniform" (default), "geometric", "random"
     scale_to_Hs = true              # optional, default false: the sea's Hs = Table I's
+    # or, instead of state: a sea from data (orchestrator/measured_sea.py)
+    # spectrum = "buoy.csv"         # a measured spectrum: CSV, NDBC or CDIP file
+    # spectrum_time = "2023-01-01 01:40"   # which spectrum of an NDBC / CDIP file (UTC)
+    # record = "zeta.csv"           # a measured elevation record at the buoy (time, elevation)
     [noise]
     seed = 2
     [geometry]
@@ -73,6 +77,8 @@ scenario value                          FMU parameter(s)
 ``sea.seed``                            ``wave_seed``
 ``sea.frequency_spacing``               ``frequency_spacing`` (uniform, geometric, random)
 ``sea.scale_to_Hs``                     ``scale_to_Hs`` (true: Hs of Table I)
+``sea.spectrum`` (+ ``spectrum_time``)  ``sea_state`` = "spectrum", ``spectrum`` (the bins read)
+``sea.record``                          ``sea_state`` = "record", ``record_sea`` (the fitted sea)
 ``noise.seed``                          ``noise_seed``
 ``geometry.water_depth``                ``water_depth``
 ``geometry.buoy_distance``              ``buoy_distance``, ``start_x``, ``x0.x``
@@ -253,16 +259,8 @@ class Binding:
     value: Callable[[Scenario], Any]   # None when the value is absent from the scenario
 
 
-def _measured(s: Scenario, name: str):
-    """The WaveField parameter ``name`` of the scenario's measured sea (None without one)."""
-    return None if s.measured is None else s.measured.parameters.get(name)
-
-
 BINDINGS: Tuple[Binding, ...] = (
-    Binding("sea.state", ("sea_state",), lambda s: s.sea.get("state") if s.measured is None
-            else _measured(s, "sea_state")),
-    Binding("sea.spectrum", ("spectrum",), lambda s: _measured(s, "spectrum")),
-    Binding("sea.record", ("record_sea",), lambda s: _measured(s, "record_sea")),
+    Binding("sea.state", ("sea_state",), lambda s: s.sea.get("state")),
     Binding("sea.seed", ("wave_seed",), lambda s: s.sea.get("seed")),
     Binding("sea.frequency_spacing", ("frequency_spacing",), lambda s: s.sea.get("frequency_spacing")),
     Binding("sea.scale_to_Hs", ("scale_to_Hs",), lambda s: s.sea.get("scale_to_Hs")),
@@ -330,11 +328,17 @@ def resolve_parameters(scenario: Scenario, instance: str, declared: Mapping[str,
     if label == PREDICTOR_FMU:
         bindings = tuple(b for b in BINDINGS if not b.source.startswith("physics.")) + _PREDICTOR_BINDINGS
     if scenario.measured is not None:
-        own = [n for n in ("sea_state", "spectrum", "record_sea") if n in spec.parameters and n in declared]
-        if own:
-            raise ScenarioError(f"{where}.{own[0]} = {spec.parameters[own[0]]!r} contradicts "
-                                f"{scenario.measured.key} (the scenario's sea is read from a file): "
-                                f"remove it from the instance's parameters")
+        # The sea read from a file (orchestrator.measured_sea) goes to the FMUs that declare its
+        # parameters (the WaveField), never overridden by an instance's own.
+        for name, value in scenario.measured.parameters.items():
+            if name not in declared:
+                continue
+            if name in spec.parameters:
+                raise ScenarioError(f"{where}.{name} = {spec.parameters[name]!r} contradicts "
+                                    f"{scenario.measured.key} (the scenario's sea is read from a file): "
+                                    f"remove it from the instance's parameters")
+            values[name] = coerce_parameter(f"{scenario.measured.key} bound to instance {instance}",
+                                            name, declared[name], value)
     for binding in bindings:
         value = binding.value(scenario)
         if value is None:

@@ -15,6 +15,7 @@ from components.waves.field import WaveField
 from components.waves.spectrum import buoy_spectrum
 from orchestrator import cli
 from orchestrator import scenario as sc
+from orchestrator import ssp
 from orchestrator.run import run
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -156,3 +157,9 @@ def test_the_run_of_a_record_equals_the_run_of_the_sea_it_was_recorded_from(tmp_
     summary = json.loads((tmp_path / "b" / "summary.json").read_text())
     assert summary["sea"]["method"].startswith("least squares on the record's DFT frequencies")
     assert summary["sea"]["residual"] < 1e-12
+    # As an SSP archive the scenario carries its sea (no file): the archive's run is the same run.
+    ssp.export(rec, tmp_path / "record.ssp", fmu_dir=fmu_dir)
+    (tmp_path / "x").mkdir()
+    c = run(ssp.load(tmp_path / "record.ssp", tmp_path / "x"), out_dir=tmp_path / "c", figures=False)
+    assert c.ok, c.result.message
+    assert (tmp_path / "c" / "timeseries.csv").read_bytes() == (tmp_path / "b" / "timeseries.csv").read_bytes()
