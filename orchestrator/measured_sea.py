@@ -84,6 +84,10 @@ def load(data: Mapping[str, Any], base_dir: Path, start: float, stop: float, ste
     path = Path(sea[key]).expanduser()
     if not path.is_absolute():
         path = Path(base_dir) / path
+    try:   # named relative to the working folder where it lies below it (messages, summary)
+        path = path.resolve().relative_to(Path.cwd().resolve())
+    except ValueError:
+        path = path.resolve()
     depth = (data.get("geometry") or {}).get("water_depth")
     if depth is None:
         depth = _instance_value(data, WAVEFIELD_FMU, "water_depth")
@@ -94,9 +98,10 @@ def load(data: Mapping[str, Any], base_dir: Path, start: float, stop: float, ste
         if key == "spectrum":
             got = measured.read_spectrum(path, sea.get("spectrum_time"), depth=depth, step=step,
                                          where="sea.spectrum:")
+            from components.waves.spectrum import bin_widths
             return MeasuredSea("sea.spectrum", got, {
                 "sea_state": "spectrum", "spectrum": tables.encode((got.f, got.S))},
-                _band_notes(got.f, got.S, data))
+                _band_notes(got.f, got.S * bin_widths(got.f), data, "spectrum's m0"))
         rec = record.read_record(path, where="sea.record:")
         span = stop - start
         sea_fit = record.fit_record(rec, depth=depth, run_start=start, run_span=span, step=step)
@@ -108,7 +113,7 @@ def load(data: Mapping[str, Any], base_dir: Path, start: float, stop: float, ste
                             f"predictor's window of {window:g} s (the DSWP's record_length)")
     except tables.SeaDataError as exc:
         raise error(str(exc)) from None
-    notes = []
+    notes = _band_notes(sea_fit.frequency, 0.5 * sea_fit.amplitude ** 2, data, "record's variance")
     if sea_fit.span < span - 1e-9:
         notes.append(f"sea: the record spans {sea_fit.span:g} s of the {span:g} s run: its sea repeats "
                      f"itself after t = {start + sea_fit.span:g} s")
@@ -119,18 +124,17 @@ def load(data: Mapping[str, Any], base_dir: Path, start: float, stop: float, ste
         "record_sea": tables.encode((sea_fit.frequency, sea_fit.amplitude, sea_fit.phase))}, notes)
 
 
-def _band_notes(f: np.ndarray, S: np.ndarray, data: Mapping[str, Any]) -> List[str]:
-    """A note when part of the spectrum lies outside the DSWP's frequency band: the predictor
-    does not see it, and what the band leaves out leaks into its fit (predictor.py)."""
+def _band_notes(f: np.ndarray, energy: np.ndarray, data: Mapping[str, Any], what: str) -> List[str]:
+    """A note when part of the sea's ``energy`` (per component at ``f``) lies outside the DSWP's
+    frequency band: the predictor does not see it, and what the band leaves out leaks into its
+    fit (components/dswp/predictor.py)."""
+    if not _instances(data, PREDICTOR_FMU):
+        return []
     from components.dswp import predictor
-    from components.waves import spectrum
     lo = _instance_value(data, PREDICTOR_FMU, "f_min") or predictor.F_MIN_DEFAULT
     hi = _instance_value(data, PREDICTOR_FMU, "f_max") or predictor.F_MAX_DEFAULT
-    widths = spectrum.bin_widths(f)
-    energy = S * widths
     outside = float(energy[(f < lo) | (f > hi)].sum() / energy.sum())
     if outside > 1e-3:
-        return [f"sea: {100.0 * outside:.1f} % of the spectrum's m0 lies outside the DSWP's band "
+        return [f"sea: {100.0 * outside:.1f} % of the {what} lies outside the DSWP's band "
                 f"[{lo:g}, {hi:g}] Hz (f_min, f_max): the predictor does not see it"]
     return []
-

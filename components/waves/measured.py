@@ -21,7 +21,7 @@ Without it the error names the extra. Of a file with several spectra ``time`` (t
 
 Checks (``check_spectrum``; each failure a :class:`SeaDataError` naming the bin, its
 frequency and where it is in the file): at least ``MIN_BINS`` bins and at most
-``SPECTRUM_BINS_MAX`` (the WaveField FMU's parameter family), every frequency and density
+``SPECTRUM_BINS_MAX`` (what the WaveField FMU's ``spectrum`` takes), every frequency and density
 finite, densities >= 0, frequencies > 0 and strictly increasing, and every bin holding energy
 inside the band the sea supports: at or above ``dispersion.shallow_water_frequency`` of the
 site's depth (below it the waves are shallow-water waves) and below the Nyquist frequency
@@ -49,8 +49,8 @@ from . import dispersion, spectrum, tables
 from .tables import SeaDataError
 
 MIN_BINS = 8
-# The WaveField FMU's family spectrum[i].f / spectrum[i].S holds at most this many bins (NDBC
-# reports 47, CDIP 64).
+# The WaveField FMU's ``spectrum`` parameter takes at most this many bins (NDBC reports 47,
+# CDIP 64).
 SPECTRUM_BINS_MAX = 128
 FORMATS = ("csv", "ndbc", "cdip")
 EXTRA = "buoy"
@@ -120,13 +120,11 @@ def check_spectrum(f, S, *, depth: float, step: Optional[float] = None, where: s
         raise SeaDataError(f"{where}: {n} bins; a spectrum needs at least {MIN_BINS}")
     if n > SPECTRUM_BINS_MAX:
         raise SeaDataError(f"{where}: {n} bins; at most {SPECTRUM_BINS_MAX} are supported (the "
-                           f"WaveField FMU's spectrum family): merge or drop bins")
-    for name, values in (("frequency", f), ("density", S)):
-        bad = np.flatnonzero(~np.isfinite(values))
-        if bad.size:
-            i = int(bad[0])
-            raise SeaDataError(f"{where}, {at(i)}: the {name} is {float(values[i])!r} (not finite; a missing "
-                               f"value?){_more(bad)}")
+                           f"WaveField FMU's spectrum parameter): merge or drop bins")
+    bad = tables.first_non_finite({"frequency": f, "density": S})
+    if bad:
+        raise SeaDataError(f"{where}, {at(bad.index)}: the {bad.name} is {bad.value!r} (not finite; a "
+                           f"missing value?){_more(bad.count)}")
     bad = np.flatnonzero(S < 0.0)
     if bad.size:
         i = int(bad[0])
@@ -153,8 +151,10 @@ def check_spectrum(f, S, *, depth: float, step: Optional[float] = None, where: s
     return f, S
 
 
-def _more(bad: np.ndarray) -> str:
-    return f" ({bad.size - 1} more like it)" if bad.size > 1 else ""
+def _more(bad) -> str:
+    """" (n more like it)" of an array of offending indices or a count."""
+    n = bad if isinstance(bad, int) else int(np.size(bad))
+    return f" ({n - 1} more like it)" if n > 1 else ""
 
 
 # ---------------------------------------------------------------------------- reading

@@ -55,8 +55,8 @@ JITTER = 0.01           # of the interval: time stamps within it of a uniform gr
 # 0.485 Hz, CDIP to 0.58 Hz, a 1.28 Hz Datawell record to its Nyquist 0.64 Hz) and no wave
 # reaches a vehicle below the surface (e^{kz} = 2e-2 at 1 Hz and 1 m).
 F_MAX = 1.0
-# The WaveField FMU's family wave[i].f / .a / .phase holds at most this many components: a
-# fitted span T needs about T (f_hi - f_lo) of them (a 600 s run at F_MAX: 588).
+# The WaveField FMU's ``record_sea`` parameter takes at most this many components: a fitted
+# span T needs about T (f_hi - f_lo) of them (a 600 s run at F_MAX: 588).
 COMPONENTS_MAX = 2048
 WELCH_SEGMENT = 256.0   # s
 METHOD = ("least squares on the record's DFT frequencies n / T over the fitted span T "
@@ -95,12 +95,10 @@ def check_record(t, zeta, *, where: str = "record", labels=None) -> Record:
         raise SeaDataError(f"{where}: {t.size} times but {zeta.size} elevations")
     if t.size < 2:
         raise SeaDataError(f"{where}: {t.size} sample(s); a record needs at least 2")
-    for name, values in (("time", t), ("elevation", zeta)):
-        bad = np.flatnonzero(~np.isfinite(values))
-        if bad.size:
-            i = int(bad[0])
-            raise SeaDataError(f"{where}, {at(i)}: the {name} is {float(values[i])!r}: a gap in the record "
-                               f"({bad.size} such sample(s)); a record must be continuous")
+    bad = tables.first_non_finite({"time": t, "elevation": zeta})
+    if bad:
+        raise SeaDataError(f"{where}, {at(bad.index)}: the {bad.name} is {bad.value!r}: a gap in the "
+                           f"record ({bad.count} such sample(s)); a record must be continuous")
     dt = np.diff(t)
     bad = np.flatnonzero(dt <= 0.0)
     if bad.size:
@@ -214,7 +212,7 @@ def fit_record(record: Record, *, depth: float, run_start: float = 0.0,
     if keep.sum() > COMPONENTS_MAX:
         raise SeaDataError(f"{record.source}: the fitted span of {T:g} s needs {int(keep.sum())} components "
                            f"in [{lo:.4g}, {hi:.4g}] Hz; at most {COMPONENTS_MAX} are supported (the "
-                           f"WaveField FMU's family): a shorter run uses a shorter span")
+                           f"WaveField FMU's record_sea): a shorter run uses a shorter span")
     X = spectrum_[keep]
     f = f_all[keep]
     a = 2.0 * np.abs(X) / N

@@ -16,7 +16,7 @@ import math
 import re
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Dict, List, Sequence, Tuple
+from typing import Dict, List, NamedTuple, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -124,6 +124,22 @@ def read(path, units: Sequence[str], what: str, where: str = "") -> Table:
                                    f"{cell!r}, not a number") from None
     return Table(path, tuple(header[i].strip() for i in index),
                  tuple(values[:, c].copy() for c in range(len(units))), lines)
+
+
+class NonFinite(NamedTuple):
+    name: str       # the column
+    index: int      # of the first non-finite value
+    value: float
+    count: int      # non-finite values in that column
+
+
+def first_non_finite(columns: Dict[str, np.ndarray]) -> Optional[NonFinite]:
+    """The first non-finite value of the named columns, in their order (None: all finite)."""
+    for name, values in columns.items():
+        bad = np.flatnonzero(~np.isfinite(values))
+        if bad.size:
+            return NonFinite(name, int(bad[0]), float(values[bad[0]]), int(bad.size))
+    return None
 
 
 _EXAMPLE = {"Hz": "frequency [Hz]", "m^2/Hz": "density [m^2/Hz]", "s": "time [s]",
