@@ -78,9 +78,7 @@ def load(data: Mapping[str, Any], base_dir: Path, start: float, stop: float, ste
                         f"({'sea.state names a built-in one' if other == 'state' else 'a measured sea is taken as it is'})")
     if key == "record" and "spectrum_time" in sea:
         raise error("sea.spectrum_time picks a spectrum of sea.spectrum; sea.record is a time series")
-    for name in [key] + (["spectrum_time"] if "spectrum_time" in sea else []):
-        if not isinstance(sea[name], str) or not sea[name]:
-            raise error(f"sea.{name} must be a non-empty string, got {sea[name]!r}")
+    # (each key's type is checked by its declaration, orchestrator/keys.py)
     path = Path(sea[key]).expanduser()
     if not path.is_absolute():
         path = Path(base_dir) / path

@@ -13,7 +13,7 @@ from components.fmi import build
 from components.waves import tables
 from components.waves.field import WaveField
 from components.waves.spectrum import buoy_spectrum
-from orchestrator import cli
+from orchestrator import cli, keys
 from orchestrator import scenario as sc
 from orchestrator import ssp
 from orchestrator.run import run
@@ -66,6 +66,18 @@ def test_bad_sea_keys_are_scenario_errors(tmp_path, sea, match):
     w2_csv(tmp_path / "w2.csv")
     with pytest.raises(sc.ScenarioError, match=match):
         sc.parse(ff(sea), base_dir=tmp_path)
+
+
+def test_every_sea_from_data_key_parses_and_is_kept():
+    """The declared keys sea.spectrum, sea.spectrum_time, sea.record (orchestrator/keys.py),
+    on the example files."""
+    pytest.importorskip("wavespectra", reason='the buoy extra is not installed: pip install -e ".[buoy]"')
+    data = ROOT / "examples" / "data"
+    s = sc.parse(ff({"spectrum": "w2_ndbc.txt", "spectrum_time": "2023-01-01 02:40"}), base_dir=data)
+    assert s.sea["spectrum_time"] == "2023-01-01 02:40" and s.measured.data.time == "2023-01-01 02:40"
+    assert sc.parse(ff({"record": "w2_record.csv"}), base_dir=data).sea["record"] == "w2_record.csv"
+    for path in ("sea.spectrum", "sea.spectrum_time", "sea.record"):
+        assert path in keys.SCENARIO
 
 
 def test_an_instance_parameter_contradicting_the_measured_sea_is_refused(tmp_path):

@@ -209,6 +209,17 @@ def test_physics_predictor_changes_the_predicted_load_only():
         sc.resolve_parameters(mismatched, "b", PHYSICS_DECLARED, sc.PREDICTOR_FMU)
 
 
+def test_the_full_preset_reaches_both_fmus_with_every_term():
+    from components.waves import physics
+    declared = {term: "String" for term in sc.PHYSICS_TERMS}
+    s = sc.loads(BASE + '[physics]\npreset = "full"\n')
+    for inst, fmu in (("a", "WaveField"), ("b", sc.PREDICTOR_FMU)):
+        assert sc.resolve_parameters(s, inst, declared, fmu) == physics.PRESETS["full"].as_dict()
+    # a refinement without the term it refines is named before any FMU loads
+    with pytest.raises(sc.ScenarioError, match="strip_velocity = 'rigid' needs drag = 'relative'"):
+        sc.loads(BASE + '[physics]\npreset = "full"\npredictor = { drag = "absolute" }\n')
+
+
 @pytest.mark.parametrize("physics, culprit", [
     ('preset = "nice"', "preset"), ('munk = "sideways"', "munk"), ("drag = 1", "physics.drag"),
     ('drift = "x"', "physics.drift"), ('predictor = { preset = "paper" }', "physics.predictor"),
@@ -216,3 +227,8 @@ def test_physics_predictor_changes_the_predicted_load_only():
 def test_bad_physics_is_named(physics, culprit):
     with pytest.raises(sc.ScenarioError, match=culprit):
         sc.loads(BASE + f"[physics]\n{physics}\n")
+
+
+def test_the_name_is_the_files_whatever_its_sections_hold():
+    assert sc.loads('name = "mine"\n' + FULL).name == "mine"
+    assert sc.loads(FULL, default_name="stem").name == "stem"
