@@ -19,6 +19,7 @@ nav:
   - Home: index.md
   - How to:
       - guide/index.md
+      - guide/install.md
       - guide/scenarios.md
       - guide/studies.md
       - guide/command-line.md
@@ -37,6 +38,9 @@ nav:
       - speed.md
   - Reference:
       - architecture.md
+      - reference/scenario.md
+      - reference/fmus.md
+      - reference/api.md
       - reference/data.md
       - choices.md
       - reliability.md

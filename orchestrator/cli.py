@@ -27,6 +27,7 @@ import tomllib
 from pathlib import Path
 from typing import List, Optional
 
+from .paths import package_scenarios, scenario_file
 from .scenario import ALGORITHMS, ScenarioError
 
 
@@ -34,11 +35,7 @@ def _scenario_dir(given: Optional[Path]) -> Path:
     if given is not None:
         return given
     local = Path("scenarios")
-    if local.is_dir():
-        return local
-    from components.fmi import build
-
-    return build.PACKAGE_DIR.parent / "scenarios"
+    return local if local.is_dir() else package_scenarios()
 
 
 def cmd_run(args) -> int:
@@ -230,7 +227,8 @@ def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m orchestrator", description="FMI co-simulation master")
     sub = p.add_subparsers(dest="command", required=True)
     r = sub.add_parser("run", help="co-simulate a scenario")
-    r.add_argument("scenario", type=Path, help="scenario TOML file, study file or .ssp archive")
+    r.add_argument("scenario", type=scenario_file,
+                   help="scenario TOML file, study file or .ssp archive (or the name of one of the package's scenarios)")
     r.add_argument("--out", type=Path, default=None, help="results folder (default results/<name>/)")
     r.add_argument("--quiet", action="store_true", help="no progress bar, no build messages")
     r.add_argument("--algorithm", choices=ALGORITHMS, default=None, help="override the scenario's master algorithm")
@@ -240,7 +238,7 @@ def parser() -> argparse.ArgumentParser:
                         "lost control (for scripts)")
     r.set_defaults(func=cmd_run)
     e = sub.add_parser("export", help="write a scenario as an SSP 1.0 archive (FMUs, system, parameters)")
-    e.add_argument("scenario", type=Path, help="scenario TOML file")
+    e.add_argument("scenario", type=scenario_file, help="scenario TOML file (or the name of one of the package's)")
     e.add_argument("--ssp", type=Path, required=True, help="the .ssp file to write")
     e.add_argument("--quiet", action="store_true", help="no build messages")
     e.add_argument("--fmu-dir", type=Path, default=None, help="where FMUs are built (default fmus/)")

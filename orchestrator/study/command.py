@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 from typing import List, Optional
 
+from ..paths import scenario_file
 from .execution import run_study
 from .planning import StudyInterrupted, load, select
 
@@ -74,7 +75,7 @@ def main(argv: Optional[List[str]] = None) -> int:
 
     p = argparse.ArgumentParser(prog="python -m orchestrator.study",
                                 description="Run a study file (orchestrator.study.planning) on Dask.")
-    p.add_argument("study", type=Path)
+    p.add_argument("study", type=scenario_file, help="study file (or the name of one of the package's studies)")
     p.add_argument("--out", type=Path, default=None, help="output folder (default results/<name>/)")
     p.add_argument("--controllers", default=None, help="comma-separated subset of the study's controllers")
     p.add_argument("--cases", default=None, help="comma-separated subset of the study's cases")
