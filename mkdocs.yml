@@ -22,6 +22,7 @@ nav:
       - guide/install.md
       - guide/scenarios.md
       - guide/studies.md
+      - guide/look-and-compare.md
       - guide/command-line.md
   - FMUs in other tools:
       - fmi/index.md
