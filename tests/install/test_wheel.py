@@ -72,7 +72,7 @@ def test_the_wheel_installed_in_a_fresh_environment_runs_from_an_empty_folder(tm
     # A short study of the installed paper.toml, named as the docs name it: its controller
     # scenarios are found beside it, the workers are this environment's.
     _run([python, "-m", "orchestrator.study", "scenarios/paper.toml", "--cases", "W1", "--controllers", "cpd",
-          "--seeds", "1", "--warmup", "60", "--stop", "80", "--quiet"], empty, env)
+          "--seeds", "1", "--warmup", "60", "--stop", "80", "--workers", "1", "--quiet"], empty, env)
     summary = json.loads((empty / "results" / "paper" / "runs" / "cpd_W1_seed0" / "summary.json").read_text())
     assert summary["status"] == "ok" and summary["versions"]["wave-preview-nmpc"] == components.__version__
     assert (empty / "results" / "paper" / "report.md").is_file()
