@@ -5,6 +5,8 @@ site_description: >-
   Co-simulation (FMI 2.0, pythonfmu + FMPy) of a BlueROV2 Heavy tracking a trajectory in ocean
   waves with deterministic sea wave prediction and NMPC.
 docs_dir: docs
+exclude_docs: |
+  *.py
 strict: true
 
 theme:
@@ -67,6 +69,8 @@ plugins:
         python:
           paths: ["."]
           options:
+            extensions:
+              - docs/griffe_roles.py:SphinxRoles
             show_source: false
             show_root_heading: true
             heading_level: 2
