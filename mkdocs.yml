@@ -5,6 +5,8 @@ site_description: >-
   Co-simulation (FMI 2.0, pythonfmu + FMPy) of a BlueROV2 Heavy tracking a trajectory in ocean
   waves with deterministic sea wave prediction and NMPC.
 docs_dir: docs
+exclude_docs: |
+  *.py
 strict: true
 
 theme:
@@ -19,6 +21,7 @@ nav:
   - Home: index.md
   - How to:
       - guide/index.md
+      - guide/install.md
       - guide/scenarios.md
       - guide/studies.md
       - guide/look-and-compare.md
@@ -38,6 +41,9 @@ nav:
       - speed.md
   - Reference:
       - architecture.md
+      - reference/scenario.md
+      - reference/fmus.md
+      - reference/api.md
       - reference/data.md
       - choices.md
       - reliability.md
@@ -63,6 +69,8 @@ plugins:
         python:
           paths: ["."]
           options:
+            extensions:
+              - docs/griffe_roles.py:SphinxRoles
             show_source: false
             show_root_heading: true
             heading_level: 2
