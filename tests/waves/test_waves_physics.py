@@ -125,9 +125,11 @@ def test_the_true_and_the_predicted_load_are_one_model(physics):
                                                          physics=physics))
     est = dswp.estimate(t, {"zeta_buoy": zeta, "x_hat": x_hat})
     assert est is not None and est.waves is not None
-    predicted = loads.wave_loads(est.waves, *x_hat[:3], t + 0.1 * np.arange(6), nu=x_hat[3:],
-                                 physics=physics)
+    predicted, jac = loads.wave_loads(est.waves, *x_hat[:3], t + 0.1 * np.arange(6), nu=x_hat[3:],
+                                      physics=physics, jacobian=True)
     np.testing.assert_allclose(out["tau_pred"][:18].reshape(6, 3), predicted, rtol=1e-12, atol=1e-12)
+    # and its d tau_pred / d nu, which the NMPC's model uses (zero for the paper's forms)
+    np.testing.assert_allclose(out["dtau_dnu"][:54].reshape(6, 3, 3), jac, rtol=1e-12, atol=1e-12)
 
 
 @pytest.mark.parametrize("physics", ALL, ids=lambda p: "-".join(p.as_dict().values()))
