@@ -94,8 +94,12 @@ def check_pairs(runs: Sequence[Run], compare: Sequence[Dict[str, str]]) -> None:
 def markdown(manifest: Dict[str, Any], analysis: Dict[str, Any]) -> str:
     cases, ctrls = manifest["cases"], manifest["controllers"]
     L = ["# Arms of several studies, paired by seed", ""]
-    L += [f"- `{n}`: {c['controller']} of `{c['folder']}` (study {c['study']}, physics "
-          f"{c['physics'] or 'paper (default)'}, parameters {c['parameters'] or 'none'})" for n, c in ctrls.items()]
+    def pairs(table):
+        return ", ".join(f"{k} = {v}" for k, v in table.items())
+    L += [f"- `{n}`: {c['controller']} of `{c['folder']}` (study {c['study']}; physics "
+          f"{pairs(c['physics']) or 'paper (default)'}; parameters "
+          f"{pairs({f'{i}.{k}': v for i, t in c['parameters'].items() for k, v in t.items()}) or 'none'})"
+          for n, c in ctrls.items()]
     L += ["", "## Tracking error, power and loss of control", ""]
     rows = []
     for case in cases:
