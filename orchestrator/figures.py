@@ -41,10 +41,10 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from . import power
+from .scenario import DEFAULT_ROLES
 
 DOFS = ("surge", "heave", "pitch")
 NAMES = ("trajectory.png", "errors.png", "thrust.png", "waves.png", "preview.png")
-DEFAULT_ROLES = {"pose": "vehicle.eta", "reference": "reference.x_ref", "control": "controller.mu"}
 LOOKAHEADS = (0.0, 1.0, 2.0)          # s, the preview figure's look-aheads
 LOADS = (("X", "X_E (N)"), ("Z", "Z_E (N)"), ("M", "M_E (N m)"))
 PREVIEW_SEGMENT = 30.0               # s of the window the preview's time traces show

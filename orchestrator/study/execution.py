@@ -383,15 +383,24 @@ def _key_of(dask_key: str) -> str:
 def _stop(ex: Executor, running: Dict[str, Any], results, say, grace: float = 20.0) -> None:
     """Stop the study's runs: set the study's Dask event, which every task polls; a task
     not yet started returns "not run" without starting its process, a running one stops its
-    process at the next step and returns "interrupted". Waited for up to ``grace`` s (so
-    that the processes end and their scratch folders are removed); the rest is cancelled."""
+    process at the next step and returns "interrupted". Waited for as long as they keep
+    ending, up to ``grace`` s for each next one (so that the processes end and their scratch
+    folders are removed): a task queued on a worker behind a running one returns only after
+    that one, and on a loaded machine stopping a run's process takes seconds, so one bound
+    for all of them left queued runs "interrupted" and scratch folders behind. The rest is
+    cancelled."""
     from distributed import Event, wait
 
     try:
         for name in ex.stop_names:
             Event(name, client=ex.client).set()
-        wait(list(running.values()), timeout=grace)
-    except BaseException:   # noqa: BLE001 - a second Ctrl-C, the timeout, a lost scheduler: give up
+        left = list(running.values())
+        while left:
+            done, not_done = wait(left, timeout=grace, return_when="FIRST_COMPLETED")
+            if not done:
+                break
+            left = list(not_done)
+    except BaseException:   # noqa: BLE001 - a second Ctrl-C, no run ending within grace, a lost scheduler: give up
         pass
     for key, fut in running.items():
         status, message = "interrupted", ""

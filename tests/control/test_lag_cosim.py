@@ -14,7 +14,6 @@ run does not.
 import numpy as np
 import pytest
 
-from components.fmi import build
 from orchestrator import scenario as sc
 from orchestrator.run import run
 
@@ -52,10 +51,8 @@ solver = "controller.stats"
 
 
 @pytest.fixture(scope="module")
-def fmu_dir(tmp_path_factory):
-    dest = tmp_path_factory.mktemp("fmus")
-    build.ensure_built(("Vehicle", "Reference", "NMPC"), dest, log=None)
-    return dest
+def fmu_dir(project_fmu_dir):
+    return project_fmu_dir
 
 
 def series(tmp_path, fmu_dir, lag, algorithm):

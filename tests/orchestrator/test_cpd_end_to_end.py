@@ -6,12 +6,10 @@ import math
 import numpy as np
 import pytest
 
-from components.fmi import build
 from orchestrator import scenario as sc
 from orchestrator.inprocess import declared_parameters, run_inprocess, slave_class
 from orchestrator.run import run
 
-FMUS = ("WaveField", "Vehicle", "EKF", "Reference", "CPD")
 CPD = """
 name = "cpd_short"
 description = "C-PD, sea state W1, short mission"
@@ -73,10 +71,8 @@ record = ["vehicle.eta", "vehicle.nu", "vehicle.y", "ekf.x_hat", "reference.x_re
 
 
 @pytest.fixture(scope="module")
-def fmu_dir(tmp_path_factory):
-    dest = tmp_path_factory.mktemp("fmus")
-    build.ensure_built(FMUS, dest, log=None)
-    return dest
+def fmu_dir(project_fmu_dir):
+    return project_fmu_dir
 
 
 @pytest.fixture(scope="module")

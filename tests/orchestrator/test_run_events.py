@@ -7,12 +7,10 @@ import re
 import numpy as np
 import pytest
 
-from components.fmi import build
 from orchestrator import scenario as sc
 from orchestrator.outcome import events, loss_of_control
 from orchestrator.run import run
 
-FMUS = ("WaveField", "Vehicle", "Reference")
 # No controller: mu reads as zero. The vehicle is positively buoyant (B - W = 2 N), so from
 # 0.3 m it rises through the surface within seconds; spun at q = 60 rad/s at 8 m (the reference's start) it turns
 # past 90 deg against the pitch damping (I q' = -(M_q + M_qq |q|) q: the angle grows as a
@@ -46,10 +44,8 @@ control = "vehicle.eta"
 
 
 @pytest.fixture(scope="module")
-def fmu_dir(tmp_path_factory):
-    dest = tmp_path_factory.mktemp("fmus")
-    build.ensure_built(FMUS, dest, log=None)
-    return dest
+def fmu_dir(project_fmu_dir):
+    return project_fmu_dir
 
 
 def go(tmp_path, fmu_dir, **values):

@@ -12,7 +12,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from components.fmi import build
 from orchestrator import cli, ssp
 from orchestrator import scenario as sc
 from orchestrator.run import run
@@ -39,9 +38,8 @@ def short_cpd() -> sc.Scenario:
 
 
 @pytest.fixture(scope="module")
-def fmu_dir():
-    build.ensure_built(FMUS, None, log=None)
-    return None   # the default folder, fmus/
+def fmu_dir(project_fmu_dir):
+    return project_fmu_dir   # the default folder, fmus/
 
 
 @pytest.fixture(scope="module")

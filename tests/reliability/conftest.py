@@ -20,11 +20,9 @@ def probe(tmp_path_factory):
 
 
 @pytest.fixture(scope="session")
-def fmu_dir(tmp_path_factory):
-    """The project's FMUs, built once (the subprocess runs use them with --fmu-dir)."""
-    dest = tmp_path_factory.mktemp("project_fmus")
-    build.ensure_built(["WaveField", "Vehicle", "EKF", "DSWP", "Reference", "CPD", "FF", "NMPC"], dest, log=None)
-    return dest
+def fmu_dir(project_fmu_dir):
+    """The project's FMUs (the subprocess runs use them with --fmu-dir)."""
+    return project_fmu_dir
 
 
 def _can_mount() -> bool:

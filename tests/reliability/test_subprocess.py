@@ -181,25 +181,32 @@ cpd = "{scenarios}/cpd_{{case}}.toml"
 """
 
 
-def _a_run_in_progress(tmp: Path):
-    """The time series being written by one of a study's runs (in its worker's scratch
-    folder, orchestrator/study/worker.py), once there is one."""
-    found = sorted(tmp.glob("wave_nmpc_run_*/run/timeseries.partial.csv"))
-    return found[0] if found else None
+def _run_in_progress(tmp: Path, key: str):
+    """The time series being written by the study's run ``key`` (in its worker's scratch
+    folder, orchestrator/study/worker.py, whose task.json names the run), once it is going."""
+    for task in tmp.glob("wave_nmpc_run_*/task.json"):
+        try:
+            if json.loads(task.read_text())["key"] == key:
+                return task.parent / "run" / "timeseries.partial.csv"
+        except (OSError, ValueError, KeyError):
+            pass
+    return None
 
 
-def _wait_for_a_run(tmp: Path, proc, rows=100, timeout=300):
+def _wait_for_a_run(tmp: Path, proc, key="cpd_W1_seed0", rows=100, timeout=300):
+    """Until the run ``key`` has written ``rows`` rows: the run the test then stops (on a
+    loaded machine the other worker's run may be going long before it)."""
     end = time.monotonic() + timeout
     while time.monotonic() < end:
         assert proc.poll() is None, proc.communicate()[1]
-        f = _a_run_in_progress(tmp)
+        f = _run_in_progress(tmp, key)
         try:
             if f is not None and f.read_text().count("\n") > rows:
                 return f
         except OSError:
             pass
         time.sleep(0.2)
-    raise AssertionError("no run of the study started")
+    raise AssertionError(f"the study's run {key} did not start")
 
 
 def test_ctrl_c_in_a_study_records_the_runs_in_progress_as_interrupted(tmp_path, fmu_dir):
