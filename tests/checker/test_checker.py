@@ -12,6 +12,8 @@ from components.fmi.checker import CHECKS
 from .conftest import run_check, statuses
 from .variants import VARIANTS
 
+pytestmark = pytest.mark.slow   # each check runs the FMU in child processes: about 5 s of CPU a test
+
 DEFECTS = [d for d, check in VARIANTS.items() if check]
 
 

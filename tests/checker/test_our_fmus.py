@@ -2,9 +2,13 @@
 runs it, in a child process per check."""
 import json
 
+import pytest
+
 from components.fmi import build as fmi_build
 
 from .conftest import REPEAT, run_check
+
+pytestmark = pytest.mark.slow   # every check of all eight FMUs: about 110 s of CPU
 
 
 def test_every_project_fmu_passes_every_check(tmp_path):

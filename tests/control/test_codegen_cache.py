@@ -14,6 +14,8 @@ import pytest
 from components.control import codegen
 from components.control.nmpc_ocp import OcpConfig, TrackingOcp
 
+pytestmark = pytest.mark.slow   # each test compiles the NMPC's C library: 5-20 s of CPU
+
 SMALL = dict(N=6, Q=(250.0, 250.0, 5.0e4), P=(250.0, 250.0, 5.0e4))
 OTHER = dict(N=7, Q=(250.0, 250.0, 5.0e4), P=(250.0, 250.0, 5.0e4))
 

@@ -17,6 +17,8 @@ import pytest
 from orchestrator import scenario as sc
 from orchestrator.run import run
 
+pytestmark = pytest.mark.slow   # NMPC co-simulations: about 9 s of CPU
+
 LOOP = """
 name = "nmpc_lag_still"
 [experiment]

@@ -12,6 +12,8 @@ from components.control import codegen
 from components.control.nmpc import NMPC
 from components.control.nmpc_ocp import NX, OcpConfig, TrackingOcp
 
+pytestmark = pytest.mark.slow   # compiles the NMPC's C library
+
 X0 = np.array([50.0, 8.0, 0.0, 0.05, -0.02, 0.01])
 SMALL = dict(N=6, Q=(250.0, 250.0, 5.0e4), P=(250.0, 250.0, 5.0e4))
 

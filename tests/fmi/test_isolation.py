@@ -14,10 +14,13 @@ import zipfile
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from components.fmi import build as fmi_build
 
 from .harness import FmuCase, built
+
+pytestmark = pytest.mark.slow   # FMUs built and run in subprocesses
 
 REFERENCE = FmuCase("Reference", params={"mission_start": 1.0, "mission_duration": 4.0}, n_steps=30)
 

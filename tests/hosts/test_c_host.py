@@ -17,6 +17,8 @@ import pytest
 
 from tests.hosts import wiring as w
 
+pytestmark = pytest.mark.slow   # compiles a C host and co-simulates
+
 STOP = 20.0
 TOL = 1e-9
 EXIT_RUNS = int(os.environ.get("HOSTS_EXIT_RUNS", "3"))

@@ -10,6 +10,8 @@ from orchestrator import scenario as sc
 from orchestrator.inprocess import declared_parameters, run_inprocess, slave_class
 from orchestrator.run import run
 
+pytestmark = pytest.mark.slow   # co-simulations of the C-PD loop
+
 CPD = """
 name = "cpd_short"
 description = "C-PD, sea state W1, short mission"

@@ -15,6 +15,8 @@ import pytest
 
 from .conftest import ROOT
 
+pytestmark = pytest.mark.slow   # real runs in subprocesses, a study interrupted
+
 CPD = ROOT / "scenarios" / "cpd_W1.toml"
 
 

@@ -21,6 +21,8 @@ import pytest
 from orchestrator import study as st
 from orchestrator.study import statistics
 
+pytestmark = pytest.mark.slow   # Dask clusters and studies
+
 ROOT = Path(__file__).resolve().parents[2]
 SCENARIOS = ROOT / "scenarios"
 MARK = "WAVE_NMPC_TEST_MARK"

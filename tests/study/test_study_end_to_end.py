@@ -15,6 +15,8 @@ from scipy import stats
 from orchestrator import study as st
 from tests.support import independent
 
+pytestmark = pytest.mark.slow   # a whole reduced study
+
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 CASES = ("W1", "W2")
 SEEDS = 2
