@@ -20,6 +20,10 @@ Format
     seed = 1
     frequency_spacing = "geometric" # optional: "uniform" (default), "geometric", "random"
     scale_to_Hs = true              # optional, default false: the sea's Hs = Table I's
+    # or, instead of state: a sea from data (orchestrator/measured_sea.py)
+    # spectrum = "buoy.csv"         # a measured spectrum: CSV, NDBC or CDIP file
+    # spectrum_time = "2023-01-01 01:40"   # which spectrum of an NDBC / CDIP file (UTC)
+    # record = "zeta.csv"           # a measured elevation record at the buoy (time, elevation)
     [noise]
     seed = 2
     [geometry]
@@ -78,6 +82,8 @@ scenario value                          FMU parameter(s)
 ``sea.seed``                            ``wave_seed``
 ``sea.frequency_spacing``               ``frequency_spacing`` (uniform, geometric, random)
 ``sea.scale_to_Hs``                     ``scale_to_Hs`` (true: Hs of Table I)
+``sea.spectrum`` (+ ``spectrum_time``)  ``sea_state`` = "spectrum", ``spectrum`` (the bins read)
+``sea.record``                          ``sea_state`` = "record", ``record_sea`` (the fitted sea)
 ``noise.seed``                          ``noise_seed``
 ``geometry.water_depth``                ``water_depth``
 ``geometry.buoy_distance``              ``buoy_distance``, ``start_x``, ``x0.x``
@@ -203,6 +209,7 @@ class Scenario:
     base_dir: Path
     source: Optional[Path]
     data: Dict[str, Any] = field(repr=False)   # the parsed TOML, for the summary
+    measured: Optional[Any] = None             # measured_sea.MeasuredSea: [sea] spectrum / record
 
     def seeds(self) -> Dict[str, Any]:
         return {"sea.seed": self.sea.get("seed"), "noise.seed": self.noise.get("seed")}
@@ -217,7 +224,7 @@ class Scenario:
         return Scenario(self.name, self.description,
                         Experiment(e.start, e.stop, e.step, e.warmup, algorithm), self.sea, self.noise,
                         self.geometry, self.fmus, self.connections, self.record, self.roles,
-                        self.explicit_roles, self.base_dir, self.source, data)
+                        self.explicit_roles, self.base_dir, self.source, data, self.measured)
 
 
 def physics_of(data: Mapping[str, Any], predictor: bool = False):
@@ -328,6 +335,18 @@ def resolve_parameters(scenario: Scenario, instance: str, declared: Mapping[str,
     bindings = BINDINGS
     if label == PREDICTOR_FMU:
         bindings = tuple(b for b in BINDINGS if not b.source.startswith("physics.")) + _PREDICTOR_BINDINGS
+    if scenario.measured is not None:
+        # The sea read from a file (orchestrator.measured_sea) goes to the FMUs that declare its
+        # parameters (the WaveField), never overridden by an instance's own.
+        for name, value in scenario.measured.parameters.items():
+            if name not in declared:
+                continue
+            if name in spec.parameters:
+                raise ScenarioError(f"{where}.{name} = {spec.parameters[name]!r} contradicts "
+                                    f"{scenario.measured.key} (the scenario's sea is read from a file): "
+                                    f"remove it from the instance's parameters")
+            values[name] = coerce_parameter(f"{scenario.measured.key} bound to instance {instance}",
+                                            name, declared[name], value)
     for binding in bindings:
         value = binding.value(scenario)
         if value is None:
@@ -424,6 +443,9 @@ def parse(data: Mapping[str, Any], default_name: str = "scenario", base_dir=None
 
     fmus = _fmus(data.get("fmus"))
     connections = _connections(data.get("connections", []), fmus)
+    from . import measured_sea
+    measured = measured_sea.load(data, Path(base_dir) if base_dir else Path.cwd(), experiment.start,
+                                 experiment.stop, experiment.step, ScenarioError)
 
     record = None
     if "record" in data.get("output", {}):
@@ -445,7 +467,7 @@ def parse(data: Mapping[str, Any], default_name: str = "scenario", base_dir=None
 
     return Scenario(name, description, experiment, sea, noise, geometry, fmus, connections, record,
                     roles, tuple(explicit), Path(base_dir) if base_dir else Path.cwd(), source,
-                    _plain(data))
+                    _plain(data), measured)
 
 
 def split_reference(ref: str) -> Tuple[str, str]:
