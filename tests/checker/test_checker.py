@@ -14,6 +14,8 @@ from fmucheck.cli import USAGE
 from .conftest import run_check, statuses
 from .variants import VARIANTS
 
+pytestmark = pytest.mark.slow   # each check runs the FMU in child processes: about 5 s of CPU a test
+
 DEFECTS = [d for d, check in VARIANTS.items() if check]
 
 
