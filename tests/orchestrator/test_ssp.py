@@ -424,6 +424,7 @@ def test_every_w1_loop_made_for_jacobi_keeps_control_in_libcosim_for_600_s(tmp_p
     """The C-PD, FF and NMPC W1 scenarios as they are (600 s), exported with --master jacobi and
     run in libcosim (the three at once, each in its own process): none loses control
     (orchestrator.outcome: |pitch| <= 90 deg, position error <= 2.5 m, no breach)."""
+    from components.fmi import build
     from orchestrator.outcome import loss_of_control
 
     build.ensure_built(None, None, log=None)
