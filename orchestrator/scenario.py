@@ -363,7 +363,7 @@ def resolve_parameters(scenario: Scenario, instance: str, declared: Mapping[str,
                                     f"{scenario.measured.key} (the scenario's sea is read from a file): "
                                     f"remove it from the instance's parameters")
             values[name] = coerce_parameter(f"{scenario.measured.key} bound to instance {instance}",
-                                            name, declared[name], value)
+                                            name, declared[name], value, items.get(name))
     for binding in bindings:
         value = binding.value(scenario)
         if value is None:

@@ -131,11 +131,14 @@ def test_unknown_instance_in_parameter_overrides_is_an_error(tmp_path):
 FAILING = f"""
 name = "failing"
 [study]
-cases = ["W1", "W9"]     # W9 is no sea state: the WaveField FMU refuses it
+cases = ["W1"]
 seeds = 1
 workers = 2
 [study.controllers]
-cpd = "{SCENARIOS}/cpd_W1.toml"
+cpd = "{SCENARIOS}/cpd_{{case}}.toml"
+[study.controllers.broken]   # a valid scenario whose WaveField refuses its parameters when made
+scenario = "{SCENARIOS}/cpd_{{case}}.toml"
+parameters = {{ waves = {{ n_components = 1 }} }}
 [study.experiment]
 stop = 3.0
 warmup = 1.0
@@ -150,21 +153,33 @@ def test_a_failed_run_is_reported_without_losing_the_others_and_ok_runs_are_reus
     manifest = json.loads((out / "study.json").read_text())
     status = {r["key"]: r for r in manifest["runs"]}
     assert status["cpd_W1_seed0"]["status"] == "ok"
-    assert status["cpd_W9_seed0"]["status"] in ("failed", "error")
-    assert "W9" in status["cpd_W9_seed0"]["message"]
+    assert status["broken_W1_seed0"]["status"] in ("failed", "error")
+    assert "n_components" in status["broken_W1_seed0"]["message"]
     runs = {r["key"]: r for r in json.loads((out / "report.json").read_text())["runs"]}
     assert runs["cpd_W1_seed0"]["values"]["surge_rmse"] > 0.0
     text = (out / "report.md").read_text()
-    assert "## Runs that did not succeed" in text and "cpd_W9_seed0" in text
+    assert "## Runs that did not succeed" in text and "broken_W1_seed0" in text
     # the failed one is not in the statistics
     rows = json.loads((out / "report.json").read_text())["results"]
-    w9 = next(r for r in rows if r["case"] == "W9" and r["metric"] == "surge_rmse")
-    assert w9["n"] == 0
+    broken = next(r for r in rows if r["controller"] == "broken" and r["metric"] == "surge_rmse")
+    assert broken["n"] == 0
 
     again = st.run_study(st.load(path), out_dir=out, fmu_dir=study_fmu_dir, reuse=True)
     status = {r["key"]: r["status"] for r in again.runs}
     assert status["cpd_W1_seed0"] == "reused"
-    assert status["cpd_W9_seed0"] in ("failed", "error")
+    assert status["broken_W1_seed0"] in ("failed", "error")
+
+
+def test_a_case_that_is_no_sea_state_is_refused_before_any_run(tmp_path, study_fmu_dir, capsys):
+    # one scenario file for every case: the case W9 reaches the WaveField's sea_state
+    path = write(tmp_path, FAILING.replace('cases = ["W1"]', 'cases = ["W1", "W9"]')
+                 .replace("cpd_{case}.toml", "cpd_W1.toml"))
+    out = tmp_path / "out"
+    code = cli.main(["run", str(path), "--out", str(out), "--quiet", "--fmu-dir", str(study_fmu_dir)])
+    assert code == 2
+    err = capsys.readouterr().err
+    assert "W9" in err and "sea_state" in err
+    assert not (out / "runs").exists() or not any((out / "runs").iterdir())
 
 
 def test_a_run_copied_from_another_studys_folder_is_reused_only_when_it_is_the_same_run(tmp_path, study_fmu_dir):
