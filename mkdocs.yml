@@ -5,6 +5,8 @@ site_description: >-
   Co-simulation (FMI 2.0, pythonfmu + FMPy) of a BlueROV2 Heavy tracking a trajectory in ocean
   waves with deterministic sea wave prediction and NMPC.
 docs_dir: docs
+exclude_docs: |
+  *.py
 strict: true
 
 theme:
@@ -19,11 +21,13 @@ nav:
   - Home: index.md
   - How to:
       - guide/index.md
+      - guide/install.md
       - guide/scenarios.md
       - guide/mission-and-overrides.md
       - guide/studies.md
       - guide/python-api.md
       - guide/own-controller.md
+      - guide/look-and-compare.md
       - guide/command-line.md
   - FMUs in other tools:
       - fmi/index.md
@@ -32,6 +36,7 @@ nav:
       - fmi/libcosim.md
       - fmi/c-host.md
       - fmi/jacobi.md
+      - fmi/omsimulator.md
       - fmi/checker.md
       - fmi/nmpc-solver.md
   - Results:
@@ -40,6 +45,9 @@ nav:
       - speed.md
   - Reference:
       - architecture.md
+      - reference/scenario.md
+      - reference/fmus.md
+      - reference/api.md
       - reference/data.md
       - choices.md
       - reliability.md
@@ -65,6 +73,8 @@ plugins:
         python:
           paths: ["."]
           options:
+            extensions:
+              - docs/griffe_roles.py:SphinxRoles
             show_source: false
             show_root_heading: true
             heading_level: 2

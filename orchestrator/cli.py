@@ -1,14 +1,16 @@
 """Command line of the master::
 
-    python -m orchestrator run SCENARIO [--out DIR] [--quiet] [--algorithm jacobi] [--fmu-dir DIR]
-                                        [--set KEY=VALUE ...] [--fail-on-loss]
+    python -m orchestrator run SCENARIO [--out DIR] [--quiet] [--algorithm jacobi] [--fmu-dir DIR] [--fail-on-loss]
+                                      [--set KEY=VALUE ...] [--record VARIABLE ...]   (more columns: orchestrator.plot)
     python -m orchestrator run FILE.ssp [...]        (an SSP archive: see orchestrator.ssp)
-    python -m orchestrator export SCENARIO --ssp FILE.ssp [--fmu-dir DIR] [--quiet]
+    python -m orchestrator export SCENARIO --ssp FILE.ssp [--master jacobi] [--fmu-dir DIR] [--quiet]
     python -m orchestrator run STUDY [--out DIR] [--quiet] [--fmu-dir DIR]   (a file with [study]:
                                       see orchestrator.study; more options: python -m orchestrator.study)
     python -m orchestrator list [--scenarios DIR]
     python -m orchestrator describe FMU [--all] [--fmu-dir DIR]
     python -m orchestrator build [NAMES ...] [--fmu-dir DIR]
+    python -m orchestrator plot RUN_DIR [--out DIR]          (a run's figures: orchestrator.plot)
+    python -m orchestrator compare RUN_DIR... [--csv FILE] [--figure FILE]   (orchestrator.compare)
 
 Exit status: 0 on success, 1 when a run failed while stepping (an FMU error; the results up
 to the failure are written; also a full disk), 2 for a scenario error, an unreadable input
@@ -28,6 +30,8 @@ import tomllib
 from pathlib import Path
 from typing import List, Optional
 
+from . import compare, plot
+from .paths import package_scenarios, scenario_file
 from .scenario import ALGORITHMS, ScenarioError
 
 
@@ -35,11 +39,7 @@ def _scenario_dir(given: Optional[Path]) -> Path:
     if given is not None:
         return given
     local = Path("scenarios")
-    if local.is_dir():
-        return local
-    from components.fmi import build
-
-    return build.PACKAGE_DIR.parent / "scenarios"
+    return local if local.is_dir() else package_scenarios()
 
 
 def cmd_run(args) -> int:
@@ -49,6 +49,10 @@ def cmd_run(args) -> int:
         with tempfile.TemporaryDirectory(prefix="wave_nmpc_ssp_") as workdir:
             return _run(args, workdir)
     if study.is_study(args.scenario):   # a study file ([study] table): the whole matrix
+        if getattr(args, "record", None):
+            print("error: --record applies to a scenario; a study records what its scenario files list",
+                  file=sys.stderr)
+            return 2
         return study.cli_run(args.scenario, out=args.out, quiet=args.quiet, fmu_dir=args.fmu_dir,
                              algorithm=args.algorithm, overrides=args.set)
     return _run(args)
@@ -67,6 +71,10 @@ def _run(args, ssp_workdir: Optional[str] = None) -> int:
         else:
             scenario = scenario_mod.load(args.scenario)
         scenario = override(scenario, args.set)
+        if getattr(args, "record", None):
+            from .plot import with_record
+
+            scenario = with_record(scenario, args.record)
         outcome = run(scenario, out_dir=args.out, algorithm=args.algorithm, quiet=args.quiet,
                       fmu_dir=args.fmu_dir, log=lambda m: print(m, file=sys.stderr))
     except ScenarioError as exc:
@@ -113,6 +121,8 @@ def _run(args, ssp_workdir: Optional[str] = None) -> int:
             print(f"  LOST CONTROL at t = {lost.get('time')} s ({lost.get('reason')})")
     else:
         print(f"run failed: {result.message}", file=sys.stderr)
+    if outcome.summary.get("sea"):
+        print(f"  sea: {outcome.summary['sea']['line']}")
     for line in _event_lines(outcome):
         print(line)
     lost = _vehicle_lost(outcome.summary)
@@ -172,7 +182,8 @@ def cmd_export(args) -> int:
         return 2
     try:
         system = ssp.export(args.scenario, args.ssp, fmu_dir=args.fmu_dir,
-                            log=None if args.quiet else (lambda m: print(m, file=sys.stderr)))
+                            log=None if args.quiet else (lambda m: print(m, file=sys.stderr)),
+                            master=args.master)
     except ScenarioError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -238,7 +249,8 @@ def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m orchestrator", description="FMI co-simulation master")
     sub = p.add_subparsers(dest="command", required=True)
     r = sub.add_parser("run", help="co-simulate a scenario")
-    r.add_argument("scenario", type=Path, help="scenario TOML file, study file or .ssp archive")
+    r.add_argument("scenario", type=scenario_file,
+                   help="scenario TOML file, study file or .ssp archive (or the name of one of the package's scenarios)")
     r.add_argument("--out", type=Path, default=None, help="results folder (default results/<name>/)")
     r.add_argument("--quiet", action="store_true", help="no progress bar, no build messages")
     r.add_argument("--algorithm", choices=ALGORITHMS, default=None, help="override the scenario's master algorithm")
@@ -250,12 +262,16 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("--fail-on-loss", action="store_true",
                    help=f"exit {LOSS_EXIT} when the run completed but the vehicle breached the surface, tumbled or "
                         "lost control (for scripts)")
+    plot.add_record_option(r)
     r.set_defaults(func=cmd_run)
     e = sub.add_parser("export", help="write a scenario as an SSP 1.0 archive (FMUs, system, parameters)")
-    e.add_argument("scenario", type=Path, help="scenario TOML file")
+    e.add_argument("scenario", type=scenario_file, help="scenario TOML file (or the name of one of the package's)")
     e.add_argument("--ssp", type=Path, required=True, help="the .ssp file to write")
     e.add_argument("--quiet", action="store_true", help="no build messages")
     e.add_argument("--fmu-dir", type=Path, default=None, help="where FMUs are built (default fmus/)")
+    e.add_argument("--master", choices=ALGORITHMS, default=None,
+                   help="the master the archive is made for: jacobi (libcosim) sets the controllers' lag "
+                        "compensation (lag_steps = 2) and the algorithm; default: the scenario as it is")
     e.set_defaults(func=cmd_export)
     ls = sub.add_parser("list", help="list the scenarios and the FMUs that can be built")
     ls.add_argument("--scenarios", type=Path, default=None, help="scenario folder (default scenarios/)")
@@ -269,6 +285,8 @@ def parser() -> argparse.ArgumentParser:
     b.add_argument("names", nargs="*")
     b.add_argument("--fmu-dir", type=Path, default=None)
     b.set_defaults(func=cmd_build)
+    plot.add_parser(sub)
+    compare.add_parser(sub)
     return p
 
 

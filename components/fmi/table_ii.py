@@ -43,7 +43,7 @@ def physics_params() -> Tuple[Param, ...]:
     from ..waves import physics
     default = physics.PRESETS["paper"]
     return tuple(Param(name, getattr(default, name),
-                       description=f"{physics.DESCRIPTIONS[name]}: {' or '.join(allowed)}", kind=str)
+                       description=f"{physics.DESCRIPTIONS[name]}: {' or '.join(allowed)}", choices=allowed)
                  for name, allowed in physics.TERMS.items())
 
 

@@ -6,12 +6,12 @@ import math
 import numpy as np
 import pytest
 
-from components.fmi import build
 from orchestrator import scenario as sc
 from orchestrator.inprocess import declared_parameters, run_inprocess, slave_class
 from orchestrator.run import run
 
-FMUS = ("WaveField", "Vehicle", "EKF", "Reference", "CPD")
+pytestmark = pytest.mark.slow   # co-simulations of the C-PD loop
+
 CPD = """
 name = "cpd_short"
 description = "C-PD, sea state W1, short mission"
@@ -75,10 +75,8 @@ record = ["vehicle.eta", "vehicle.nu", "vehicle.y", "ekf.x_hat", "reference.x_re
 
 
 @pytest.fixture(scope="module")
-def fmu_dir(tmp_path_factory):
-    dest = tmp_path_factory.mktemp("fmus")
-    build.ensure_built(FMUS, dest, log=None)
-    return dest
+def fmu_dir(project_fmu_dir):
+    return project_fmu_dir
 
 
 @pytest.fixture(scope="module")

@@ -9,6 +9,9 @@ from orchestrator.study import planning
 from .test_scenario import BASE
 
 PLAIN = [k for k in keys.SCENARIO_KEYS if k.section in ("sea", "noise", "geometry")]
+# The sea from data names files and depends on its sibling keys: accepted and parsed in
+# tests/orchestrator/test_measured_sea.py; here only the refusal of a wrong type.
+FROM_FILE = {"sea.spectrum", "sea.spectrum_time", "sea.record"}
 # A value of the wrong type for each declared type.
 WRONG = {"number": '"fast"', "seed": "-1", "boolean": '"yes"', "string": "3", "choice": '"nope"',
          "integer": "1.5", "list of strings": "[1]", "table": "3"}
@@ -20,7 +23,7 @@ def _with(section: str, name: str, value: str) -> str:
     return BASE + f"\n[{section}]\n{name} = {value}\n"
 
 
-@pytest.mark.parametrize("key", PLAIN, ids=lambda k: k.path)
+@pytest.mark.parametrize("key", [k for k in PLAIN if k.path not in FROM_FILE], ids=lambda k: k.path)
 def test_every_plain_scenario_key_is_accepted_and_kept(key):
     value = f'"{key.choices[0]}"' if key.choices else GOOD[key.type]
     s = sc.loads(_with(key.section, key.name, value))
@@ -52,7 +55,8 @@ SAMPLE = {"experiment.start": "0.0", "experiment.step": "0.1", "experiment.warmu
 
 
 @pytest.mark.parametrize("key", [k for k in keys.SCENARIO_KEYS if k.section in sc._SECTIONS
-                                 and k.path != "experiment.stop"], ids=lambda k: k.path)
+                                 and k.path != "experiment.stop" and k.path not in FROM_FILE],
+                         ids=lambda k: k.path)
 def test_every_declared_section_key_parses(key):
     value = SAMPLE.get(key.path) or ('"a.y"' if key.section == "metrics" else None) or (
         f'"{key.choices[0]}"' if key.choices else GOOD[key.type])
