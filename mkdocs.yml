@@ -28,6 +28,7 @@ nav:
       - guide/python-api.md
       - guide/own-controller.md
       - guide/look-and-compare.md
+      - guide/own-sea.md
       - guide/command-line.md
   - FMUs in other tools:
       - fmi/index.md
