@@ -147,7 +147,7 @@ import numpy as np
 from .. import checks
 from ..component import Component
 from ..parameters import TABLE_II, BlueROV2
-from . import nmpc_ocp
+from . import nmpc_ocp, nmpc_rti
 from .cpd import PREVIOUS_GAINS, CascadedPD
 from .lag import LagPredictor, lag_steps as _lag_steps
 from .nmpc_ocp import NP, NU, NX, OcpConfig
@@ -170,9 +170,15 @@ FALLBACK_NONE, FALLBACK_PLAN, FALLBACK_CPD = 0, 1, 2
 # thrusters Gauss-Newton needs tens of iterations (large multipliers times the neglected
 # curvature of the dynamics): max_iter = 100 bounds a solve to ~50 ms, inside the 100 ms
 # step, and a solve still unconverged then is a fallback.
+# The real-time iteration and the converged SQP of ``nmpc_rti``: tol bounds the shooting gaps
+# and tol_du the last step (infinity norms; ``nmpc_rti`` docstring, "SQP"), tight enough that
+# the converged SQP's first control equals a tight IPOPT solution's to 1e-6 relative
+# (benchmarks/bench_rti.py); the RTI takes one step per sample (its first solve converges).
 SOLVER_DEFAULTS = {
     "ipopt": {"hessian": "exact", "max_iter": 100, "tol": 1e-6, "tol_du": 1e-6},
     "sqpmethod": {"hessian": "gauss-newton", "max_iter": 100, "tol": 1e-6, "tol_du": 1e-1},
+    "rti": {"hessian": "gauss-newton", "max_iter": 1, "tol": 1e-8, "tol_du": 1e-8},
+    "sqp": {"hessian": "gauss-newton", "max_iter": 50, "tol": 1e-8, "tol_du": 1e-8},
 }
 
 
@@ -229,7 +235,8 @@ class NMPC(Component):
                  n_substeps: int = 1, codegen: bool = True, use_preview: bool = True,
                  time_limit: float = 0.0, time_limit_action: str = "count",
                  timing: bool = True, max_horizon: Optional[int] = None, params: BlueROV2 = TABLE_II,
-                 lag_steps: int = 0, load_velocity: str = "linearised"):
+                 lag_steps: int = 0, load_velocity: str = "linearised",
+                 pitch_max: float = 0.0, pitch_rate_max: float = 0.0, soft_weight: float = 1.0e3):
         if solver not in SOLVER_DEFAULTS:
             raise ValueError(f"solver must be one of {tuple(SOLVER_DEFAULTS)}, got {solver!r}")
         if load_velocity not in LOAD_VELOCITY:
@@ -247,6 +254,7 @@ class NMPC(Component):
             tol=d["tol"] if tol is None else tol,
             tol_du=d["tol_du"] if tol_du is None else tol_du,
             n_substeps=n_substeps, codegen=codegen, load_velocity=load_velocity == "linearised",
+            pitch_max=pitch_max, pitch_rate_max=pitch_rate_max, soft_weight=soft_weight,
             params=params)
         if max_horizon is not None:
             max_horizon = checks.integer("max_horizon", max_horizon, minimum=1)
@@ -267,9 +275,16 @@ class NMPC(Component):
         # dtau_dnu (the paper's physics, or no preview) solves the held problem, the same
         # problem without the Jacobian's parameters and terms, so those runs neither pay
         # for it nor change (the two have the same variables, so the warm start carries over).
-        self.ocp = nmpc_ocp.tracking_ocp(dataclasses.replace(self.config, load_velocity=False))
-        self._ocp_linearised = (nmpc_ocp.tracking_ocp(self.config) if self.config.load_velocity
-                                else None)
+        self.rti = self.config.solver in nmpc_ocp.QP_ENGINE_SOLVERS
+        if self.rti:
+            # One solver for both: it takes the load's Jacobian per step (``nmpc_rti``), and
+            # keeps this controller's QP workspace and prepared QP.
+            self.ocp = nmpc_rti.RtiSolver(nmpc_rti.rti_ocp(self.config))
+            self._ocp_linearised = None
+        else:
+            self.ocp = nmpc_ocp.tracking_ocp(dataclasses.replace(self.config, load_velocity=False))
+            self._ocp_linearised = (nmpc_ocp.tracking_ocp(self.config) if self.config.load_velocity
+                                    else None)
         for ocp in (self.ocp, self._ocp_linearised):
             if ocp is not None and ocp.codegen_error:
                 # Every instance says so (the problem is shared per process, built once).
@@ -301,6 +316,9 @@ class NMPC(Component):
         self._generation = 0
         self._cache = None
         self._held: Optional[Dict[str, np.ndarray]] = None   # lag mode: the outputs held
+        self._predicted = None        # RTI: the next problem's parameters, prepared for
+        if self.rti:
+            self.ocp.prepared = None
         if self._lag is not None:
             self._lag.reset()
 
@@ -312,6 +330,8 @@ class NMPC(Component):
             "plan_age": self._plan_age, "mu_prev": self._mu_prev.tolist(),
             "fallbacks": self._fallbacks, "overruns": self._overruns,
             "cpd": self.cpd.get_state(),
+            **({} if not self.rti else {"rti": None if self._predicted is None else {
+                k: None if v is None else v.tolist() for k, v in self._predicted.items()}}),
             **({} if self._lag is None else {"lag": {
                 "predictor": self._lag.get_state(),
                 "held": None if self._held is None else {k: v.tolist() for k, v in self._held.items()}}}),
@@ -319,6 +339,8 @@ class NMPC(Component):
 
     def set_state(self, state: Dict[str, Any]) -> None:
         keys = ("w", "lam_x", "lam_g", "plan", "plan_age", "mu_prev", "fallbacks", "overruns", "cpd")
+        if self.rti:
+            keys += ("rti",)
         if self._lag is not None:
             keys += ("lag",)
         if not isinstance(state, dict) or set(state) != set(keys):
@@ -346,6 +368,16 @@ class NMPC(Component):
                 held = {k: checks.finite(f"state.lag.held.{k}", v, shape=(sizes[k],)).copy()
                         for k, v in lag_state["held"].items()}
             self._lag.set_state(lag_state["predictor"])
+        predicted = None
+        if self.rti and state["rti"] is not None:
+            r = state["rti"]
+            if not isinstance(r, dict) or set(r) != {"ref", "tau_E", "dtau_dnu"} or w is None:
+                raise ValueError(f"state.rti must be None or have the keys 'ref', 'tau_E', 'dtau_dnu' "
+                                 f"(with a warm start w), got {r!r}")
+            predicted = {"ref": checks.finite("state.rti.ref", r["ref"], shape=(c.N, NP)).copy(),
+                         "tau_E": checks.finite("state.rti.tau_E", r["tau_E"], shape=(c.N, NP)).copy(),
+                         "dtau_dnu": None if r["dtau_dnu"] is None else checks.finite(
+                             "state.rti.dtau_dnu", r["dtau_dnu"], shape=(c.N, 9)).copy()}
         self.cpd.set_state(state["cpd"])
         self._held = held
         self._w, self._plan, self._lam_x, self._lam_g = w, plan, lam_x, lam_g
@@ -353,6 +385,8 @@ class NMPC(Component):
         self._fallbacks, self._overruns = fallbacks, overruns
         self._generation += 1
         self._cache = None
+        if self.rti:
+            self._prepare(predicted)
 
     # -- one decision -----------------------------------------------------------------------
     def _read(self, inputs):
@@ -385,7 +419,12 @@ class NMPC(Component):
                None if jac is None else jac.tobytes())
         if self._cache is not None and self._cache[0] == key:
             return self._cache[1]
-        if jac is not None and jac.any():
+        if self.rti:
+            # The RTI linearises at the shifted previous solution as it is (its initial state
+            # is embedded in the QP, ``nmpc_rti``); None: the first solve, a converged SQP.
+            sol = self.ocp.solve(x_hat, ref[1:], tau_E, self._mu_prev, self._w, self._lam_x, self._lam_g,
+                                 jac if jac is not None and jac.any() else None)
+        elif jac is not None and jac.any():
             sol = self._ocp_linearised.solve(x_hat, ref[1:], tau_E, self._mu_prev, self._guess(x_hat),
                                              self._lam_x, self._lam_g, jac)
         else:
@@ -482,6 +521,35 @@ class NMPC(Component):
         self.cpd.advance(t, h, {"x_hat": x_hat, "x_ref": ref_now})
         self._generation += 1
         self._cache = None
+        if self.rti:
+            self._prepare(self._predict(inputs) if self._w is not None else None)
+
+    def _predict(self, inputs) -> Dict[str, Optional[np.ndarray]]:
+        """The next problem's parameters from this step's inputs, one row later (the last row
+        repeated where the inputs end): the RTI prepares its next QP with them."""
+        N = self.N
+        _, _, _, use, _ = self._read(inputs)
+        rows = np.arange(1, N + 1)
+
+        def later(name, width, first):
+            table = _vector(inputs, name, minimum=width * N, width=width).reshape(-1, width)
+            return table[np.minimum(rows + first, len(table) - 1)]
+        jac = None
+        if use and self.config.load_velocity and "dtau_dnu" in inputs:
+            jac = later("dtau_dnu", 9, 0)
+            jac = jac if jac.any() else None
+        return {"ref": later("x_ref_horizon", NP, 1),
+                "tau_E": later("tau_pred", NP, 0) if use else np.zeros((N, NP)),
+                "dtau_dnu": jac}
+
+    def _prepare(self, predicted) -> None:
+        """The RTI's preparation of the next QP at the warm start (``nmpc_rti``)."""
+        self._predicted = predicted
+        self.ocp.prepared = None
+        if predicted is not None:
+            self.ocp.prepare(self._w, predicted["ref"], predicted["tau_E"], self._mu_prev,
+                             predicted["dtau_dnu"], self._w[self.layout.x[0][3:]],
+                             self._lam_g[NX * (self.N + 1)])
 
     # -- convenience ------------------------------------------------------------------------
     @property
@@ -505,9 +573,17 @@ class NMPC(Component):
 
 def _shift_constraint_multipliers(lam_g: np.ndarray, N: int) -> np.ndarray:
     """Constraint multipliers one step later. Rows: x_0 = x_hat (6), the N shooting gaps
-    x_{k+1} - F(x_k, ...) (6 each), the terminal set (1). The gap ending at x_1 becomes the
-    initial-value row (the same sign on the same state), the others move up one stage, the
-    last is repeated, the terminal multiplier is kept."""
-    gaps = lam_g[:NX * (N + 1)].reshape(N + 1, NX)
-    shifted = np.concatenate([gaps[1:], gaps[-1:]])
-    return np.concatenate([shifted.ravel(), lam_g[NX * (N + 1):]])
+    x_{k+1} - F(x_k, ...) (6 each), the terminal set (1), and with the soft state set its
+    upper and lower rows (2 per stage 1..N each). The gap ending at x_1 becomes the
+    initial-value row (the same sign on the same state), the others (and the state set's rows)
+    move up one stage, the last is repeated, the terminal multiplier is kept."""
+    def later(block, width):
+        rows = block.reshape(-1, width)
+        return np.concatenate([rows[1:], rows[-1:]]).ravel()
+    n_term = NX * (N + 1)
+    out = [later(lam_g[:n_term], NX), lam_g[n_term:n_term + 1]]
+    soft = lam_g[n_term + 1:]
+    if soft.size:
+        half = soft.size // 2
+        out += [later(soft[:half], 2), later(soft[half:], 2)]
+    return np.concatenate(out)

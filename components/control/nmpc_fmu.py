@@ -31,7 +31,8 @@ class NMPC(ComponentSlave):
         Param("terminal", "soft", description="terminal set: soft (exact penalty) or hard", kind=str),
         Param("terminal_radius", 0.5, "m", "radius of the terminal disc about the reference position"),
         Param("terminal_weight", 1.0e3, "1", "penalty on the terminal slack (per m^2), soft terminal set"),
-        Param("solver", "ipopt", description="ipopt (the paper's) or sqpmethod", kind=str),
+        Param("solver", "ipopt", description="ipopt (the paper's), sqpmethod, rti (real-time iteration) or sqp "
+              "(converged; rti and sqp: Gauss-Newton, condensed QPs by DAQP)", kind=str),
         Param("qp_solver", "qrqp", description="QP solver of sqpmethod", kind=str),
         Param("hessian", "auto", description="exact, gauss-newton, or auto (the solver's default)", kind=str),
         Param("max_iter", -1, description="solver iteration limit; -1: the solver's default", kind=int),
@@ -46,6 +47,9 @@ class NMPC(ComponentSlave):
         Param("time_limit", 0.0, "s", "solve wall-time limit; 0: none"),
         Param("time_limit_action", "count", description="count: only count overruns; fallback: treat as failed",
               kind=str),
+        Param("pitch_max", 0.0, "rad", "state set: |theta| <= pitch_max, a soft bound (exact penalty); 0: none"),
+        Param("pitch_rate_max", 0.0, "rad/s", "state set: |q| <= pitch_rate_max, a soft bound; 0: none"),
+        Param("soft_weight", 1.0e3, "1", "penalty per unit of state-set violation (per rad, rad/s and stage)"),
         Param("timing", True, description="report solve wall times (false: stats.solve_time = 0)", kind=bool),
     ) + rov_params() + (LAG,)
     INPUTS = (
@@ -80,4 +84,5 @@ class NMPC(ComponentSlave):
             max_iter=_default(p["max_iter"], -1), tol=_default(p["tol"], 0.0), tol_du=_default(p["tol_du"], 0.0),
             n_substeps=p["n_substeps"], codegen=p["codegen"], use_preview=p["use_preview"], time_limit=p["time_limit"],
             time_limit_action=p["time_limit_action"], timing=p["timing"], max_horizon=HORIZON_MAX,
-            params=rov_from(p), lag_steps=p["lag_steps"], load_velocity=p["load_velocity"])
+            params=rov_from(p), lag_steps=p["lag_steps"], load_velocity=p["load_velocity"],
+            pitch_max=p["pitch_max"], pitch_rate_max=p["pitch_rate_max"], soft_weight=p["soft_weight"])

@@ -102,7 +102,10 @@ from ..vehicle import dynamics, thrusters
 from ..vehicle.integrate import rk4_step
 
 NX, NU, NP = 6, 3, 3           # state, control, pose sizes
-SOLVERS = ("ipopt", "sqpmethod")
+SOLVERS = ("ipopt", "sqpmethod", "rti", "sqp")
+"""IPOPT (the paper's), CasADi's SQP method, and the real-time iteration and converged SQP of
+``components.control.nmpc_rti`` (Gauss-Newton, condensed QPs by DAQP)."""
+QP_ENGINE_SOLVERS = ("rti", "sqp")
 QP_SOLVERS = ("qrqp", "osqp", "qpoases", "hpipm", "daqp", "proxqp", "highs")
 HESSIANS = ("exact", "gauss-newton")
 TERMINALS = ("soft", "hard")
@@ -155,6 +158,9 @@ class OcpConfig:
     n_substeps: int = 1
     codegen: bool = True
     load_velocity: bool = False
+    pitch_max: float = 0.0
+    pitch_rate_max: float = 0.0
+    soft_weight: float = 1.0e3
     params: BlueROV2 = TABLE_II
 
     def __post_init__(self):
@@ -183,18 +189,32 @@ class OcpConfig:
             raise ValueError(f"codegen must be True or False, got {self.codegen!r}")
         if not isinstance(self.load_velocity, (bool, np.bool_)):
             raise ValueError(f"load_velocity must be True or False, got {self.load_velocity!r}")
+        checks.non_negative("pitch_max", self.pitch_max)
+        checks.non_negative("pitch_rate_max", self.pitch_rate_max)
+        if (self.pitch_max > 0.0) != (self.pitch_rate_max > 0.0):
+            raise ValueError(f"pitch_max and pitch_rate_max bound the state set together: both > 0 or "
+                             f"both 0 (none), got {self.pitch_max!r} and {self.pitch_rate_max!r}")
+        checks.positive("soft_weight", self.soft_weight)
+        if self.solver in QP_ENGINE_SOLVERS and self.hessian != "gauss-newton":
+            raise ValueError(f"solver {self.solver!r} takes the Gauss-Newton Hessian only, got "
+                             f"hessian={self.hessian!r}")
         if not isinstance(self.params, BlueROV2):
             raise ValueError(f"params must be a BlueROV2, got {self.params!r}")
 
     @property
+    def n_soft(self) -> int:
+        """Number of slacks of the soft state set (pitch and pitch rate at stages 1..N)."""
+        return 2 * self.N if self.pitch_max > 0.0 else 0
+
+    @property
     def n_w(self) -> int:
         """Number of decision variables."""
-        return (NX + NU) * self.N + NX + 1
+        return (NX + NU) * self.N + NX + 1 + self.n_soft
 
     @property
     def n_g(self) -> int:
         """Number of constraints."""
-        return NX * (self.N + 1) + 1
+        return NX * (self.N + 1) + 1 + 2 * self.n_soft
 
 
 @dataclass
@@ -215,14 +235,16 @@ class Solution:
 
 
 class Layout:
-    """Index maps of w for one horizon N (module docstring)."""
+    """Index maps of w for one horizon N (module docstring); ``n_soft`` slacks of the state
+    set follow s, two per stage 1..N (pitch, pitch rate)."""
 
-    def __init__(self, N: int):
+    def __init__(self, N: int, n_soft: int = 0):
         self.N = N
         stride = NX + NU
         self.x = np.array([[stride * k + i for i in range(NX)] for k in range(N + 1)])
         self.u = np.array([[stride * k + NX + i for i in range(NU)] for k in range(N)])
         self.s = stride * N + NX
+        self.sigma = self.s + 1 + np.arange(n_soft).reshape(-1, 2)
 
     def states(self, w: np.ndarray) -> np.ndarray:
         """(N + 1, 6) predicted states."""
@@ -232,11 +254,13 @@ class Layout:
         """(N, 3) planned controls."""
         return w[self.u]
 
-    def pack(self, X: np.ndarray, U: np.ndarray, s: float = 0.0) -> np.ndarray:
-        w = np.zeros(self.s + 1)
+    def pack(self, X: np.ndarray, U: np.ndarray, s: float = 0.0, sigma=None) -> np.ndarray:
+        w = np.zeros(self.s + 1 + self.sigma.size)
         w[self.x] = X
         w[self.u] = U
         w[self.s] = s
+        if sigma is not None:
+            w[self.sigma] = sigma
         return w
 
     def shift(self, w: np.ndarray, steps: int = 1) -> np.ndarray:
@@ -246,7 +270,11 @@ class Layout:
         n = min(steps, self.N)
         X = np.concatenate([X[n:], np.repeat(X[-1:], n, axis=0)])
         U = np.concatenate([U[n:], np.repeat(U[-1:], n, axis=0)])
-        return self.pack(X, U, w[self.s])
+        sigma = None
+        if self.sigma.size:
+            S = w[self.sigma]
+            sigma = np.concatenate([S[n:], np.repeat(S[-1:], n, axis=0)])
+        return self.pack(X, U, w[self.s], sigma)
 
 
 def shooting_step(config: OcpConfig):
@@ -292,7 +320,9 @@ class TrackingOcp:
         uses none)."""
         import casadi
         self.config = c = config
-        self.layout = Layout(c.N)
+        if c.solver in QP_ENGINE_SOLVERS:
+            raise ValueError(f"solver {c.solver!r} is components.control.nmpc_rti's, not an nlpsol")
+        self.layout = Layout(c.N, c.n_soft)
         nlp, hess_lag = _nlp(c)
         # Silent: no banner, no iteration log, no warnings of evaluations at trial points
         # (a failed solve is reported through the status instead).
@@ -330,8 +360,13 @@ class TrackingOcp:
         ubx[lay.s] = np.inf if c.terminal == "soft" else 0.0
         lbg = np.zeros(c.n_g)
         ubg = np.zeros(c.n_g)
-        lbg[-1] = -np.inf
-        ubg[-1] = c.terminal_radius ** 2
+        n_term = NX * (c.N + 1)
+        lbg[n_term] = -np.inf
+        ubg[n_term] = c.terminal_radius ** 2
+        if c.n_soft:
+            lbx[lay.sigma] = 0.0
+            lbg[n_term + 1:] = -np.inf
+            ubg[n_term + 1:] = np.tile([c.pitch_max, c.pitch_rate_max], 2 * c.N)
         self.bounds = (lbx, ubx, lbg, ubg)
 
     def parameters(self, x_hat, ref, tau_E, mu_prev, dtau_dnu=None) -> np.ndarray:
@@ -429,12 +464,20 @@ def _nlp(c: OcpConfig):
     g_term = casadi.dot(e_N, e_N) - s
     F = shooting_step(c).map(N)
     g = casadi.vertcat(X[:, 0] - x_hat, casadi.vec(X_next - F(X, U, tau_E, *extra)), g_term)
+    if c.n_soft:
+        # The state set: |theta_k| <= pitch_max + sigma, |q_k| <= pitch_rate_max + sigma',
+        # k = 1..N, slacks sigma >= 0 with the exact penalty soft_weight per unit (rad, rad/s).
+        sigma = casadi.reshape(w[stride * N + NX + 1:], 2, N)      # column k-1: stage k
+        soft = X_next[[2, 5], :]
+        g = casadi.vertcat(g, casadi.vec(soft - sigma), casadi.vec(-soft - sigma))
+        J = J + c.soft_weight * casadi.sum1(casadi.vec(sigma))
     nlp = {"x": w, "p": p, "f": J, "g": g}
     if c.hessian != "gauss-newton":
         return nlp, None
     lam_f = casadi.MX.sym("lam_f")
     lam_g = casadi.MX.sym("lam_g", c.n_g)
-    H = lam_f * casadi.hessian(J, w)[0] + lam_g[-1] * casadi.hessian(g_term, w)[0]
+    lam_term = lam_g[-1] if not c.n_soft else lam_g[NX * (N + 1)]
+    H = lam_f * casadi.hessian(J, w)[0] + lam_term * casadi.hessian(g_term, w)[0]
     # Named as the solver's own Hessian (IPOPT takes the upper triangle) so that a compiled
     # library provides it.
     out = "hess_gamma_x_x"

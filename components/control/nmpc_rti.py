@@ -1,0 +1,603 @@
+"""The NMPC's problem (``nmpc_ocp``) by Gauss-Newton SQP on its multiple-shooting form, each
+QP condensed to the controls and solved by DAQP, a dual active-set method, warm-started from
+the last active set: ``solver="rti"`` (one SQP step per sample, the real-time iteration) and
+``solver="sqp"`` (iterated to convergence).
+
+The QP of one SQP step at the linearisation point w_bar = (x_bar_k, u_bar_k, s_bar, sigma_bar)
+(Gauss-Newton: the cost is a sum of squares of affine residuals, so its Hessian is exact and
+constant; the curvature of the shooting constraints is left out)::
+
+    min   J(w_bar + dw) to second order
+    s.t.  dx_0 = x_hat - x_bar_0                                   (initial value embedding)
+          dx_{k+1} = A_k dx_k + B_k du_k + D_k dl_k + c_k          (linearised RK4 step)
+          |u_bar_k + du_k| <= 1, the terminal disc and the state set linearised
+
+with A_k, B_k, D_k the Jacobians of the shooting step F (``nmpc_ocp.shooting_step``) in the
+state, the control and the load held over the stage, c_k = F(x_bar_k, u_bar_k, l_k) -
+x_bar_{k+1} the shooting gap, and dl_k the change of the stage's load from the one the
+linearisation used. The load of stage k is l_k = tau_E,k + J_k (nu_k - nu_hat) with
+``load_velocity`` (J_k = dtau_dnu[k]), else tau_E,k: so A_k gets D_k J_k on the velocity.
+Eliminating dx (condensing) leaves a dense QP in z = [du (3 N), ds, dsigma]: 61 variables
+with simple bounds and one row (the terminal disc) for the paper's problem, plus 2 N slacks
+and 4 N rows with the soft state set.
+
+Preparation and feedback (the real-time split). What depends only on the linearisation point
+and the parameters known one step ahead is done in the preparation, right after the previous
+control has been applied (the NMPC's ``advance``): the Jacobians (one call of a compiled,
+cached CasADi function, ``codegen``), the condensing (numpy), the condensed Hessian and its
+factorisation inside DAQP. The parameters of the next problem are predicted from this step's
+inputs, one row later (the reference, the preview and its Jacobian at t + (k + 1) dt). The
+feedback, when the new estimate and preview arrive, only forms the gradient and bounds from
+the deviations (x_hat - x_bar_0, the reference's, the load's; first order, exact in the
+reference and the initial state), solves the QP from the last active set and expands the
+plan: a few matrix-vector products and DAQP's warm-started solve with H already factorised.
+
+Hessian regularisation. The slacks enter the cost linearly (exact penalties), so the
+condensed Hessian is singular in them; the QP adds ``SLACK_PROXIMAL`` ds^2 (and per slack of
+the state set). A Hessian approximation changes the step, never the fixed point: a converged
+SQP solves the same problem as IPOPT (tested). The terminal constraint's own curvature
+2 lambda_f on p_N (lambda_f its multiplier of the last QP) is kept, as the Gauss-Newton
+Hessian of ``nmpc_ocp`` does.
+
+Active set and determinism. Each QP starts from the active set of the previous solution
+shifted by one stage (the bound and row multipliers, shifted as the NMPC shifts its warm
+start), passed to DAQP explicitly every time; DAQP's workspace is updated in a fixed order
+(H and A in the preparation, gradient, bounds and active set in the feedback), whose result
+does not depend on the workspace's history (tested). So a solve is a function of the
+linearisation point, the multipliers and the inputs, and a controller restored from its state
+continues bit-identically. A QP that fails from the warm start is solved once more from an
+empty active set; one that fails again (DAQP's exit flag not optimal, a non-finite step) is a
+failed solve, and the NMPC falls back (``components.control.nmpc``, "Fallback").
+
+SQP. ``solver="sqp"`` repeats the step at the new iterate with the current parameters until
+the step is below ``tol_du`` (infinity norm over controls, states and slacks) and the
+shooting gaps below ``tol``; ``max_iter`` steps without convergence are an iteration limit.
+The RTI's first solve, with no previous solution, is such a converged SQP from the estimate
+held and mu = 0 (an RTI step from a cold guess would apply a poor first control).
+"""
+from __future__ import annotations
+
+import dataclasses
+import time
+from typing import Dict, Optional
+
+import numpy as np
+
+from . import codegen
+from .nmpc_ocp import (FAILED, INFEASIBLE, ITERATION_LIMIT, NP, NU, NX, SOLVED, Layout, OcpConfig,
+                       Solution, shooting_step)
+
+DAQP_INF = 1.0e30               # DAQP's infinity (its bounds beyond it are absent)
+DAQP_ACTIVE, DAQP_LOWER = 1, 2  # DAQP's constraint flags: in the working set, at the lower bound
+SLACK_PROXIMAL = 1.0            # Hessian regularisation of each slack (module docstring)
+COLD_START_ITER = 30            # SQP iterations of the RTI's first solve
+LINE_SEARCH_STEPS = 8           # step halvings of the SQP's line search at most
+MERIT_PENALTY = 1.0e3           # weight of the constraint violation in the merit function
+SOFT_ROWS = (2, 5)              # the state set's components: theta, q (``OcpConfig.pitch_max``)
+_DAQP_STATUS = {-1: INFEASIBLE, -4: ITERATION_LIMIT}
+
+
+def _linearisation(c: OcpConfig):
+    """The mapped shooting step with the held load and its Jacobians, as a ``casadi.Function``:
+    (X (6, N), U (3, N), L (3, N)) -> (X_next (6, N), A (6, 6 N), B (6, 3 N), D (6, 3 N))."""
+    import casadi
+    F = shooting_step(dataclasses.replace(c, load_velocity=False))
+    x, mu, load = casadi.SX.sym("x", NX), casadi.SX.sym("mu", NU), casadi.SX.sym("load", NP)
+    xn = F(x, mu, load)
+    # Dense outputs: the numeric call reads every entry (A has structural zeros).
+    jac = [casadi.densify(casadi.jacobian(xn, v)) for v in (x, mu, load)]
+    stage = casadi.Function("rti_stage", [x, mu, load], [xn, *jac],
+                            ["x", "mu", "load"], ["x_next", "A", "B", "D"])
+    return stage.map("rti_lin", "serial", c.N, [], [])
+
+
+def _compiled(function, name: str):
+    """``function`` compiled into the disk cache (``codegen``) and loaded; raises CodegenError."""
+    import casadi
+    source = codegen.generate_source([function], name)
+    for attempt in range(2):
+        path = codegen.library(source, name)
+        try:
+            return casadi.external(function.name(), str(path))
+        except RuntimeError as e:
+            codegen.discard(path)
+            if attempt:
+                raise codegen.CodegenError(f"cannot load {path}: {e}") from e
+
+
+CONDENSE_C = r"""
+/* Condensing of the linearised shooting steps (components/control/nmpc_rti.py, prepare):
+   dx_{k+1} = A_k dx_k + [B_k D_k] [du_k; dl_k] + c_k, dx_0 = [I 0 ...], over the columns
+   [dx_0 (6), 1, then du_j (3), dl_j (3) per stage j]; at stage k only the first 7 + 6 k
+   columns are nonzero. G: (N + 1) x 6 x (6 N + 7), row-major, G[0] set and the rest zero
+   on entry. A: N x 6 x 6, BD: N x 6 x 6, gaps: N x 6, all row-major. */
+void rti_condense(int N, const double *A, const double *BD, const double *gaps, double *G)
+{
+    const int nc = 6 * N + 7;
+    for (int k = 0; k < N; ++k) {
+        const int n = 7 + 6 * k;
+        const double *Ak = A + 36 * k, *Gk = G + (long)k * 6 * nc;
+        double *Gn = G + (long)(k + 1) * 6 * nc;
+        for (int i = 0; i < 6; ++i) {
+            double *row = Gn + i * nc;
+            for (int l = 0; l < 6; ++l) {
+                const double a = Ak[6 * i + l];
+                const double *src = Gk + l * nc;
+                for (int j = 0; j < n; ++j)
+                    row[j] += a * src[j];
+            }
+            row[6] += gaps[6 * k + i];
+            for (int j = 0; j < 6; ++j)
+                row[n + j] = BD[36 * k + 6 * i + j];
+        }
+    }
+}
+"""
+
+
+def condense_numpy(A, BD, gaps, G) -> np.ndarray:
+    """``CONDENSE_C``'s recursion in numpy (the fallback without a compiler, and its test)."""
+    N = len(A)
+    for k in range(N):
+        n = NX + 1 + 2 * NU * k
+        G[k + 1, :, :n] = A[k] @ G[k, :, :n]
+        G[k + 1, :, NX] += gaps[k]
+        G[k + 1, :, n:n + 2 * NU] = BD[k]
+    return G
+
+
+def _condense_library():
+    """``CONDENSE_C`` compiled into the disk cache (``codegen``) and loaded with ctypes."""
+    import ctypes
+    path = codegen.library(CONDENSE_C, "nmpc_rti_condense")
+    try:
+        lib = ctypes.CDLL(str(path))
+    except OSError as e:
+        codegen.discard(path)
+        raise codegen.CodegenError(f"cannot load {path}: {e}") from e
+    f = lib.rti_condense
+    f.argtypes = [ctypes.c_int] + [ctypes.c_void_p] * 4
+    f.restype = None
+    return f
+
+
+class _Call:
+    """In-place numeric calls of a ``casadi.Function`` with dense inputs and outputs."""
+
+    def __init__(self, function):
+        self._buffer, self._eval = function.buffer()
+        self.args = [np.zeros(function.sparsity_in(i).numel()) for i in range(function.n_in())]
+        self.res = [np.zeros(function.sparsity_out(i).numel()) for i in range(function.n_out())]
+        for i, a in enumerate(self.args):
+            self._buffer.set_arg(i, memoryview(a))
+        for i, r in enumerate(self.res):
+            self._buffer.set_res(i, memoryview(r))
+
+    def __call__(self):
+        self._eval()
+
+
+@dataclasses.dataclass
+class Prepared:
+    """The preparation of one QP (module docstring): what the feedback needs."""
+
+    w_bar: np.ndarray          # linearisation point
+    loads: np.ndarray          # (N, 3) the stage loads it used
+    ref: np.ndarray            # (N, 3) the reference r_1..r_N it used
+    mu_prev: np.ndarray        # (3,)
+    G: np.ndarray              # (N + 1, 6, 3 N + 6 + 3 N + 1): dx_k in [du, dx_0, dl, 1]
+    YuW: np.ndarray            # (n_u, 3 N): Yu^T W, the pose rows of G's du columns weighted
+    g_const: np.ndarray        # (nz,) gradient at zero deviations, less the pose term
+    a_f: Optional[np.ndarray]  # (2,) d_bar of the terminal row (2 (p_bar_N - r_N))
+    H: np.ndarray
+    A: np.ndarray              # rows: terminal disc, then the state set's (4 N)
+    lb: np.ndarray             # bounds on z (the feedback adds the rows')
+    ub: np.ndarray
+
+
+class RtiOcp:
+    """The QP engine and the RTI / SQP solve for one :class:`OcpConfig` (``solver`` "rti" or
+    "sqp"). The compiled linearisation is shared per process (``rti_ocp``); each controller
+    makes its own :class:`RtiSolver` with the DAQP workspace."""
+
+    def __init__(self, config: OcpConfig):
+        import casadi
+        self.config = c = config
+        self.layout = Layout(c.N, c.n_soft)
+        lin = _linearisation(c)
+        self.compiled, self.codegen_error = False, None
+        function = None
+        if c.codegen:
+            try:
+                function = _compiled(lin, "nmpc_rti")
+                self.compiled = True
+            except codegen.CodegenError as e:
+                self.codegen_error = str(e)
+        if function is None:
+            function = lin.expand() if isinstance(lin, casadi.Function) else lin
+        self.function = function
+        N = c.N
+        self.n_u = NU * N
+        self.soft_terminal = c.terminal == "soft"
+        self.i_s = self.n_u if self.soft_terminal else None
+        self.i_sigma = self.n_u + int(self.soft_terminal)
+        self.n_sigma = c.n_soft
+        self.nz = self.i_sigma + self.n_sigma
+        self.n_rows = 1 + 2 * self.n_sigma
+        self.soft_max = np.array([c.pitch_max, c.pitch_rate_max])
+        # Constant parts of the Hessian: R on mu, R_delta on its differences (dmu_0 = mu_0 -
+        # mu_prev), the slacks' regularisation; the cost J has no 1/2, the QP's 1/2 z'Hz has.
+        Dm = np.eye(self.n_u) - np.eye(self.n_u, k=-NU)
+        Rd = np.tile(c.R_delta, N)
+        self.H_const = np.zeros((self.nz, self.nz))
+        self.H_const[:self.n_u, :self.n_u] = 2.0 * (np.diag(np.tile(c.R, N)) + Dm.T @ (Rd[:, None] * Dm))
+        diag = np.arange(self.n_u, self.nz)
+        self.H_const[diag, diag] = SLACK_PROXIMAL
+        self.R_grad = self.H_const[:self.n_u, :self.n_u]       # 2 (R + Dm' Rd Dm): gradient of u_bar
+        self.Rd0 = 2.0 * np.array(c.R_delta)                   # gradient of mu_prev on du_0: -2 Rd0 mu_prev
+        self.W = np.concatenate([np.tile(c.Q, N - 1), c.P])    # pose weights of stages 1..N
+        self.cols_u = slice(0, self.n_u)
+        self.cols_x0 = slice(self.n_u, self.n_u + NX)
+        self.cols_l = slice(self.n_u + NX, 2 * self.n_u + NX)
+        self.n_cols = 2 * self.n_u + NX + 1
+        # G's columns [du, dx_0, dl, 1] from the recursion's order (``prepare``).
+        stage = NX + 1 + 2 * NU * np.arange(N)[:, None]
+        self._order = np.concatenate([(stage + np.arange(NU)).ravel(), np.arange(NX),
+                                      (stage + NU + np.arange(NU)).ravel(), [NX]])
+        self._call = _Call(function)
+        self._condense_c = None
+        self._G0 = np.zeros((N + 1, NX, self.n_cols))
+        self._G0[0, :, :NX] = np.eye(NX)
+        # The compiled recursion works in place on these (their addresses passed once made).
+        self._buffers = [np.zeros((N, NX, NX)), np.zeros((N, NX, 2 * NU)), np.zeros((N, NX)),
+                         np.zeros_like(self._G0)]
+        self._pointers = [b.ctypes.data for b in self._buffers]
+        if c.codegen and self.compiled:
+            try:
+                self._condense_c = _condense_library()
+            except codegen.CodegenError as e:
+                self.codegen_error = str(e)
+
+    # -- linearisation and condensing --------------------------------------------------------
+    def _condense(self, A, BD, gaps) -> np.ndarray:
+        """The recursion of ``CONDENSE_C`` (compiled), or its numpy twin without a compiler."""
+        G = self._G0.copy()
+        if self._condense_c is not None:
+            bufs = self._buffers
+            for buf, a in zip(bufs[:3], (A, BD, gaps)):
+                buf[...] = a
+            bufs[3][...] = G
+            self._condense_c(self.config.N, *self._pointers)
+            return bufs[3].copy()
+        return condense_numpy(A, BD, gaps, G)
+
+    def linearise(self, w_bar, loads):
+        """(X_next (N, 6), A (N, 6, 6), B (N, 6, 3), D (N, 6, 3)) at w_bar with the held
+        stage loads (N, 3)."""
+        lay, N = self.layout, self.config.N
+        X, U = lay.states(w_bar), lay.controls(w_bar)
+        call = self._call
+        call.args[0][:] = X[:N].ravel()          # column-major (6, N) == row-major (N, 6)
+        call.args[1][:] = U.ravel()
+        call.args[2][:] = loads.ravel()
+        call()
+        xn, A, B, D = call.res
+        # Column-major (6, 6 N): block k is columns 6k..6k+5.
+        return (xn.reshape(N, NX), A.reshape(N, NX, NX).transpose(0, 2, 1),
+                B.reshape(N, NU, NX).transpose(0, 2, 1), D.reshape(N, NP, NX).transpose(0, 2, 1))
+
+    def rollout(self, x_hat, tau_E, jac) -> np.ndarray:
+        """The cold guess: mu = 0 and the states the model gives for it from x_hat (no gaps)."""
+        lay, N = self.layout, self.config.N
+        w = lay.pack(np.repeat(x_hat[None, :], N + 1, axis=0), np.zeros((N, NU)))
+        for k in range(N):          # stage k's state is final once stages < k are
+            loads = self.stage_loads(w, tau_E, jac, x_hat[3:])
+            w[lay.x[k + 1]] = self.linearise(w, loads)[0][k]
+        return w
+
+    def stage_loads(self, w_bar, tau_E, jac, nu_hat):
+        """The load of each stage at the linearisation point's velocity (module docstring)."""
+        if jac is None:
+            return np.array(tau_E, dtype=float)
+        nu = self.layout.states(w_bar)[:-1, 3:]
+        return tau_E + np.einsum("kij,kj->ki", jac.reshape(-1, 3, 3), nu - nu_hat)
+
+    def prepare(self, w_bar, ref, tau_E, mu_prev, jac=None, nu_hat=None, lam_f: float = 0.0,
+                lin=None) -> Prepared:
+        """Linearise at w_bar with these parameters (or take ``lin``, :meth:`linearise`'s
+        result there), condense, assemble H and the constant parts of the gradient and the
+        rows (module docstring)."""
+        c, lay, N = self.config, self.layout, self.config.N
+        loads = self.stage_loads(w_bar, tau_E, jac, nu_hat)
+        xn, A, B, D = self.linearise(w_bar, loads) if lin is None else lin
+        if jac is not None:       # the load's dependence on the stage's velocity
+            A = A.copy()
+            A[:, :, 3:] += np.einsum("kil,klj->kij", D, jac.reshape(-1, 3, 3))
+        X = lay.states(w_bar)
+        gaps = xn - X[1:]
+        G = self._condense(A, np.concatenate([B, D], axis=2), gaps)[:, :, self._order]
+        Yu = G[1:, :NP, self.cols_u].reshape(NP * N, self.n_u)
+        YuW = (Yu * self.W[:, None]).T
+        H = self.H_const.copy()
+        H[:self.n_u, :self.n_u] += 2.0 * (YuW @ Yu)
+        U = lay.controls(w_bar).ravel()
+        g_const = np.zeros(self.nz)
+        g_const[:self.n_u] = self.R_grad @ U
+        g_const[:NU] -= self.Rd0 * mu_prev
+        lb = np.full(self.nz, -DAQP_INF)
+        ub = np.full(self.nz, DAQP_INF)
+        lb[:self.n_u] = -1.0 - U
+        ub[:self.n_u] = 1.0 - U
+        rows = np.zeros((self.n_rows, self.nz))
+        # Terminal disc |p_N - r_N|^2 - s <= rho^2, linearised at p_bar_N and the reference.
+        d_bar = X[N, :2] - ref[N - 1, :2]
+        Gn = G[N, :2, self.cols_u]
+        rows[0, :self.n_u] = 2.0 * d_bar @ Gn
+        H[:self.n_u, :self.n_u] += 2.0 * max(lam_f, 0.0) * (Gn.T @ Gn)
+        if self.soft_terminal:
+            s_bar = w_bar[lay.s]
+            rows[0, self.i_s] = -1.0
+            g_const[self.i_s] = c.terminal_weight
+            lb[self.i_s] = -s_bar
+        if self.n_sigma:
+            sigma_bar = w_bar[lay.sigma]
+            g_const[self.i_sigma:] = c.soft_weight
+            lb[self.i_sigma:] = -sigma_bar
+            # Rows per stage k = 1..N and component i: +x - sigma <= max, -x - sigma <= max.
+            Gs = G[1:, SOFT_ROWS, self.cols_u]                    # (N, 2, n_u)
+            n = self.n_sigma
+            rows[1:1 + n, :self.n_u] = Gs.reshape(n, self.n_u)
+            rows[1 + n:, :self.n_u] = -Gs.reshape(n, self.n_u)
+            rows[1:1 + n, self.i_sigma:] = -np.eye(n)
+            rows[1 + n:, self.i_sigma:] = -np.eye(n)
+        return Prepared(w_bar=np.array(w_bar), loads=loads, ref=np.array(ref), mu_prev=np.array(mu_prev),
+                        G=G, YuW=YuW, g_const=g_const, a_f=d_bar, H=H, A=rows, lb=lb, ub=ub)
+
+    def qp_data(self, prep: Prepared, x_hat, ref, loads, mu_prev):
+        """The QP's gradient and row bounds at the new inputs, and the affine part of the
+        predicted states (N + 1, 6) (module docstring, "feedback")."""
+        c, lay, N = self.config, self.layout, self.config.N
+        X = lay.states(prep.w_bar)
+        delta = np.empty(self.n_cols - self.n_u)
+        delta[:NX] = x_hat - X[0]
+        delta[NX:-1] = (loads - prep.loads).ravel()
+        delta[-1] = 1.0
+        aff = prep.G[:, :, self.n_u:] @ delta                    # (N + 1, 6)
+        d_ref = ref - prep.ref
+        e = (X[1:, :NP] + aff[1:, :NP] - ref).ravel()           # the pose errors at du = 0
+        g = prep.g_const.copy()
+        g[:self.n_u] += 2.0 * (prep.YuW @ e)
+        g[:NU] -= self.Rd0 * (mu_prev - prep.mu_prev)
+        b_up = np.empty(self.n_rows)
+        d_bar = prep.a_f
+        s_bar = prep.w_bar[lay.s] if self.soft_terminal else 0.0
+        b_up[0] = (c.terminal_radius ** 2 + s_bar - d_bar @ d_bar
+                   - 2.0 * d_bar @ (aff[N, :2] - d_ref[N - 1, :2]))
+        if self.n_sigma:
+            n = self.n_sigma
+            sigma_bar = prep.w_bar[lay.sigma]
+            x_soft = (X[1:, SOFT_ROWS] + aff[1:, SOFT_ROWS]).ravel()
+            limit = np.tile(self.soft_max, N)
+            b_up[1:1 + n] = limit - x_soft + sigma_bar
+            b_up[1 + n:] = limit + x_soft + sigma_bar
+        return g, b_up, aff
+
+    def expand(self, prep: Prepared, z, aff) -> np.ndarray:
+        """The new iterate w_bar + dw from the QP's solution z."""
+        lay = self.layout
+        dx = aff + prep.G[:, :, self.cols_u] @ z[:self.n_u]
+        w = prep.w_bar.copy()
+        w[lay.x] += dx
+        w[lay.u] += z[:self.n_u].reshape(-1, NU)
+        if self.soft_terminal:
+            w[lay.s] = max(w[lay.s] + z[self.i_s], 0.0)
+        if self.n_sigma:
+            w[lay.sigma] = np.maximum(w[lay.sigma] + z[self.i_sigma:], 0.0)
+        return w
+
+    def merit(self, w, x_next, x_hat, ref, mu_prev) -> float:
+        """The L1 exact-penalty merit function of the SQP's line search: the cost plus
+        ``MERIT_PENALTY`` times the constraint violation (the initial state, the shooting
+        gaps ``x_next`` - x_{k+1}, the terminal disc, the state set)."""
+        c, lay, N = self.config, self.layout, self.config.N
+        X, U = lay.states(w), lay.controls(w)
+        e = X[1:, :NP] - ref
+        dU = U - np.vstack([mu_prev, U[:-1]])
+        s = w[lay.s]
+        J = (float(np.sum(self.W * e.ravel() ** 2)) + float(np.sum(np.array(c.R) * U ** 2))
+             + float(np.sum(np.array(c.R_delta) * dU ** 2)) + c.terminal_weight * s)
+        violation = float(np.sum(np.abs(X[0] - x_hat)) + np.sum(np.abs(x_next - X[1:])))
+        violation += max(0.0, float(e[-1, :2] @ e[-1, :2]) - s - c.terminal_radius ** 2)
+        if self.n_sigma:
+            sigma = w[lay.sigma]
+            J += c.soft_weight * float(np.sum(sigma))
+            violation += float(np.sum(np.maximum(np.abs(X[1:, SOFT_ROWS]) - self.soft_max - sigma, 0.0)))
+        return J + MERIT_PENALTY * violation
+
+    def multipliers(self, lam: np.ndarray):
+        """DAQP's multipliers [bounds of z, rows] as the NLP's (lam_x, lam_g) (``nmpc_ocp``
+        layout; the shooting rows' are not computed and read 0)."""
+        c, lay = self.config, self.layout
+        lam_x = np.zeros(c.n_w)
+        lam_x[lay.u] = lam[:self.n_u].reshape(-1, NU)
+        if self.soft_terminal:
+            lam_x[lay.s] = lam[self.i_s]
+        if self.n_sigma:
+            lam_x[lay.sigma] = lam[self.i_sigma:self.nz]
+        lam_g = np.zeros(c.n_g)
+        lam_g[NX * (c.N + 1)] = lam[self.nz]
+        lam_g[NX * (c.N + 1) + 1:] = lam[self.nz + 1:]
+        return lam_x, lam_g
+
+    def active_set(self, lam_x, lam_g) -> np.ndarray:
+        """DAQP's initial working set from NLP-layout multipliers (nonzero: active; negative:
+        at its lower bound)."""
+        lay, c = self.layout, self.config
+        lam = np.zeros(self.nz + self.n_rows)
+        lam[:self.n_u] = lam_x[lay.u].ravel()
+        if self.soft_terminal:
+            lam[self.i_s] = lam_x[lay.s]
+        if self.n_sigma:
+            lam[self.i_sigma:self.nz] = lam_x[lay.sigma]
+        lam[self.nz:] = lam_g[NX * (c.N + 1):]
+        sense = np.zeros(lam.size, dtype=np.int32)
+        sense[lam != 0.0] = DAQP_ACTIVE
+        sense[lam < 0.0] |= DAQP_LOWER
+        return sense
+
+
+class RtiSolver:
+    """One controller's RTI / SQP solver: the shared :class:`RtiOcp`, its own DAQP workspace
+    and the prepared QP (module docstring). ``solve`` has ``TrackingOcp.solve``'s contract."""
+
+    def __init__(self, ocp: RtiOcp):
+        import daqp
+        self.ocp = ocp
+        self.config = ocp.config
+        self.layout = ocp.layout
+        self.compiled, self.codegen_error = ocp.compiled, ocp.codegen_error
+        self._daqp = daqp.Model()
+        self._daqp_ready = False
+        self.prepared: Optional[Prepared] = None
+        self._prepared_H = None     # the Prepared whose H and A DAQP holds
+        self.prepare_time = 0.0
+
+    def _load(self, prep: Prepared) -> None:
+        """H and A into DAQP (its factorisation: the preparation's part of the QP)."""
+        if self._prepared_H is prep:
+            return
+        zeros = np.zeros(self.ocp.nz)
+        b = np.full(self.ocp.nz + self.ocp.n_rows, DAQP_INF)
+        sense = np.zeros(b.size, dtype=np.int32)
+        if not self._daqp_ready:
+            self._daqp.setup(prep.H, zeros, prep.A, b, -b, sense)
+            self._daqp_ready = True
+        self._daqp.update(H=prep.H, A=prep.A)
+        self._prepared_H = prep
+
+    def prepare(self, w_bar, ref, tau_E, mu_prev, jac=None, nu_hat=None, lam_f: float = 0.0) -> None:
+        """The preparation for the next solve at w_bar with the predicted parameters."""
+        t0 = time.perf_counter()
+        self.prepared = self.ocp.prepare(w_bar, ref, tau_E, mu_prev, jac, nu_hat, lam_f)
+        self._load(self.prepared)
+        self.prepare_time = time.perf_counter() - t0
+
+    def _qp(self, prep: Prepared, x_hat, ref, loads, mu_prev, sense):
+        """One QP at the new inputs: (z, lam, exitflag, aff, iterations); a warm start that
+        fails is retried cold once."""
+        ocp = self.ocp
+        self._load(prep)
+        g, b_up, aff = ocp.qp_data(prep, x_hat, ref, loads, mu_prev)
+        ub = np.concatenate([prep.ub, b_up])
+        lb = np.concatenate([prep.lb, np.full(ocp.n_rows, -DAQP_INF)])
+        iterations = 0
+        for start in (sense, None):
+            if start is None:
+                if not sense.any():
+                    break
+                start = np.zeros_like(sense)
+            self._daqp.update(f=g, bupper=ub, blower=lb, sense=start.copy())
+            z, _, exitflag, info = self._daqp.solve()
+            iterations += int(info["iterations"])
+            z = np.asarray(z, dtype=float)
+            lam = np.asarray(info["lam"], dtype=float)
+            if exitflag == 1 and np.all(np.isfinite(z)) and np.all(np.isfinite(lam)):
+                break
+        return z, lam, exitflag, aff, iterations
+
+    def _step(self, prep: Prepared, x_hat, ref, tau_E, mu_prev, jac, lam_x, lam_g):
+        """One QP at prep's point and the new inputs: (z, aff, lam, status, QP iterations)."""
+        ocp = self.ocp
+        loads = ocp.stage_loads(prep.w_bar, tau_E, jac, x_hat[3:])
+        z, lam, exitflag, aff, iterations = self._qp(prep, x_hat, ref, loads, mu_prev,
+                                                     ocp.active_set(lam_x, lam_g))
+        if exitflag != 1 or not np.all(np.isfinite(z)):
+            return None, None, None, _DAQP_STATUS.get(int(exitflag), FAILED), iterations
+        return z, aff, lam, SOLVED, iterations
+
+    def _sqp(self, w, x_hat, ref, tau_E, mu_prev, jac, lam_x, lam_g, max_iter):
+        """SQP steps from w to convergence (module docstring, "SQP"), each step shortened by
+        backtracking until the merit function decreases: (w, lam_x, lam_g, status, steps)."""
+        ocp, c = self.ocp, self.config
+        nu_hat = x_hat[3:]
+        lin = ocp.linearise(w, ocp.stage_loads(w, tau_E, jac, nu_hat))
+        phi = ocp.merit(w, lin[0], x_hat, ref, mu_prev)
+        dz = np.inf
+        for steps in range(max_iter + 1):
+            gap = max(float(np.max(np.abs(lin[0] - self.layout.states(w)[1:]))),
+                      float(np.max(np.abs(self.layout.states(w)[0] - x_hat))))
+            if dz <= c.tol_du and gap <= c.tol:
+                return w, lam_x, lam_g, SOLVED, steps
+            if steps == max_iter:
+                break
+            prep = ocp.prepare(w, ref, tau_E, mu_prev, jac, nu_hat, lam_g[NX * (c.N + 1)], lin=lin)
+            z, aff, lam, status, _ = self._step(prep, x_hat, ref, tau_E, mu_prev, jac, lam_x, lam_g)
+            if status != SOLVED:
+                return w, lam_x, lam_g, status, steps + 1
+            lam_x, lam_g = ocp.multipliers(lam)
+            dz = max(float(np.max(np.abs(z))), float(np.max(np.abs(aff[0]))))
+            t = 1.0
+            for _ in range(LINE_SEARCH_STEPS):
+                w_try = ocp.expand(prep, t * z, t * aff)
+                lin_try = ocp.linearise(w_try, ocp.stage_loads(w_try, tau_E, jac, nu_hat))
+                phi_try = ocp.merit(w_try, lin_try[0], x_hat, ref, mu_prev)
+                if phi_try < phi:
+                    break
+                t *= 0.5
+            w, lin, phi = w_try, lin_try, phi_try
+        return w, lam_x, lam_g, ITERATION_LIMIT, max_iter
+
+    def solve(self, x_hat, ref, tau_E, mu_prev, w0, lam_x0, lam_g0, dtau_dnu=None) -> Solution:
+        """RTI: one step from w0 (the shifted previous solution, not re-anchored at x_hat),
+        with the preparation made for it when there is one; SQP (or the RTI's first solve,
+        ``w0`` None): steps to convergence. Never raises on solver failure."""
+        c = self.config
+        x_hat = np.asarray(x_hat, dtype=float)
+        ref = np.asarray(ref, dtype=float)
+        tau_E = np.asarray(tau_E, dtype=float)
+        mu_prev = np.asarray(mu_prev, dtype=float)
+        jac = None if dtau_dnu is None else np.asarray(dtau_dnu, dtype=float).reshape(c.N, 9)
+        t0 = time.perf_counter()
+        lam_x, lam_g = np.array(lam_x0, dtype=float), np.array(lam_g0, dtype=float)
+        if c.solver == "rti" and w0 is not None:
+            w0 = np.asarray(w0, dtype=float)
+            prep, extra = self.prepared, self.prepare_time
+            if prep is None or not np.array_equal(prep.w_bar, w0):      # not prepared for w0
+                prep = self.ocp.prepare(w0, ref, tau_E, mu_prev, jac, x_hat[3:], lam_g[NX * (c.N + 1)])
+                extra = 0.0
+            z, aff, lam, status, _ = self._step(prep, x_hat, ref, tau_E, mu_prev, jac, lam_x, lam_g)
+            if status == SOLVED:
+                w = self.ocp.expand(prep, z, aff)
+                lam_x, lam_g = self.ocp.multipliers(lam)
+            else:
+                w = w0
+            steps, total = 1, time.perf_counter() - t0 + extra
+        else:
+            max_iter = c.max_iter if c.solver == "sqp" else COLD_START_ITER
+            start = self.ocp.rollout(x_hat, tau_E, jac) if w0 is None else np.asarray(w0, dtype=float)
+            w, lam_x, lam_g, status, steps = self._sqp(start,
+                                                       x_hat, ref, tau_E, mu_prev, jac, lam_x, lam_g, max_iter)
+            total = time.perf_counter() - t0
+        if not np.all(np.isfinite(w)):
+            status, w = FAILED, self.ocp.rollout(x_hat, np.zeros_like(tau_E), None)
+        return Solution(w, lam_x, lam_g, status, "solved" if status == SOLVED else "failed",
+                        steps, total)
+
+
+_CACHE: Dict[OcpConfig, RtiOcp] = {}
+
+
+def rti_ocp(config: OcpConfig) -> RtiOcp:
+    """The shared engine of ``config`` (built once per process)."""
+    from .. import caches
+    if not _REGISTERED:
+        caches.shared(_CACHE)
+        _REGISTERED.append(True)
+    ocp = _CACHE.get(config)
+    if ocp is None:
+        ocp = RtiOcp(config)
+        _CACHE[config] = ocp
+    return ocp
+
+
+_REGISTERED: list = []
