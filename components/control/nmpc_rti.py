@@ -340,7 +340,7 @@ class RtiOcp:
             g_const[self.i_s] = c.terminal_weight
             lb[self.i_s] = -s_bar
         if self.n_sigma:
-            sigma_bar = w_bar[lay.sigma]
+            sigma_bar = w_bar[lay.sigma].ravel()
             g_const[self.i_sigma:] = c.soft_weight
             lb[self.i_sigma:] = -sigma_bar
             # Rows per stage k = 1..N and component i: +x - sigma <= max, -x - sigma <= max.
@@ -375,7 +375,7 @@ class RtiOcp:
                    - 2.0 * d_bar @ (aff[N, :2] - d_ref[N - 1, :2]))
         if self.n_sigma:
             n = self.n_sigma
-            sigma_bar = prep.w_bar[lay.sigma]
+            sigma_bar = prep.w_bar[lay.sigma].ravel()
             x_soft = (X[1:, SOFT_ROWS] + aff[1:, SOFT_ROWS]).ravel()
             limit = np.tile(self.soft_max, N)
             b_up[1:1 + n] = limit - x_soft + sigma_bar
@@ -392,7 +392,7 @@ class RtiOcp:
         if self.soft_terminal:
             w[lay.s] = max(w[lay.s] + z[self.i_s], 0.0)
         if self.n_sigma:
-            w[lay.sigma] = np.maximum(w[lay.sigma] + z[self.i_sigma:], 0.0)
+            w[lay.sigma] = np.maximum(w[lay.sigma] + z[self.i_sigma:].reshape(-1, 2), 0.0)
         return w
 
     def merit(self, w, x_next, x_hat, ref, mu_prev) -> float:
@@ -423,7 +423,7 @@ class RtiOcp:
         if self.soft_terminal:
             lam_x[lay.s] = lam[self.i_s]
         if self.n_sigma:
-            lam_x[lay.sigma] = lam[self.i_sigma:self.nz]
+            lam_x[lay.sigma] = lam[self.i_sigma:self.nz].reshape(-1, 2)
         lam_g = np.zeros(c.n_g)
         lam_g[NX * (c.N + 1)] = lam[self.nz]
         lam_g[NX * (c.N + 1) + 1:] = lam[self.nz + 1:]
@@ -438,7 +438,7 @@ class RtiOcp:
         if self.soft_terminal:
             lam[self.i_s] = lam_x[lay.s]
         if self.n_sigma:
-            lam[self.i_sigma:self.nz] = lam_x[lay.sigma]
+            lam[self.i_sigma:self.nz] = lam_x[lay.sigma].ravel()
         lam[self.nz:] = lam_g[NX * (c.N + 1):]
         sense = np.zeros(lam.size, dtype=np.int32)
         sense[lam != 0.0] = DAQP_ACTIVE

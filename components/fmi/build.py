@@ -41,7 +41,7 @@ import components
 from pythonfmu.builder import FmuBuilder
 
 PACKAGE_DIR = Path(components.__file__).resolve().parent
-REQUIREMENTS = ("numpy", "scipy", "casadi")
+REQUIREMENTS = ("numpy", "scipy", "casadi", "daqp")
 DISTRIBUTION = "wave-preview-nmpc"
 # Tools that build and check FMUs, not needed inside one: left out of the bundle and its hash.
 BUILD_ONLY = ("checker",)

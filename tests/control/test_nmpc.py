@@ -109,7 +109,7 @@ def lq_plan(params, Q, P, R, Rd, N, x0, ref, tau_E, mu_prev):
     return u.reshape(N, 3)
 
 
-@pytest.mark.parametrize("solver", ["ipopt", "sqpmethod"])
+@pytest.mark.parametrize("solver", ["ipopt", "sqpmethod", "rti", "sqp"])
 def test_small_signal_plan_is_the_linear_quadratic_optimum(solver):
     """Limit case: a neutrally buoyant vehicle without quadratic drag, millimetre offsets,
     a moving reference, a varying load preview and a previous control: the NMPC's whole plan
@@ -270,7 +270,7 @@ def run_steps(c, k0, n, load=LOAD):
     return np.array(outs)
 
 
-@pytest.mark.parametrize("solver", ["ipopt", "sqpmethod"])
+@pytest.mark.parametrize("solver", ["ipopt", "sqpmethod", "rti"])
 def test_state_restores_bit_identically_through_json(solver):
     c = NMPC(solver=solver, timing=False)
     run_steps(c, 0, 5)

@@ -25,7 +25,7 @@ def station(seconds):
     return SquareMission(mission_start=seconds + 10.0, horizon=50)
 
 
-@pytest.mark.parametrize("solver", ["ipopt", "sqpmethod"])
+@pytest.mark.parametrize("solver", ["ipopt", "sqpmethod", "rti"])
 def test_tracks_the_square_better_than_cpd_in_still_water(solver):
     mission = SquareMission(**SHORT)
     n = 240
@@ -74,7 +74,7 @@ def test_input_bounds_hold_at_every_step_beyond_the_thrust_capacity(solver):
     assert np.all(np.isfinite(res.x)) and np.abs(res.x[:, 2]).max() < np.radians(2.0)
 
 
-@pytest.mark.parametrize("solver", ["ipopt", "sqpmethod"])
+@pytest.mark.parametrize("solver", ["ipopt", "sqpmethod", "rti"])
 def test_input_bounds_hold_in_steep_waves_near_the_surface(solver):
     """W1 (the steepest sea) on the top leg of the paper's square, 3 m deep, with the
     field's own load as preview: |mu| <= 1 at every step, pitch held; IPOPT solves every

@@ -1,0 +1,269 @@
+"""The RTI and SQP solvers of the NMPC (components/control/nmpc_rti.py): the condensed QP
+against the nonlinear cost and model it stands for, the compiled condensing against its numpy
+twin, the converged SQP against IPOPT on the same problems (with the soft state set and the
+load's velocity Jacobian too), the preparation/feedback split against preparing on the new
+inputs, DAQP's workspace history, state restore, and a failed QP's fallback."""
+import json
+
+import numpy as np
+import pytest
+
+from components.control import nmpc_ocp, nmpc_rti
+from components.control.nmpc import NMPC
+from components.control.nmpc_ocp import OcpConfig, TrackingOcp, shooting_step
+
+X0 = np.array([50.0, 8.0, 0.0, 0.0, 0.0, 0.0])
+N = 20
+
+
+def problem(seed=0, pitch=0.05):
+    """A problem like the NMPC's in waves: an estimate off the reference, a moving reference,
+    a wave-like load preview and a previous control."""
+    rng = np.random.default_rng(seed)
+    x_hat = X0 + np.array([0.2, -0.15, pitch, 0.1, -0.05, 0.02])
+    k = np.arange(1, N + 1)
+    ref = np.column_stack([50.0 + 0.02 * k, 8.0 - 0.01 * k, np.zeros(N)])
+    t = 0.1 * np.arange(N)
+    tau = np.column_stack([25 * np.sin(0.9 * t + rng.uniform(0, 6)), -30 * np.cos(0.9 * t),
+                           2.0 * np.sin(0.9 * t + 1.0)])
+    return x_hat, ref, tau, np.array([0.1, -0.2, 0.05])
+
+
+def rti_config(**kw):
+    return OcpConfig(**{"solver": "sqp", "hessian": "gauss-newton", "max_iter": 50, "tol": 1e-10,
+                        "tol_du": 1e-10, **kw})
+
+
+def test_the_condensed_qp_is_the_cost_over_the_linearised_model():
+    """Independent evaluation: the QP's 1/2 z'Hz + g'z (less the slack's regularisation)
+    equals the NLP cost J of the plan w_bar + dw(z) minus its value at z = 0, with dw from
+    the condensed prediction, and that prediction agrees with the nonlinear shooting step to
+    second order in du."""
+    c = rti_config()
+    eng = nmpc_rti.RtiOcp(c)
+    x_hat, ref, tau, mu_prev = problem()
+    rng = np.random.default_rng(1)
+    w = eng.rollout(x_hat + [0.01, 0, 0, 0, 0, 0], tau, None)     # off x_hat: the embedding
+    w[eng.layout.u] = rng.uniform(-0.3, 0.3, (N, 3))
+    w[eng.layout.s] = 0.2
+    prep = eng.prepare(w, ref, tau, mu_prev)
+    g, _, aff = eng.qp_data(prep, x_hat, ref, tau, mu_prev)
+    R, Rd = np.array(c.R), np.array(c.R_delta)
+
+    def cost(w):
+        X, U = eng.layout.states(w), eng.layout.controls(w)
+        e = X[1:, :3] - ref
+        dU = U - np.vstack([mu_prev, U[:-1]])
+        return (np.sum(np.vstack([np.tile(c.Q, (N - 1, 1)), c.P]) * e ** 2) + np.sum(R * U ** 2)
+                + np.sum(Rd * dU ** 2) + c.terminal_weight * w[eng.layout.s])
+    J0 = cost(eng.expand(prep, np.zeros(eng.nz), aff))
+    H = prep.H.copy()
+    H[eng.i_s, eng.i_s] = 0.0
+    F = shooting_step(c)
+    for scale in (1e-2, 1e-1):
+        z = np.zeros(eng.nz)
+        z[:eng.n_u] = rng.normal(0.0, scale, eng.n_u)
+        z[eng.i_s] = 0.05
+        w_z = eng.expand(prep, z, aff)
+        assert cost(w_z) - J0 == pytest.approx(g @ z + 0.5 * z @ H @ z, rel=1e-10)
+    # The prediction about a consistent plan (no gaps, x_bar_0 = x_hat) against the model:
+    # its error shrinks as du^2.
+    U0 = rng.uniform(-0.3, 0.3, (N, 3))
+
+    def simulate(U):
+        X = [x_hat]
+        for k in range(N):
+            X.append(np.asarray(F(X[-1], U[k], tau[k])).ravel())
+        return np.array(X)
+    w = eng.layout.pack(simulate(U0), U0)
+    prep = eng.prepare(w, ref, tau, mu_prev)
+    _, _, aff = eng.qp_data(prep, x_hat, ref, tau, mu_prev)
+    errors = []
+    for scale in (1e-3, 2e-3):
+        z = np.zeros(eng.nz)
+        z[:eng.n_u] = scale * np.sin(np.arange(eng.n_u))
+        w_z = eng.expand(prep, z, aff)
+        errors.append(np.abs(simulate(eng.layout.controls(w_z)) - eng.layout.states(w_z)).max())
+    assert errors[0] < 1e-5 and errors[1] / errors[0] == pytest.approx(4.0, rel=0.1)
+
+
+def test_the_compiled_condensing_is_its_numpy_twin():
+    c = rti_config()
+    eng = nmpc_rti.RtiOcp(c)
+    if eng._condense_c is None:
+        pytest.skip(f"no compiled condensing on this machine: {eng.codegen_error}")
+    rng = np.random.default_rng(2)
+    A = np.eye(6) + rng.normal(0, 0.1, (N, 6, 6))
+    BD, gaps = rng.normal(0, 1, (N, 6, 6)), rng.normal(0, 1, (N, 6))
+    np.testing.assert_allclose(eng._condense(A, BD, gaps), nmpc_rti.condense_numpy(A, BD, gaps, eng._G0.copy()),
+                               rtol=1e-12, atol=1e-12)
+
+
+def ipopt_first_control(config, x_hat, ref, tau, mu_prev, jac=None):
+    ip = TrackingOcp(config)
+    w0 = ip.layout.pack(np.repeat(x_hat[None], N + 1, 0), np.zeros((N, 3)))
+    sol = ip.solve(x_hat, ref, tau, mu_prev, w0, np.zeros(config.n_w), np.zeros(config.n_g), jac)
+    assert sol.success
+    return sol
+
+
+@pytest.mark.parametrize("variant", ["paper", "state set", "load jacobian", "hard terminal"])
+def test_the_converged_sqp_is_ipopts_solution(variant):
+    """The same NLP solved by IPOPT (tight tolerance) and by the SQP with the QP engine:
+    the same plan; with the soft state set binding (a pitch bound below the unconstrained
+    plan's pitch), the load's velocity Jacobian and the hard terminal disc."""
+    x_hat, ref, tau, mu_prev = problem(pitch=0.15)
+    kw, jac = {}, None
+    if variant == "state set":
+        kw = {"pitch_max": 0.05, "pitch_rate_max": 0.3, "soft_weight": 100.0}
+    elif variant == "load jacobian":
+        kw = {"load_velocity": True}
+        jac = np.tile([0, 0, 3.0, 0, 0, 0, 6.0, -4.0, 0], (N, 1))
+    elif variant == "hard terminal":
+        kw = {"terminal": "hard", "terminal_radius": 0.3}
+    solver = nmpc_rti.RtiSolver(nmpc_rti.RtiOcp(rti_config(**kw)))
+    c = solver.config
+    sol = solver.solve(x_hat, ref, tau, mu_prev, None, np.zeros(c.n_w), np.zeros(c.n_g), jac)
+    assert sol.status == nmpc_ocp.SOLVED
+    # IPOPT in CasADi's virtual machine: no library to compile for the variants.
+    ref_sol = ipopt_first_control(OcpConfig(tol=1e-12, max_iter=500, codegen=False, **kw), x_hat, ref, tau,
+                                  mu_prev, jac)
+    lay = solver.layout
+    u, u_ip = lay.controls(sol.w), lay.controls(ref_sol.w)
+    np.testing.assert_allclose(u, u_ip, atol=1e-6 * np.abs(u_ip).max())
+    np.testing.assert_allclose(lay.states(sol.w), lay.states(ref_sol.w), atol=1e-6)
+    if variant == "state set":
+        theta = lay.states(sol.w)[1:, 2]
+        assert np.abs(theta).max() > 0.05 + 1e-3                  # soft: the bound is not hard
+        sigma = sol.w[lay.sigma]
+        np.testing.assert_allclose(sigma[:, 0], np.maximum(np.abs(theta) - 0.05, 0.0), atol=1e-7)
+
+
+def test_a_state_set_that_never_binds_changes_nothing():
+    """Exact penalty: bounds beyond the plan's pitch and pitch rate give the plan without them."""
+    x_hat, ref, tau, mu_prev = problem()
+    plans = []
+    for kw in ({}, {"pitch_max": 1.5, "pitch_rate_max": 5.0}):
+        s = nmpc_rti.RtiSolver(nmpc_rti.RtiOcp(rti_config(**kw)))
+        sol = s.solve(x_hat, ref, tau, mu_prev, None, np.zeros(s.config.n_w), np.zeros(s.config.n_g))
+        plans.append(s.layout.controls(sol.w))
+        if kw:
+            assert np.all(sol.w[s.layout.sigma] == 0.0)
+    np.testing.assert_allclose(plans[1], plans[0], atol=1e-9)
+
+
+def steps(c, k0, n, seed=3):
+    """n closed-loop-like steps of an NMPC: estimates near the moving reference, a preview
+    that changes from step to step (so the prediction of the preparation is never exact)."""
+    outs = []
+    for k in range(k0, k0 + n):
+        t = 0.1 * k
+        x = X0 + np.array([0.1 * np.cos(0.3 * k), -0.05 * np.sin(0.2 * k), 0.02 * np.sin(k), 0.05, 0.0, 0.0])
+        rows = np.arange(51)
+        given = {"x_hat": x,
+                 "x_ref_horizon": np.column_stack([50 + 0.01 * (k + rows), 8.0 + 0 * rows, 0 * rows]).ravel(),
+                 "tau_pred": np.column_stack([20 * np.sin(0.6 * (t + 0.1 * rows)) + 0.3 * np.sin(7 * k),
+                                              -15 * np.cos(0.6 * (t + 0.1 * rows)), 0.5 + 0 * rows]).ravel(),
+                 "preview_valid": np.array([1.0])}
+        outs.append(np.concatenate(list(c.output(t, given).values())))
+        c.advance(t, 0.1, given)
+    return np.array(outs)
+
+
+def test_state_restores_bit_identically_with_the_prepared_qp():
+    """The state carries the linearisation point, the multipliers (the active set) and the
+    predicted parameters the next QP was prepared with; a fresh controller (a fresh DAQP
+    workspace) restored from it continues bit for bit."""
+    c = NMPC(solver="rti", pitch_max=0.1, pitch_rate_max=0.5, timing=False)
+    steps(c, 0, 6)
+    blob = json.dumps(c.get_state())
+    assert json.loads(blob)["rti"] is not None
+    first = steps(c, 6, 6)
+    d = NMPC(solver="rti", pitch_max=0.1, pitch_rate_max=0.5, timing=False)
+    steps(d, 0, 3, seed=9)              # another history in its own workspace
+    d.set_state(json.loads(blob))
+    assert np.array_equal(steps(d, 6, 6), first)
+
+
+def test_the_split_is_first_order_in_the_prediction_error():
+    """The feedback on a QP prepared with the predicted preview, against the QP prepared on
+    the new inputs: equal when the prediction is exact; otherwise apart by the Jacobians'
+    change with the load times the step, linear in the prediction error and small."""
+    x_hat, ref, tau, mu_prev = problem()
+    s = nmpc_rti.RtiSolver(nmpc_rti.RtiOcp(rti_config(solver="rti", max_iter=1)))
+    c = s.config
+    first = s.solve(x_hat, ref, tau, mu_prev, None, np.zeros(c.n_w), np.zeros(c.n_g))
+    w0 = s.layout.shift(first.w)
+    lam_x, lam_g = s.layout.shift(first.lam_x), first.lam_g
+    x1 = s.layout.states(w0)[0] + [0.002, -0.001, 0.001, 0.0, 0.01, 0.0]
+    diffs = []
+    for error in (0.0, 1.0, 2.0):
+        predicted = tau + error * np.array([1.0, -1.0, 0.1])
+        s.prepare(w0, ref, predicted, mu_prev, lam_f=0.0)
+        fed = s.solve(x1, ref, tau, mu_prev, w0, lam_x, lam_g)
+        s.prepared = None
+        fresh = s.solve(x1, ref, tau, mu_prev, w0, lam_x, lam_g)
+        assert fed.status == fresh.status == nmpc_ocp.SOLVED
+        diffs.append(np.abs(s.layout.controls(fed.w)[0] - s.layout.controls(fresh.w)[0]).max())
+    assert diffs[0] == 0.0
+    assert 0.0 < diffs[1] < 1e-3 and diffs[2] / diffs[1] == pytest.approx(2.0, rel=0.25)
+
+
+@pytest.mark.slow
+def test_rti_follows_ipopt_in_a_closed_loop():
+    """The RTI's controls against IPOPT's in the same closed loop (the square mission's first
+    leg against a constant load, known in advance): within 1e-3 of the thrust range at every
+    step, the same tracking to 0.1 mm."""
+    from components.control import nmpc_loop as loop
+    from components.reference.square import SquareMission
+    mission = SquareMission(mission_start=0.0, mission_duration=40.0, horizon=50)
+    load = [15.0, -20.0, 1.0]
+    runs = [loop.run(NMPC(solver=solver, timing=False), mission, 60, disturbance=loop.constant(load),
+                     preview=loop.constant_preview(load, 51)) for solver in ("rti", "ipopt")]
+    assert np.abs(runs[0].mu - runs[1].mu).max() < 1e-3
+    np.testing.assert_allclose(runs[0].rmse(), runs[1].rmse(), atol=1e-4)
+
+
+def test_a_failed_qp_falls_back_and_is_counted(monkeypatch):
+    """DAQP reporting infeasibility (from the warm start and again cold): the status says so,
+    the shifted plan is applied and the fallback counted; the next QP that solves takes over."""
+    c = NMPC(solver="rti", timing=False)
+    steps(c, 0, 3)
+    real = nmpc_rti.RtiSolver._qp
+    calls = []
+
+    def failing(self, *args):
+        z, lam, _, aff, it = real(self, *args)
+        calls.append(1)
+        return z, lam, -1, aff, it
+    monkeypatch.setattr(nmpc_rti.RtiSolver, "_qp", failing)
+    out = steps(c, 3, 2)
+    assert list(out[:, 9]) == [nmpc_ocp.INFEASIBLE] * 2           # stats.status
+    assert list(out[:, 10]) == [1, 1] and list(out[:, 11]) == [1, 2]  # fallback, fallbacks
+    monkeypatch.setattr(nmpc_rti.RtiSolver, "_qp", real)
+    out = steps(c, 5, 1)
+    assert out[0, 9] == nmpc_ocp.SOLVED and out[0, 10] == 0 and out[0, 11] == 2
+
+
+def test_daqp_workspace_history_does_not_change_a_solve():
+    """The fixed update order (H and A, then the gradient, bounds and working set): a
+    workspace that solved other QPs before gives the same bits as a fresh one."""
+    x_hat, ref, tau, mu_prev = problem()
+    eng = nmpc_rti.RtiOcp(rti_config())
+    a, b = nmpc_rti.RtiSolver(eng), nmpc_rti.RtiSolver(eng)
+    c = eng.config
+    for seed in (4, 5):                                      # another history for a
+        xo, ro, to, mo = problem(seed)
+        a.solve(xo, ro, to, mo, None, np.zeros(c.n_w), np.zeros(c.n_g))
+    sa = a.solve(x_hat, ref, tau, mu_prev, None, np.zeros(c.n_w), np.zeros(c.n_g))
+    sb = b.solve(x_hat, ref, tau, mu_prev, None, np.zeros(c.n_w), np.zeros(c.n_g))
+    assert np.array_equal(sa.w, sb.w) and np.array_equal(sa.lam_x, sb.lam_x)
+
+
+def test_bad_state_set_and_solver_options_are_named():
+    with pytest.raises(ValueError, match="pitch_max and pitch_rate_max"):
+        NMPC(solver="rti", pitch_max=0.1)
+    with pytest.raises(ValueError, match="Gauss-Newton Hessian only"):
+        NMPC(solver="sqp", hessian="exact")
+    with pytest.raises(ValueError, match="pitch_rate_max must be"):
+        NMPC(solver="rti", pitch_max=0.1, pitch_rate_max=-1.0)
