@@ -16,6 +16,22 @@ docstring: why soft, and why this penalty). ``solver="sqpmethod"`` selects CasAD
 method with a QP solver (default qrqp) and the Gauss-Newton Hessian (convex QPs), the fast
 option; use it with ``RETUNED_WEIGHTS`` (with the paper's weights the swinging pitch makes
 its problems hard: hundreds of fallbacks per run, in-process measurement).
+``solver="rti"`` is the real-time iteration of ``components.control.nmpc_rti``: one
+Gauss-Newton SQP step per sample on the same problem, the QP condensed to the controls and
+solved by DAQP from the last active set, its preparation in ``advance`` (after the control is
+applied) and only the QP's feedback in ``output``; ``solver="sqp"`` iterates the same step
+to convergence (its first control equals IPOPT's to 1e-6 relative, ``benchmarks/bench_rti.py``).
+The soft state set X (``pitch_max``, ``pitch_rate_max``, ``soft_weight``; ``nmpc_ocp``) is
+available with every solver; ``ROBUST`` is the configuration beyond the paper that uses it.
+
+Robust configuration (``ROBUST``, ``scenarios/nmpc_robust_W*.toml``; docs/choices.md)
+    The RTI with weights from Bryson's rule, 1 / e_max^2 per component for its largest
+    acceptable value e_max (``bryson``, ``ROBUST_LARGEST``): 5 cm of position error in x and
+    depth, 1 deg of pitch error, |mu| = 1 of control and of its change per step (the paper's
+    R = R_delta = diag(1)); and the state set X the paper states but does not give, as soft
+    bounds |theta| <= 10 deg and |q| <= 30 deg/s over the horizon with the exact penalty
+    1e4 per rad (and rad/s) and stage: inside the hull's small-attitude region, where the
+    thrusters' surge and heave axes are what the model's B_mu says.
 
 Weights (measured: the scenarios ``scenarios/nmpc_*.toml``, 600 s, wave seed 1, noise
 seed 2, DSWP preview, IPOPT; errors over the 300 s mission; pitch in degrees)
@@ -157,6 +173,24 @@ PAPER_WEIGHTS = {"Q": (250.0, 250.0, 250.0), "P": (250.0, 250.0, 250.0),
 RETUNED_WEIGHTS = {"Q": (250.0, 250.0, 5.0e4), "P": (250.0, 250.0, 5.0e4),
                    "R": (1.0, 1.0, 1.0), "R_delta": (1.0, 1.0, 1.0)}
 """Pitch weighted 200 times the paper's (module docstring, "Weights")."""
+
+
+def bryson(largest) -> tuple:
+    """Bryson's rule: the weight 1 / e_max^2 of each component whose largest acceptable value
+    is e_max (the paper's weights were "tuned heuristically using Bryson's rule")."""
+    e = checks.finite("largest acceptable errors", largest)
+    if np.any(e <= 0.0):
+        raise ValueError(f"largest acceptable errors must be > 0, got {e.tolist()!r}")
+    return tuple(float(w) for w in 1.0 / e ** 2)
+
+
+ROBUST_LARGEST = {"pose": (0.05, 0.05, np.radians(1.0)), "mu": (1.0, 1.0, 1.0), "delta_mu": (1.0, 1.0, 1.0)}
+"""The largest acceptable errors of the robust configuration: x, depth (m), theta (rad); mu and
+its change per step (module docstring, "Robust configuration")."""
+ROBUST = {"solver": "rti", "Q": bryson(ROBUST_LARGEST["pose"]), "P": bryson(ROBUST_LARGEST["pose"]),
+          "R": bryson(ROBUST_LARGEST["mu"]), "R_delta": bryson(ROBUST_LARGEST["delta_mu"]),
+          "pitch_max": float(np.radians(10.0)), "pitch_rate_max": float(np.radians(30.0)), "soft_weight": 1.0e4}
+"""The robust configuration's NMPC parameters (``scenarios/nmpc_robust_W*.toml`` carry them)."""
 TIME_LIMIT_ACTIONS = ("count", "fallback")
 LOAD_VELOCITY = ("linearised", "held")
 STATS_LABELS = ("solve_time", "iterations", "status", "fallback", "fallbacks", "overruns")

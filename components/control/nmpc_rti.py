@@ -107,42 +107,54 @@ def _compiled(function, name: str):
 
 CONDENSE_C = r"""
 /* Condensing of the linearised shooting steps (components/control/nmpc_rti.py, prepare):
-   dx_{k+1} = A_k dx_k + [B_k D_k] [du_k; dl_k] + c_k, dx_0 = [I 0 ...], over the columns
-   [dx_0 (6), 1, then du_j (3), dl_j (3) per stage j]; at stage k only the first 7 + 6 k
-   columns are nonzero. G: (N + 1) x 6 x (6 N + 7), row-major, G[0] set and the rest zero
-   on entry. A: N x 6 x 6, BD: N x 6 x 6, gaps: N x 6, all row-major. */
-void rti_condense(int N, const double *A, const double *BD, const double *gaps, double *G)
+   dx_{k+1} = A_k dx_k + B_k du_k + D_k dl_k + c_k, dx_0 = [0 I 0 0], over the columns
+   [du (3 N), dx_0 (6), dl (3 N), 1]; at stage k only du_j, dl_j of j < k, dx_0 and 1 are
+   nonzero, and only those are computed (the rest of G stays as given: zero). G: (N + 1) x 6
+   x (6 N + 7), row-major, G[0] set on entry. A: N x 6 x 6, B, D: N x 6 x 3, gaps: N x 6. */
+static void range_update(double *row, const double *A_row, const double *G_prev, int nc, int from, int to)
 {
-    const int nc = 6 * N + 7;
+    for (int j = from; j < to; ++j)
+        row[j] = 0.0;
+    for (int l = 0; l < 6; ++l) {
+        const double a = A_row[l];
+        const double *src = G_prev + l * nc;
+        for (int j = from; j < to; ++j)
+            row[j] += a * src[j];
+    }
+}
+
+void rti_condense(int N, const double *A, const double *B, const double *D, const double *gaps, double *G)
+{
+    const int nu = 3 * N, nc = 6 * N + 7, x0 = nu, l0 = nu + 6, one = nc - 1;
     for (int k = 0; k < N; ++k) {
-        const int n = 7 + 6 * k;
-        const double *Ak = A + 36 * k, *Gk = G + (long)k * 6 * nc;
+        const double *Gk = G + (long)k * 6 * nc;
         double *Gn = G + (long)(k + 1) * 6 * nc;
         for (int i = 0; i < 6; ++i) {
             double *row = Gn + i * nc;
-            for (int l = 0; l < 6; ++l) {
-                const double a = Ak[6 * i + l];
-                const double *src = Gk + l * nc;
-                for (int j = 0; j < n; ++j)
-                    row[j] += a * src[j];
+            const double *A_row = A + 36 * k + 6 * i;
+            range_update(row, A_row, Gk, nc, 0, 3 * k);
+            range_update(row, A_row, Gk, nc, x0, x0 + 6 + 3 * k);
+            range_update(row, A_row, Gk, nc, one, one + 1);
+            row[one] += gaps[6 * k + i];
+            for (int j = 0; j < 3; ++j) {
+                row[3 * k + j] = B[18 * k + 3 * i + j];
+                row[l0 + 3 * k + j] = D[18 * k + 3 * i + j];
             }
-            row[6] += gaps[6 * k + i];
-            for (int j = 0; j < 6; ++j)
-                row[n + j] = BD[36 * k + 6 * i + j];
         }
     }
 }
 """
 
 
-def condense_numpy(A, BD, gaps, G) -> np.ndarray:
+def condense_numpy(A, B, D, gaps, G) -> np.ndarray:
     """``CONDENSE_C``'s recursion in numpy (the fallback without a compiler, and its test)."""
     N = len(A)
+    n_u = NU * N
     for k in range(N):
-        n = NX + 1 + 2 * NU * k
-        G[k + 1, :, :n] = A[k] @ G[k, :, :n]
-        G[k + 1, :, NX] += gaps[k]
-        G[k + 1, :, n:n + 2 * NU] = BD[k]
+        G[k + 1] = A[k] @ G[k]
+        G[k + 1, :, NU * k:NU * (k + 1)] = B[k]
+        G[k + 1, :, n_u + NX + NU * k:n_u + NX + NU * (k + 1)] = D[k]
+        G[k + 1, :, -1] += gaps[k]
     return G
 
 
@@ -156,7 +168,7 @@ def _condense_library():
         codegen.discard(path)
         raise codegen.CodegenError(f"cannot load {path}: {e}") from e
     f = lib.rti_condense
-    f.argtypes = [ctypes.c_int] + [ctypes.c_void_p] * 4
+    f.argtypes = [ctypes.c_int] + [ctypes.c_void_p] * 5
     f.restype = None
     return f
 
@@ -240,17 +252,14 @@ class RtiOcp:
         self.cols_x0 = slice(self.n_u, self.n_u + NX)
         self.cols_l = slice(self.n_u + NX, 2 * self.n_u + NX)
         self.n_cols = 2 * self.n_u + NX + 1
-        # G's columns [du, dx_0, dl, 1] from the recursion's order (``prepare``).
-        stage = NX + 1 + 2 * NU * np.arange(N)[:, None]
-        self._order = np.concatenate([(stage + np.arange(NU)).ravel(), np.arange(NX),
-                                      (stage + NU + np.arange(NU)).ravel(), [NX]])
         self._call = _Call(function)
         self._condense_c = None
         self._G0 = np.zeros((N + 1, NX, self.n_cols))
-        self._G0[0, :, :NX] = np.eye(NX)
-        # The compiled recursion works in place on these (their addresses passed once made).
-        self._buffers = [np.zeros((N, NX, NX)), np.zeros((N, NX, 2 * NU)), np.zeros((N, NX)),
-                         np.zeros_like(self._G0)]
+        self._G0[0, :, self.cols_x0] = np.eye(NX)
+        # The compiled recursion works in place on these (their addresses passed once made);
+        # it writes only the nonzero part of G, the rest stays zero from here.
+        self._buffers = [np.zeros((N, NX, NX)), np.zeros((N, NX, NU)), np.zeros((N, NX, NP)), np.zeros((N, NX)),
+                         self._G0.copy()]
         self._pointers = [b.ctypes.data for b in self._buffers]
         if c.codegen and self.compiled:
             try:
@@ -259,17 +268,16 @@ class RtiOcp:
                 self.codegen_error = str(e)
 
     # -- linearisation and condensing --------------------------------------------------------
-    def _condense(self, A, BD, gaps) -> np.ndarray:
-        """The recursion of ``CONDENSE_C`` (compiled), or its numpy twin without a compiler."""
-        G = self._G0.copy()
+    def _condense(self, A, B, D, gaps) -> np.ndarray:
+        """The recursion of ``CONDENSE_C`` (compiled), or its numpy twin without a compiler:
+        G (N + 1, 6, 6 N + 7), dx_k over [du, dx_0, dl, 1] (a fresh array)."""
         if self._condense_c is not None:
             bufs = self._buffers
-            for buf, a in zip(bufs[:3], (A, BD, gaps)):
+            for buf, a in zip(bufs[:4], (A, B, D, gaps)):
                 buf[...] = a
-            bufs[3][...] = G
             self._condense_c(self.config.N, *self._pointers)
-            return bufs[3].copy()
-        return condense_numpy(A, BD, gaps, G)
+            return bufs[4].copy()
+        return condense_numpy(A, B, D, gaps, self._G0.copy())
 
     def linearise(self, w_bar, loads):
         """(X_next (N, 6), A (N, 6, 6), B (N, 6, 3), D (N, 6, 3)) at w_bar with the held
@@ -315,7 +323,7 @@ class RtiOcp:
             A[:, :, 3:] += np.einsum("kil,klj->kij", D, jac.reshape(-1, 3, 3))
         X = lay.states(w_bar)
         gaps = xn - X[1:]
-        G = self._condense(A, np.concatenate([B, D], axis=2), gaps)[:, :, self._order]
+        G = self._condense(A, B, D, gaps)
         Yu = G[1:, :NP, self.cols_u].reshape(NP * N, self.n_u)
         YuW = (Yu * self.W[:, None]).T
         H = self.H_const.copy()

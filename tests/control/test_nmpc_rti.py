@@ -94,9 +94,11 @@ def test_the_compiled_condensing_is_its_numpy_twin():
         pytest.skip(f"no compiled condensing on this machine: {eng.codegen_error}")
     rng = np.random.default_rng(2)
     A = np.eye(6) + rng.normal(0, 0.1, (N, 6, 6))
-    BD, gaps = rng.normal(0, 1, (N, 6, 6)), rng.normal(0, 1, (N, 6))
-    np.testing.assert_allclose(eng._condense(A, BD, gaps), nmpc_rti.condense_numpy(A, BD, gaps, eng._G0.copy()),
-                               rtol=1e-12, atol=1e-12)
+    B, D, gaps = rng.normal(0, 1, (N, 6, 3)), rng.normal(0, 1, (N, 6, 3)), rng.normal(0, 1, (N, 6))
+    for _ in range(2):                 # the second call on the library's reused buffer
+        np.testing.assert_allclose(eng._condense(A, B, D, gaps),
+                                   nmpc_rti.condense_numpy(A, B, D, gaps, eng._G0.copy()), rtol=1e-12, atol=1e-12)
+        A, B = A[::-1].copy(), -B
 
 
 def ipopt_first_control(config, x_hat, ref, tau, mu_prev, jac=None):

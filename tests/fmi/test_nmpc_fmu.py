@@ -36,6 +36,15 @@ class TestNmpcFmu(FmuContract):
     other_params = {"solver": "sqpmethod", "Q.theta": 5.0e4, "P.theta": 5.0e4}
 
 
+class TestNmpcFmuRti(FmuContract):
+    """The contract with the real-time iteration and the soft state set (components.control.nmpc_rti):
+    DAQP loaded in the FMU's process; the linearisation point, the multipliers and the
+    prepared QP's parameters are FMU state (restored bit for bit)."""
+    case = FmuCase("NMPC", params={"timing": False, "solver": "rti", "pitch_max": 0.1745, "pitch_rate_max": 0.5236},
+                   inputs=estimate_reference_preview, n_steps=20)
+    other_params = {"solver": "sqp"}
+
+
 class TestNmpcFmuLagCompensated(FmuContract):
     """The contract with the Jacobi lag compensation on (components.control.lag): the held
     outputs and the command history are FMU state too."""

@@ -130,6 +130,23 @@ def test_c_host_runs_the_nmpc_loop(host, tmp_path):
                               f"{data[k, 1 + keep[j]]!r}, master {ref[k, keep[j]]!r}")
 
 
+@pytest.mark.slow
+def test_c_host_runs_the_robust_rti_nmpc_loop_and_exits_cleanly(host, tmp_path):
+    """3 s of ``scenarios/nmpc_robust_W1.toml`` (the real-time iteration, DAQP and the
+    compiled linearisation loaded in the FMU's process, the soft state set): the master's
+    time series but the solver's wall time, and every run exits with code 0."""
+    system = w.system_of(w.shortened(w.ROOT / "scenarios" / "nmpc_robust_W1.toml", 3.0))
+    times, ref, result = w.master_series(system)
+    assert result.status == "ok", result.message
+    wiring = w.write_wiring(system, tmp_path / "rti")
+    header, data = _run(host, wiring, tmp_path / "out.csv")
+    keep = [j for j, v in enumerate(system.record) if v.full != "controller.stats.solve_time"]
+    np.testing.assert_array_equal(data[:, 0], times)
+    assert np.abs(data[:, 1:][:, keep] - ref[:, keep]).max() <= TOL
+    codes = [w.run_host(host, wiring, tmp_path / f"exit{i}.csv").returncode for i in range(EXIT_RUNS)]
+    assert codes == [0] * EXIT_RUNS
+
+
 def test_c_host_runs_the_consistent_nmpc_loop_with_its_load_jacobian(host, tmp_path):
     """The NMPC loop in the consistent physics, where the DSWP's preview carries a non-zero
     ``dtau_dnu`` (459 values a step) that the NMPC's linearised load takes: 28 s of
