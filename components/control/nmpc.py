@@ -548,6 +548,10 @@ class NMPC(Component):
                 self._w = lay.shift(self._plan, self._plan_age + 1)
                 if self._plan_age + 1 >= self.N:
                     self._plan = None         # used up: the C-PD takes over from here
+                    if self.rti:
+                        # No plan to linearise at: the next solve starts afresh from the
+                        # estimate (the RTI's first solve, a converged SQP).
+                        self._w = None
             self._lam_x = np.zeros(self.config.n_w)
             self._lam_g = np.zeros(self.config.n_g)
         self._overruns += int(d.overrun)

@@ -504,6 +504,7 @@ class RtiSolver:
                 if not sense.any():
                     break
                 start = np.zeros_like(sense)
+            self._load(prep)
             self._daqp.update(f=g, bupper=ub, blower=lb, sense=start.copy())
             z, _, exitflag, info = self._daqp.solve()
             iterations += int(info["iterations"])
@@ -511,7 +512,16 @@ class RtiSolver:
             lam = np.asarray(info["lam"], dtype=float)
             if exitflag == 1 and np.all(np.isfinite(z)) and np.all(np.isfinite(lam)):
                 break
+            self._discard()
         return z, lam, exitflag, aff, iterations
+
+    def _discard(self) -> None:
+        """A fresh DAQP workspace: one that ended a solve without an optimum is not reused
+        (its factorisations are not those of the next QP's data)."""
+        import daqp
+        self._daqp = daqp.Model()
+        self._daqp_ready = False
+        self._prepared_H = None
 
     def _step(self, prep: Prepared, x_hat, ref, tau_E, mu_prev, jac, lam_x, lam_g):
         """One QP at prep's point and the new inputs: (z, aff, lam, status, QP iterations)."""

@@ -269,3 +269,24 @@ def test_bad_state_set_and_solver_options_are_named():
         NMPC(solver="sqp", hessian="exact")
     with pytest.raises(ValueError, match="pitch_rate_max must be"):
         NMPC(solver="rti", pitch_max=0.1, pitch_rate_max=-1.0)
+
+
+def test_a_workspace_that_failed_is_not_reused():
+    """After DAQP ends a QP without an optimum (here: its iteration limit, set to 1, on a QP
+    started cold), the next QP is solved as by a fresh solver, bit for bit."""
+    x_hat, ref, tau, mu_prev = problem()
+    eng = nmpc_rti.RtiOcp(rti_config(solver="rti", max_iter=1))
+    a, b = nmpc_rti.RtiSolver(eng), nmpc_rti.RtiSolver(eng)
+    c = eng.config
+    first = a.solve(x_hat, ref, tau, mu_prev, None, np.zeros(c.n_w), np.zeros(c.n_g))
+    w0, lam_x = a.layout.shift(first.w), a.layout.shift(first.lam_x)
+    prep = eng.prepare(w0, ref, tau, mu_prev)
+    a._load(prep)
+    settings = a._daqp.settings
+    settings["iter_limit"] = 1
+    a._daqp.settings = settings
+    z, lam, flag, _, _ = a._qp(prep, x_hat, ref, tau, mu_prev, np.zeros(eng.nz + eng.n_rows, dtype=np.int32))
+    assert flag == -4
+    after = a.solve(x_hat, ref, tau, mu_prev, w0, lam_x, first.lam_g)
+    fresh = b.solve(x_hat, ref, tau, mu_prev, w0, lam_x, first.lam_g)
+    assert after.status == nmpc_ocp.SOLVED and np.array_equal(after.w, fresh.w)
