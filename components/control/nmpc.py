@@ -181,7 +181,7 @@ def bryson(largest) -> tuple:
     e = checks.finite("largest acceptable errors", largest)
     if np.any(e <= 0.0):
         raise ValueError(f"largest acceptable errors must be > 0, got {e.tolist()!r}")
-    return tuple(float(w) for w in 1.0 / e ** 2)
+    return tuple(float(w) for w in (1.0 / e) ** 2)
 
 
 ROBUST_LARGEST = {"pose": (0.05, 0.05, np.radians(1.0)), "mu": (1.0, 1.0, 1.0), "delta_mu": (1.0, 1.0, 1.0)}
