@@ -23,10 +23,12 @@ thread CPU time per solve, which tells a slow solver from a busy machine.
 
 Targets on the reference machine: IPOPT median <= 5 ms, the fast option median <= 2 ms; a
 full 600 s NMPC run at least 35x faster than real time with IPOPT, 60x with the SQP method
-(issue 14).
+(issue 14); with the real-time iteration (``--solvers rti``) at least 3x faster than with
+IPOPT and within 1.3x of the FF's run in the same minutes (issue 24: ``--vs-ff`` runs the
+scenario's FF twin, ``ff_<case>.toml``, before each NMPC run, and prints the loop CPU ratios).
 
-    python benchmarks/bench_nmpc.py [SCENARIO] [--solvers ipopt sqpmethod] [--codegen on off]
-                                    [--inprocess] [--fmu-dir DIR]
+    python benchmarks/bench_nmpc.py [SCENARIO] [--solvers ipopt sqpmethod rti sqp] [--codegen on off]
+                                    [--inprocess] [--vs-ff] [--fmu-dir DIR]
 """
 from __future__ import annotations
 
@@ -45,8 +47,9 @@ sys.path.insert(0, str(ROOT))
 from orchestrator import scenario as sc  # noqa: E402
 from orchestrator.run import run  # noqa: E402
 
-TARGET_MEDIAN_MS = {"ipopt": 5.0, "sqpmethod": 2.0}
+TARGET_MEDIAN_MS = {"ipopt": 5.0, "sqpmethod": 2.0, "rti": 0.25, "sqp": 0.6}
 RTF_TARGET = {"ipopt": 35.0, "sqpmethod": 60.0}   # issue 14, whole 600 s run
+RTI_VS_IPOPT, RTI_VS_FF = 3.0, 1.3                # issue 24: loop time ratios
 STATS = ("solve_time", "iterations", "status", "fallback", "fallbacks")
 
 
@@ -103,14 +106,28 @@ def nmpc_model(scenario, instance: str):
     return NmpcSlave.make_model(values)
 
 
-def cosimulation(scenario, solvers, backends, fmu_dir) -> None:
+def ff_twin(scenario_path: Path):
+    """The FF scenario of the NMPC scenario's sea (``ff_W1.toml`` for ``nmpc_W1.toml``)."""
+    case = scenario_path.stem.split("_")[-1]
+    path = scenario_path.parent / f"ff_{case}.toml"
+    if not path.is_file():
+        raise SystemExit(f"--vs-ff: no {path} beside {scenario_path}")
+    return sc.load(path)
+
+
+def cosimulation(scenario, solvers, backends, fmu_dir, ff=None) -> None:
     instance = nmpc_instance(scenario)
     exp = scenario.experiment
     simulated = exp.stop - exp.start
-    medians, loops = {}, {}
+    medians, loops, cpus, ff_cpus = {}, {}, {}, {}
     with tempfile.TemporaryDirectory(prefix="bench_nmpc_") as tmp:
         for solver in solvers:
             for codegen in backends:
+                if ff is not None:          # the FF's run in the same minutes
+                    ff_out = run(ff, out_dir=Path(tmp) / f"ff_{solver}_{codegen}", fmu_dir=fmu_dir, figures=False)
+                    ff_cpus[solver, codegen] = ff_out.result.wall.get("loop_cpu", float("nan"))
+                    print(f"\n{ff.name}: loop {ff_out.result.wall['loop']:.1f} s wall, "
+                          f"{ff_cpus[solver, codegen]:.1f} s CPU")
                 s = with_solver(scenario, instance, solver, codegen)
                 label = f"{solver}, {BACKEND_NAMES[codegen]}"
                 if codegen and not nmpc_model(s, instance).ocp.compiled:
@@ -129,6 +146,7 @@ def cosimulation(scenario, solvers, backends, fmu_dir) -> None:
                 wall = out.result.wall
                 m = out.summary.get("metrics") or {}
                 medians[solver, codegen], loops[solver, codegen] = np.median(ms), wall["loop"]
+                cpus[solver, codegen] = wall.get("loop_cpu", float("nan"))
                 print(f"\n{s.name} with {label}: {len(t)} solves")
                 print(f"  solve time, whole run  {describe(ms)}   (target median <= "
                       f"{TARGET_MEDIAN_MS.get(solver, float('nan')):g} ms)")
@@ -146,6 +164,13 @@ def cosimulation(scenario, solvers, backends, fmu_dir) -> None:
                 for dof in ("surge", "heave", "pitch"):
                     if dof in m:
                         print(f"  {dof:5s} RMSE {m[dof]['rmse']:.4f}, max error {m[dof]['max_error']:.4f}")
+    for (solver, codegen), cpu in cpus.items():
+        if solver != "ipopt" and ("ipopt", codegen) in cpus:
+            print(f"\n{solver} against IPOPT ({BACKEND_NAMES[codegen]}): loop CPU {cpus['ipopt', codegen] / cpu:.2f}x "
+                  f"faster (target >= {RTI_VS_IPOPT:g}x for rti)")
+        if (solver, codegen) in ff_cpus:
+            print(f"{solver} ({BACKEND_NAMES[codegen]}) against the FF run before it: loop CPU "
+                  f"{cpu / ff_cpus[solver, codegen]:.2f}x the FF's (target <= {RTI_VS_FF:g}x for rti)")
     for solver in solvers:
         if (solver, True) in medians and (solver, False) in medians:
             print(f"\n{solver}: virtual machine / compiled: median solve time "
@@ -197,10 +222,12 @@ def main(argv=None) -> int:
     p.add_argument("--codegen", nargs="+", choices=sorted(BACKENDS), default=["on", "off"],
                    help="evaluation backends: on (compiled C), off (CasADi's virtual machine)")
     p.add_argument("--inprocess", action="store_true", help="also time the solves in-process")
+    p.add_argument("--vs-ff", action="store_true", help="run the scenario's FF twin before each NMPC run")
     p.add_argument("--fmu-dir", type=Path, default=None)
     args = p.parse_args(argv)
     scenario = sc.load(args.scenario)
-    cosimulation(scenario, args.solvers, [BACKENDS[b] for b in args.codegen], args.fmu_dir)
+    cosimulation(scenario, args.solvers, [BACKENDS[b] for b in args.codegen], args.fmu_dir,
+                 ff_twin(args.scenario) if args.vs_ff else None)
     if args.inprocess:
         inprocess(scenario, args.solvers, [BACKENDS[b] for b in args.codegen])
     return 0

@@ -264,12 +264,28 @@ def hpipm_part(ocp, qps, ref_x, check=None) -> None:
           f"{err:.1e}; failures {fails}")
 
 
+def _timed(obj, name: str, log: list) -> None:
+    """Record the thread CPU time of each call of obj.name in log."""
+    inner = getattr(obj, name)
+
+    def timed(*args, **kw):
+        t0 = time.thread_time()
+        try:
+            return inner(*args, **kw)
+        finally:
+            log.append(time.thread_time() - t0)
+    setattr(obj, name, timed)
+
+
 def step_part(inputs) -> None:
     from components.control.nmpc import NMPC
     controllers = {s: NMPC(solver=s, timing=False) for s in ("rti", "sqp", "ipopt")}
     cpu = {s: [] for s in controllers}
     wall = {s: [] for s in controllers}
     feedback = []
+    prepare_log, solve_log = [], []         # the RTI solver's own work (the NMPC's input handling aside)
+    _timed(controllers["rti"].ocp, "prepare", prepare_log)
+    _timed(controllers["rti"].ocp, "solve", solve_log)
     for t, given in inputs[:-1]:
         for s, c in controllers.items():
             w0, c0 = time.perf_counter(), time.thread_time()
@@ -285,6 +301,11 @@ def step_part(inputs) -> None:
         print(f"  {s:5s} CPU  {_stats(cpu[s][1:])}")
         print(f"        wall {_stats(wall[s][1:])}")
     print(f"  RTI feedback alone (output) CPU {_stats(feedback[1:])}")
+    n = min(len(prepare_log), len(solve_log)) - 1
+    solver = np.add(prepare_log[:n], solve_log[1:n + 1])         # step k's preparation, then its feedback
+    print(f"  RTI solver step (linearisation + condensing + H in DAQP, then gradient + QP + expansion) CPU "
+          f"{_stats(solver)}")
+    print(f"    preparation {_stats(prepare_log[:n])}; feedback {_stats(solve_log[1:n + 1])}")
     print(f"  IPOPT / RTI median CPU {np.median(cpu['ipopt'][1:]) / np.median(cpu['rti'][1:]):.1f}x; "
           f"IPOPT / SQP {np.median(cpu['ipopt'][1:]) / np.median(cpu['sqp'][1:]):.1f}x")
     print(f"  targets: RTI median <= {TARGET_STEP_MS} ms, p99 <= {TARGET_P99_MS} ms; SQP median <= {TARGET_SQP_MS} ms")

@@ -235,7 +235,7 @@ class Decision:
     """What the controller does at t_k for given inputs and hidden state (one solve)."""
 
     __slots__ = ("mu", "eta_end", "preview_used", "solution", "status", "fallback",
-                 "overrun", "solve_time", "iterations", "x_hat", "ref_now")
+                 "overrun", "solve_time", "iterations", "x_hat", "ref_now", "tables")
 
     def outputs(self, fallbacks: int, overruns: int) -> Dict[str, np.ndarray]:
         failed = self.fallback != FALLBACK_NONE
@@ -424,18 +424,29 @@ class NMPC(Component):
 
     # -- one decision -----------------------------------------------------------------------
     def _read(self, inputs):
+        return self._read_tables(inputs)[:5]
+
+    def _read_tables(self, inputs):
+        """The inputs checked: x_hat, the reference r_0..r_N, the stage loads, whether the
+        preview is used, the load Jacobian (or None), and the whole tables (reference,
+        preview, Jacobian: every row the inputs carry; the RTI predicts its next problem
+        from them)."""
         N = self.N
         x_hat = _vector(inputs, "x_hat", NX)
-        ref = _vector(inputs, "x_ref_horizon", minimum=NP * (N + 1)).reshape(-1, NP)[:N + 1]
+        ref_all = _vector(inputs, "x_ref_horizon", minimum=NP * (N + 1)).reshape(-1, NP)
+        ref = ref_all[:N + 1]
         tau_pred = _vector(inputs, "tau_pred", minimum=NP * N, required=False)
         valid = _vector(inputs, "preview_valid", 1, required=False)
         use = (self.use_preview and tau_pred is not None and valid is not None
                and valid[0] >= 0.5)
         tau_E = tau_pred.reshape(-1, NP)[:N] if use else np.zeros((N, NP))
-        jac = _vector(inputs, "dtau_dnu", minimum=9 * N, required=False, width=9)
+        jac_all = _vector(inputs, "dtau_dnu", minimum=9 * N, required=False, width=9)
         # The load's velocity dependence, with the load it belongs to (module docstring).
-        jac = jac.reshape(-1, 9)[:N] if (use and jac is not None and self.config.load_velocity) else None
-        return x_hat, ref, tau_E, use, jac
+        use_jac = use and jac_all is not None and self.config.load_velocity
+        jac = jac_all.reshape(-1, 9)[:N] if use_jac else None
+        tables = (ref_all, tau_pred.reshape(-1, NP) if use else None,
+                  jac_all.reshape(-1, 9) if use_jac else None)
+        return x_hat, ref, tau_E, use, jac, tables
 
     def _guess(self, x_hat: np.ndarray):
         """Initial guess: the warm start with its first state replaced by x_hat, or cold."""
@@ -448,7 +459,7 @@ class NMPC(Component):
         return w
 
     def _decide(self, inputs) -> Decision:
-        x_hat, ref, tau_E, use, jac = self._read(inputs)
+        x_hat, ref, tau_E, use, jac, tables = self._read_tables(inputs)
         key = (self._generation, x_hat.tobytes(), ref.tobytes(), tau_E.tobytes(), use,
                None if jac is None else jac.tobytes())
         if self._cache is not None and self._cache[0] == key:
@@ -465,7 +476,7 @@ class NMPC(Component):
             sol = self.ocp.solve(x_hat, ref[1:], tau_E, self._mu_prev, self._guess(x_hat),
                                  self._lam_x, self._lam_g)
         d = Decision()
-        d.solution, d.preview_used = sol, use
+        d.solution, d.preview_used, d.tables = sol, use, tables
         d.x_hat, d.ref_now = x_hat, ref[0]        # what _commit steps the C-PD with
         d.solve_time = sol.solve_time if self.timing else 0.0
         d.iterations = sol.iterations
@@ -560,24 +571,23 @@ class NMPC(Component):
         self._generation += 1
         self._cache = None
         if self.rti:
-            self._prepare(self._predict(inputs) if self._w is not None else None)
+            self._prepare(self._predict(d.tables) if self._w is not None else None)
 
-    def _predict(self, inputs) -> Dict[str, Optional[np.ndarray]]:
-        """The next problem's parameters from this step's inputs, one row later (the last row
-        repeated where the inputs end): the RTI prepares its next QP with them."""
+    def _predict(self, tables) -> Dict[str, Optional[np.ndarray]]:
+        """The next problem's parameters from this step's input tables, one row later (the
+        last row repeated where the inputs end): the RTI prepares its next QP with them."""
         N = self.N
-        _, _, _, use, _ = self._read(inputs)
+        ref_all, tau_all, jac_all = tables
         rows = np.arange(1, N + 1)
 
-        def later(name, width, first):
-            table = _vector(inputs, name, minimum=width * N, width=width).reshape(-1, width)
+        def later(table, first):
             return table[np.minimum(rows + first, len(table) - 1)]
         jac = None
-        if use and self.config.load_velocity and "dtau_dnu" in inputs:
-            jac = later("dtau_dnu", 9, 0)
+        if jac_all is not None:
+            jac = later(jac_all, 0)
             jac = jac if jac.any() else None
-        return {"ref": later("x_ref_horizon", NP, 1),
-                "tau_E": later("tau_pred", NP, 0) if use else np.zeros((N, NP)),
+        return {"ref": later(ref_all, 1),
+                "tau_E": later(tau_all, 0) if tau_all is not None else np.zeros((N, NP)),
                 "dtau_dnu": jac}
 
     def _prepare(self, predicted) -> None:

@@ -1,7 +1,9 @@
 """The NMPC's optimal control problem (paper, Section "NMPC Formulation"): eq. `nmpc_ode`
 discretised by RK4, the quadratic tracking cost eq. `nmpc_cost_function` with a
-delta-mu penalty, |mu| <= 1, a terminal set, solved by direct multiple shooting with
-IPOPT (the paper's solver) or CasADi's SQP method.
+delta-mu penalty, |mu| <= 1, a terminal set and, optionally, the state set X as soft bounds,
+solved by direct multiple shooting with IPOPT (the paper's solver) or CasADi's SQP method
+(here), or by the Gauss-Newton SQP with condensed QPs of ``components.control.nmpc_rti``
+(``solver`` "rti" and "sqp", which share this module's configuration, layout and problem).
 
 Problem (built once per configuration)
 ----------------------------------------------------
@@ -53,6 +55,18 @@ position: large enough that the disc binds whenever it is reachable, small enoug
 unreachable disc does not dominate the cost. Measured on the top leg of the W2 mission (3 m
 deep, 90 s, true-sea preview, pitch-retuned weights): the SQP method missed 9 of 901 solves
 with w_s = 1e4 and none with 1e3 or 1e2, with the same tracking errors to 1 mm.
+
+State set X (``pitch_max`` > 0 and ``pitch_rate_max`` > 0; the paper states x_k in X without
+giving X). Soft bounds at stages k = 1..N, exact L1 penalties on slacks sigma >= 0 appended to
+w after s (two per stage, ``Layout.sigma``), and 4 N rows appended to g::
+
+    theta_k - sigma_k <= pitch_max,   -theta_k - sigma_k <= pitch_max
+    q_k - sigma'_k <= pitch_rate_max, -q_k - sigma'_k <= pitch_rate_max
+    cost + soft_weight * sum(sigma)
+
+Whenever the bounds can be met and soft_weight exceeds their multipliers the solution is the
+hard-bounded one; when a wave makes them unreachable the problem stays feasible. Off (the
+default) the problem is exactly the one above, with the same variables and rows.
 
 Cost (eq. `nmpc_cost_function`, pose error e_k = eta_k - r_k in the earth frame, theta in
 radians)::

@@ -253,6 +253,9 @@ class RtiOcp:
         self.cols_l = slice(self.n_u + NX, 2 * self.n_u + NX)
         self.n_cols = 2 * self.n_u + NX + 1
         self._call = _Call(function)
+        # w's index of each z (du, ds, dsigma): the bounds' multipliers in the NLP's layout.
+        self._z_of_w = np.concatenate([self.layout.u.ravel(), [self.layout.s] if self.soft_terminal else [],
+                                       self.layout.sigma.ravel()]).astype(int)
         self._condense_c = None
         self._G0 = np.zeros((N + 1, NX, self.n_cols))
         self._G0[0, :, self.cols_x0] = np.eye(NX)
@@ -370,7 +373,8 @@ class RtiOcp:
         delta[:NX] = x_hat - X[0]
         delta[NX:-1] = (loads - prep.loads).ravel()
         delta[-1] = 1.0
-        aff = prep.G[:, :, self.n_u:] @ delta                    # (N + 1, 6)
+        G2 = prep.G.reshape(-1, self.n_cols)                    # 2-D views: one BLAS call each
+        aff = (G2[:, self.n_u:] @ delta).reshape(N + 1, NX)
         d_ref = ref - prep.ref
         e = (X[1:, :NP] + aff[1:, :NP] - ref).ravel()           # the pose errors at du = 0
         g = prep.g_const.copy()
@@ -393,7 +397,7 @@ class RtiOcp:
     def expand(self, prep: Prepared, z, aff) -> np.ndarray:
         """The new iterate w_bar + dw from the QP's solution z."""
         lay = self.layout
-        dx = aff + prep.G[:, :, self.cols_u] @ z[:self.n_u]
+        dx = aff + (prep.G.reshape(-1, self.n_cols)[:, :self.n_u] @ z[:self.n_u]).reshape(aff.shape)
         w = prep.w_bar.copy()
         w[lay.x] += dx
         w[lay.u] += z[:self.n_u].reshape(-1, NU)
@@ -425,33 +429,18 @@ class RtiOcp:
     def multipliers(self, lam: np.ndarray):
         """DAQP's multipliers [bounds of z, rows] as the NLP's (lam_x, lam_g) (``nmpc_ocp``
         layout; the shooting rows' are not computed and read 0)."""
-        c, lay = self.config, self.layout
+        c = self.config
         lam_x = np.zeros(c.n_w)
-        lam_x[lay.u] = lam[:self.n_u].reshape(-1, NU)
-        if self.soft_terminal:
-            lam_x[lay.s] = lam[self.i_s]
-        if self.n_sigma:
-            lam_x[lay.sigma] = lam[self.i_sigma:self.nz].reshape(-1, 2)
+        lam_x[self._z_of_w] = lam[:self.nz]
         lam_g = np.zeros(c.n_g)
-        lam_g[NX * (c.N + 1)] = lam[self.nz]
-        lam_g[NX * (c.N + 1) + 1:] = lam[self.nz + 1:]
+        lam_g[NX * (c.N + 1):] = lam[self.nz:]
         return lam_x, lam_g
 
     def active_set(self, lam_x, lam_g) -> np.ndarray:
         """DAQP's initial working set from NLP-layout multipliers (nonzero: active; negative:
         at its lower bound)."""
-        lay, c = self.layout, self.config
-        lam = np.zeros(self.nz + self.n_rows)
-        lam[:self.n_u] = lam_x[lay.u].ravel()
-        if self.soft_terminal:
-            lam[self.i_s] = lam_x[lay.s]
-        if self.n_sigma:
-            lam[self.i_sigma:self.nz] = lam_x[lay.sigma].ravel()
-        lam[self.nz:] = lam_g[NX * (c.N + 1):]
-        sense = np.zeros(lam.size, dtype=np.int32)
-        sense[lam != 0.0] = DAQP_ACTIVE
-        sense[lam < 0.0] |= DAQP_LOWER
-        return sense
+        lam = np.concatenate([lam_x[self._z_of_w], lam_g[NX * (self.config.N + 1):]])
+        return ((lam != 0.0) * DAQP_ACTIVE | (lam < 0.0) * DAQP_LOWER).astype(np.int32)
 
 
 class RtiSolver:
