@@ -45,8 +45,6 @@ def closed_loop_inputs(steps: int, solver: str = "rti"):
     from components.control import nmpc_loop as loop
     from components.control import nmpc_rti
     from components.control.nmpc import NMPC
-    from components.reference.square import SquareMission
-    from components.waves.field import WaveField
 
     controller = NMPC(solver=solver, timing=False)
     inputs, qps, problems = [], [], []
@@ -67,12 +65,7 @@ def closed_loop_inputs(steps: int, solver: str = "rti"):
     controller.output = recording_output
     nmpc_rti.RtiSolver._qp, nmpc_rti.RtiSolver.solve = recording_qp, recording_solve
     try:
-        field = WaveField(sea_state="W1", wave_seed=1)
-        mission = SquareMission(horizon=50)
-        t0 = 300.0
-        x0 = np.concatenate([mission.reference(t0), np.zeros(3)])
-        loop.run(controller, mission, steps, t0=t0, x0=x0,
-                 disturbance=loop.wave_disturbance(field), preview=loop.wave_preview(field, 51))
+        loop.w1_top_leg(controller, steps)
     finally:
         nmpc_rti.RtiSolver._qp, nmpc_rti.RtiSolver.solve = qp, solve
     # The loop reads each output once and steps; one problem per step.

@@ -174,8 +174,6 @@ def record_problems(steps: int):
     closed-loop tests use them), as passed to the solver."""
     from components.control import nmpc_loop as loop
     from components.control.nmpc import NMPC
-    from components.reference.square import SquareMission
-    from components.waves.field import WaveField
 
     controller = NMPC(timing=False)
     ocp = controller.ocp
@@ -186,12 +184,7 @@ def record_problems(steps: int):
         return solve(*args)
     ocp._call = recording
     try:
-        field = WaveField(sea_state="W1", wave_seed=1)
-        mission = SquareMission(horizon=50)
-        t0 = 300.0
-        x0 = np.concatenate([mission.reference(t0), np.zeros(3)])
-        loop.run(controller, mission, steps, t0=t0, x0=x0,
-                 disturbance=loop.wave_disturbance(field), preview=loop.wave_preview(field, 51))
+        loop.w1_top_leg(controller, steps)
     finally:
         ocp._call = solve
     return ocp, calls

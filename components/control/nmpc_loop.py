@@ -143,3 +143,15 @@ def run(controller: Component, mission: SquareMission, n_steps: int, *, t0: floa
         vehicle.advance(t, h, {"mu": out["mu"], "tau_E": tau_E})
     return LoopResult(np.array(ts), np.array(xs), np.array(refs), np.array(mus),
                       {k: np.array(v) for k, v in rows.items()})
+
+
+def w1_top_leg(controller: Component, n_steps: int, t0: float = 300.0) -> LoopResult:
+    """``controller`` in the W1 sea (wave seed 1) from the square mission's point at t0 (the
+    top leg's start by default), the field's own load as preview: the closed loop in which
+    the benchmarks record the NMPC's problems (``benchmarks/floors.py``, ``bench_rti.py``)."""
+    from ..waves.field import WaveField
+    field = WaveField(sea_state="W1", wave_seed=1)
+    mission = SquareMission(horizon=50)
+    x0 = np.concatenate([mission.reference(t0), np.zeros(3)])
+    return run(controller, mission, n_steps, t0=t0, x0=x0, disturbance=wave_disturbance(field),
+               preview=wave_preview(field, 51))

@@ -63,6 +63,7 @@ from typing import Dict, Optional
 
 import numpy as np
 
+from .. import caches
 from . import codegen
 from .nmpc_ocp import (FAILED, INFEASIBLE, ITERATION_LIMIT, NP, NU, NX, SOLVED, Layout, OcpConfig,
                        Solution, shooting_step)
@@ -591,20 +592,13 @@ class RtiSolver:
                         steps, total)
 
 
-_CACHE: Dict[OcpConfig, RtiOcp] = {}
+_CACHE: Dict[OcpConfig, RtiOcp] = caches.shared({})
 
 
 def rti_ocp(config: OcpConfig) -> RtiOcp:
     """The shared engine of ``config`` (built once per process)."""
-    from .. import caches
-    if not _REGISTERED:
-        caches.shared(_CACHE)
-        _REGISTERED.append(True)
     ocp = _CACHE.get(config)
     if ocp is None:
         ocp = RtiOcp(config)
         _CACHE[config] = ocp
     return ocp
-
-
-_REGISTERED: list = []
