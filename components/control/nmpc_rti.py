@@ -64,6 +64,7 @@ from typing import Dict, Optional
 import numpy as np
 
 from .. import caches
+from ..vehicle.compiled import NumericFunction
 from . import codegen
 from .nmpc_ocp import (FAILED, INFEASIBLE, ITERATION_LIMIT, NP, NU, NX, SOLVED, Layout, OcpConfig,
                        Solution, shooting_step)
@@ -174,22 +175,6 @@ def _condense_library():
     return f
 
 
-class _Call:
-    """In-place numeric calls of a ``casadi.Function`` with dense inputs and outputs."""
-
-    def __init__(self, function):
-        self._buffer, self._eval = function.buffer()
-        self.args = [np.zeros(function.sparsity_in(i).numel()) for i in range(function.n_in())]
-        self.res = [np.zeros(function.sparsity_out(i).numel()) for i in range(function.n_out())]
-        for i, a in enumerate(self.args):
-            self._buffer.set_arg(i, memoryview(a))
-        for i, r in enumerate(self.res):
-            self._buffer.set_res(i, memoryview(r))
-
-    def __call__(self):
-        self._eval()
-
-
 @dataclasses.dataclass
 class Prepared:
     """The preparation of one QP (module docstring): what the feedback needs."""
@@ -253,7 +238,7 @@ class RtiOcp:
         self.cols_x0 = slice(self.n_u, self.n_u + NX)
         self.cols_l = slice(self.n_u + NX, 2 * self.n_u + NX)
         self.n_cols = 2 * self.n_u + NX + 1
-        self._call = _Call(function)
+        self._call = NumericFunction(function)
         # w's index of each z (du, ds, dsigma): the bounds' multipliers in the NLP's layout.
         self._z_of_w = np.concatenate([self.layout.u.ravel(), [self.layout.s] if self.soft_terminal else [],
                                        self.layout.sigma.ravel()]).astype(int)
@@ -288,15 +273,11 @@ class RtiOcp:
         stage loads (N, 3)."""
         lay, N = self.layout, self.config.N
         X, U = lay.states(w_bar), lay.controls(w_bar)
-        call = self._call
-        call.args[0][:] = X[:N].ravel()          # column-major (6, N) == row-major (N, 6)
-        call.args[1][:] = U.ravel()
-        call.args[2][:] = loads.ravel()
-        call()
-        xn, A, B, D = call.res
-        # Column-major (6, 6 N): block k is columns 6k..6k+5.
-        return (xn.reshape(N, NX), A.reshape(N, NX, NX).transpose(0, 2, 1),
-                B.reshape(N, NU, NX).transpose(0, 2, 1), D.reshape(N, NP, NX).transpose(0, 2, 1))
+        # Row-major (N, 6) is column-major (6, N), as CasADi stores it.
+        xn, A, B, D = self._call(X[:N].ravel(), U.ravel(), loads.ravel())
+        # (6, 6 N): block k is columns 6k..6k+5.
+        return (xn.T, A.reshape(NX, N, NX).transpose(1, 0, 2), B.reshape(NX, N, NU).transpose(1, 0, 2),
+                D.reshape(NX, N, NP).transpose(1, 0, 2))
 
     def rollout(self, x_hat, tau_E, jac) -> np.ndarray:
         """The cold guess: mu = 0 and the states the model gives for it from x_hat (no gaps)."""
