@@ -77,6 +77,7 @@ LINE_SEARCH_STEPS = 8           # step halvings of the SQP's line search at most
 MERIT_PENALTY = 1.0e3           # weight of the constraint violation in the merit function
 SOFT_ROWS = (2, 5)              # the state set's components: theta, q (``OcpConfig.pitch_max``)
 _DAQP_STATUS = {-1: INFEASIBLE, -4: ITERATION_LIMIT}
+DAQP_NOT_FINITE = -100          # our flag: the QP's H or A not finite (never given to DAQP)
 
 
 def _linearisation(c: OcpConfig):
@@ -441,18 +442,29 @@ class RtiSolver:
         self._prepared_H = None     # the Prepared whose H and A DAQP holds
         self.prepare_time = 0.0
 
-    def _load(self, prep: Prepared) -> None:
-        """H and A into DAQP (its factorisation: the preparation's part of the QP)."""
+    def _load(self, prep: Prepared) -> int:
+        """H and A into DAQP (its factorisation: the preparation's part of the QP); DAQP's
+        exit flag of it (negative: H not positive definite or DAQP refusing the data, and the
+        workspace is replaced)."""
         if self._prepared_H is prep:
-            return
-        zeros = np.zeros(self.ocp.nz)
-        b = np.full(self.ocp.nz + self.ocp.n_rows, DAQP_INF)
-        sense = np.zeros(b.size, dtype=np.int32)
+            return 1
+        if not (np.all(np.isfinite(prep.H)) and np.all(np.isfinite(prep.A))):
+            self._discard()
+            return DAQP_NOT_FINITE
         if not self._daqp_ready:
-            self._daqp.setup(prep.H, zeros, prep.A, b, -b, sense)
+            b = np.full(self.ocp.nz + self.ocp.n_rows, DAQP_INF)
+            flag = self._daqp.setup(prep.H, np.zeros(self.ocp.nz), prep.A, b, -b,
+                                    np.zeros(b.size, dtype=np.int32))[0]
+            if flag < 0:
+                self._discard()
+                return int(flag)
             self._daqp_ready = True
-        self._daqp.update(H=prep.H, A=prep.A)
+        flag = self._daqp.update(H=prep.H, A=prep.A)
+        if flag is not None and flag < 0:
+            self._discard()
+            return int(flag)
         self._prepared_H = prep
+        return 1
 
     def prepare(self, w_bar, ref, tau_E, mu_prev, jac=None, nu_hat=None, lam_f: float = 0.0) -> None:
         """The preparation for the next solve at w_bar with the predicted parameters."""
@@ -465,7 +477,6 @@ class RtiSolver:
         """One QP at the new inputs: (z, lam, exitflag, aff, iterations); a warm start that
         fails is retried cold once."""
         ocp = self.ocp
-        self._load(prep)
         g, b_up, aff = ocp.qp_data(prep, x_hat, ref, loads, mu_prev)
         ub = np.concatenate([prep.ub, b_up])
         lb = np.concatenate([prep.lb, np.full(ocp.n_rows, -DAQP_INF)])
@@ -475,7 +486,9 @@ class RtiSolver:
                 if not sense.any():
                     break
                 start = np.zeros_like(sense)
-            self._load(prep)
+            exitflag = self._load(prep)
+            if exitflag < 0:               # the QP's data itself is refused: no retry helps
+                return None, None, exitflag, aff, iterations
             self._daqp.update(f=g, bupper=ub, blower=lb, sense=start.copy())
             z, _, exitflag, info = self._daqp.solve()
             iterations += int(info["iterations"])

@@ -290,3 +290,24 @@ def test_a_workspace_that_failed_is_not_reused():
     after = a.solve(x_hat, ref, tau, mu_prev, w0, lam_x, first.lam_g)
     fresh = b.solve(x_hat, ref, tau, mu_prev, w0, lam_x, first.lam_g)
     assert after.status == nmpc_ocp.SOLVED and np.array_equal(after.w, fresh.w)
+
+
+def test_a_qp_daqp_refuses_is_a_failed_solve_not_an_error():
+    """A Hessian that is not positive definite (DAQP refuses it at set-up or update, and a
+    workspace then solves garbage to "optimal") or not finite: the QP fails with DAQP's or our
+    flag, nothing raises, and the next good QP is solved as by a fresh solver."""
+    x_hat, ref, tau, mu_prev = problem()
+    eng = nmpc_rti.RtiOcp(rti_config(solver="rti", max_iter=1))
+    a, b = nmpc_rti.RtiSolver(eng), nmpc_rti.RtiSolver(eng)
+    c = eng.config
+    first = a.solve(x_hat, ref, tau, mu_prev, None, np.zeros(c.n_w), np.zeros(c.n_g))
+    w0, lam_x = a.layout.shift(first.w), a.layout.shift(first.lam_x)
+    sense = eng.active_set(lam_x, first.lam_g)
+    for H in (-np.eye(eng.nz), np.full((eng.nz, eng.nz), np.nan)):
+        bad = eng.prepare(w0, ref, tau, mu_prev)
+        bad.H = H
+        z, _, flag, _, _ = a._qp(bad, x_hat, ref, tau, mu_prev, sense)
+        assert z is None and flag in (-5, nmpc_rti.DAQP_NOT_FINITE)
+    after = a.solve(x_hat, ref, tau, mu_prev, w0, lam_x, first.lam_g)
+    fresh = b.solve(x_hat, ref, tau, mu_prev, w0, lam_x, first.lam_g)
+    assert after.status == nmpc_ocp.SOLVED and np.array_equal(after.w, fresh.w)
