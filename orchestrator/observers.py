@@ -46,7 +46,10 @@ _GRID_TOL = 1e-6
 
 
 def versions() -> Dict[str, str]:
-    out = {"python": platform.python_version()}
+    """This package's version (also every FMU's), Python's and the third-party packages'."""
+    from components import __version__
+
+    out = {"wave-preview-nmpc": __version__, "python": platform.python_version()}
     for pkg in PACKAGES:
         try:
             out[pkg] = metadata.version(pkg)
@@ -84,7 +87,9 @@ TIMESERIES, PARTIAL, WALLTIME, SUMMARY = ("timeseries.csv", "timeseries.partial.
                                          "summary.json")
 WALL_PARTIAL = "walltime.partial.csv"
 # Files of an earlier run in the folder that would look current next to a new run's.
-STALE = (TIMESERIES, PARTIAL, WALLTIME, WALL_PARTIAL, "trajectory.png", "errors.png")
+# (The figures are orchestrator.figures.NAMES, listed here without importing matplotlib.)
+STALE = (TIMESERIES, PARTIAL, WALLTIME, WALL_PARTIAL, "trajectory.png", "errors.png", "thrust.png", "waves.png",
+         "preview.png")
 RESERVE = ".space-reserve"       # freed to write the summary when the disk fills up
 RESERVE_BYTES = 256 * 1024
 _OUT_OF_SPACE = (errno.ENOSPC, errno.EFBIG, getattr(errno, "EDQUOT", errno.ENOSPC))
