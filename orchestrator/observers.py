@@ -295,7 +295,8 @@ class Recorder(Series):
             "wall_time": result.wall,
             "real_time_factor": _rtf(result.steps * exp.step, result.wall.get("loop", 0.0)),
             "fmus": {name: {"fmu": inst.fmu, "path": str(inst.path),
-                            "model_identifier": inst.model_identifier, "parameters": inst.parameters}
+                            "model_identifier": inst.model_identifier,
+                            "parameters": inst.readable_parameters()}
                      for name, inst in self.system.instances.items()},
             "metrics": self.metrics.result() if self.metrics is not None else None,
             # A run that completed but in which the vehicle lost control (metrics.loss_of_control).
@@ -306,7 +307,10 @@ class Recorder(Series):
             "outcome": _outcome(self.metrics),
             "events": self.metrics.events() if self.metrics is not None else [],
             "ended": result.ended,
-            "notes": list(self.system.notes) + (self.metrics.notes if self.metrics is not None else []),
+            # A sea read from a file (orchestrator.measured_sea): what was read, Hs, Tp, the fit.
+            "sea": scenario.measured.summary() if scenario.measured is not None else None,
+            "notes": list(self.system.notes) + (list(scenario.measured.notes) if scenario.measured is not None else [])
+                     + (self.metrics.notes if self.metrics is not None else []),
             "versions": versions(),
             "logs": result.logs,
         }

@@ -56,8 +56,6 @@ PACKAGE_DIR = Path(components.__file__).resolve().parent
 REQUIREMENTS = ("numpy", "scipy", "casadi", "daqp")
 DISTRIBUTION = "wave-preview-nmpc"
 PACKAGE = "components"
-# Tools that build and check FMUs, not needed inside one: never bundled.
-BUILD_ONLY = ("checker",)
 # Package data an FMU carries when one of its modules names the file (bundled_files).
 DATA_SUFFIXES = (".csv", ".txt", ".json")
 # The model options every FMU declares; canHandleVariableCommunicationStepSize comes from the
@@ -178,7 +176,7 @@ def bundled_files(source: "FmuSource", package_dir: Optional[Path] = None) -> Li
             return False
         for i in range(len(parts) + 1):           # importing a.b.c runs a/__init__, a/b/__init__
             g = module_file(parts[:i])
-            if g is not None and g not in found and set(BUILD_ONLY).isdisjoint(parts[:i]):
+            if g is not None and g not in found:
                 found[g] = parts[:i]
                 todo.append((g, parts[:i]))
         return True
@@ -200,8 +198,7 @@ def bundled_files(source: "FmuSource", package_dir: Optional[Path] = None) -> Li
 
 def _data_files(package_dir: Path) -> Iterable[Path]:
     for f in sorted(package_dir.rglob("*")):
-        if (f.is_file() and f.suffix in DATA_SUFFIXES and "__pycache__" not in f.parts
-                and set(BUILD_ONLY).isdisjoint(f.relative_to(package_dir).parts)):
+        if f.is_file() and f.suffix in DATA_SUFFIXES and "__pycache__" not in f.parts:
             yield f
 
 
@@ -465,12 +462,9 @@ def main(argv: Optional[List[str]] = None) -> int:
     b.add_argument("--out", type=Path, default=None, help="destination folder (default: fmus/)")
     b.add_argument("--force", action="store_true", help="rebuild even if up to date")
     sub.add_parser("list", help="list the FMUs that can be built")
+    # ``check`` is the checker's (the fmucheck package, which knows nothing of the build):
+    # fmus/__main__.py hands it over before this parser sees it.
     sub.add_parser("check", help="check FMUs in child processes (python -m fmus check -h)", add_help=False)
-    import sys
-    argv = list(sys.argv[1:] if argv is None else argv)
-    if argv[:1] == ["check"]:
-        from components.fmi.checker import main as check_main
-        return check_main(argv[1:])
     args = parser.parse_args(argv)
     if args.cmd == "list":
         for name, src in discover().items():
