@@ -44,6 +44,10 @@ class TestNmpcFmuRti(FmuContract):
                    inputs=estimate_reference_preview, n_steps=20)
     other_params = {"solver": "sqp"}
 
+    @pytest.mark.slow
+    def test_validates(self, fmu):   # 3-5 s; the same model description as TestNmpcFmu's
+        super().test_validates(fmu)
+
 
 class TestNmpcFmuLagCompensated(FmuContract):
     """The contract with the Jacobi lag compensation on (components.control.lag): the held
