@@ -271,15 +271,28 @@ def test_bad_state_set_and_solver_options_are_named():
         NMPC(solver="rti", pitch_max=0.1, pitch_rate_max=-1.0)
 
 
-def test_a_workspace_that_failed_is_not_reused():
-    """After DAQP ends a QP without an optimum (here: its iteration limit, set to 1, on a QP
-    started cold), the next QP is solved as by a fresh solver, bit for bit."""
+def solved_once_and_a_fresh_twin():
+    """The workspace tests' start: two RTI solvers on one engine, the first after its first
+    solve, and that solve shifted (the next step's linearisation point and multipliers)."""
     x_hat, ref, tau, mu_prev = problem()
     eng = nmpc_rti.RtiOcp(rti_config(solver="rti", max_iter=1))
     a, b = nmpc_rti.RtiSolver(eng), nmpc_rti.RtiSolver(eng)
     c = eng.config
     first = a.solve(x_hat, ref, tau, mu_prev, None, np.zeros(c.n_w), np.zeros(c.n_g))
-    w0, lam_x = a.layout.shift(first.w), a.layout.shift(first.lam_x)
+    return (x_hat, ref, tau, mu_prev), eng, a, b, first, a.layout.shift(first.w), a.layout.shift(first.lam_x)
+
+
+def assert_solved_as_by_the_fresh_twin(a, b, inputs, w0, lam_x, lam_g):
+    after = a.solve(*inputs, w0, lam_x, lam_g)
+    fresh = b.solve(*inputs, w0, lam_x, lam_g)
+    assert after.status == nmpc_ocp.SOLVED and np.array_equal(after.w, fresh.w)
+
+
+def test_a_workspace_that_failed_is_not_reused():
+    """After DAQP ends a QP without an optimum (here: its iteration limit, set to 1, on a QP
+    started cold), the next QP is solved as by a fresh solver, bit for bit."""
+    inputs, eng, a, b, first, w0, lam_x = solved_once_and_a_fresh_twin()
+    x_hat, ref, tau, mu_prev = inputs
     prep = eng.prepare(w0, ref, tau, mu_prev)
     a._load(prep)
     settings = a._daqp.settings
@@ -287,27 +300,19 @@ def test_a_workspace_that_failed_is_not_reused():
     a._daqp.settings = settings
     z, lam, flag, _, _ = a._qp(prep, x_hat, ref, tau, mu_prev, np.zeros(eng.nz + eng.n_rows, dtype=np.int32))
     assert flag == -4
-    after = a.solve(x_hat, ref, tau, mu_prev, w0, lam_x, first.lam_g)
-    fresh = b.solve(x_hat, ref, tau, mu_prev, w0, lam_x, first.lam_g)
-    assert after.status == nmpc_ocp.SOLVED and np.array_equal(after.w, fresh.w)
+    assert_solved_as_by_the_fresh_twin(a, b, inputs, w0, lam_x, first.lam_g)
 
 
 def test_a_qp_daqp_refuses_is_a_failed_solve_not_an_error():
     """A Hessian that is not positive definite (DAQP refuses it at set-up or update, and a
     workspace then solves garbage to "optimal") or not finite: the QP fails with DAQP's or our
     flag, nothing raises, and the next good QP is solved as by a fresh solver."""
-    x_hat, ref, tau, mu_prev = problem()
-    eng = nmpc_rti.RtiOcp(rti_config(solver="rti", max_iter=1))
-    a, b = nmpc_rti.RtiSolver(eng), nmpc_rti.RtiSolver(eng)
-    c = eng.config
-    first = a.solve(x_hat, ref, tau, mu_prev, None, np.zeros(c.n_w), np.zeros(c.n_g))
-    w0, lam_x = a.layout.shift(first.w), a.layout.shift(first.lam_x)
+    inputs, eng, a, b, first, w0, lam_x = solved_once_and_a_fresh_twin()
+    x_hat, ref, tau, mu_prev = inputs
     sense = eng.active_set(lam_x, first.lam_g)
     for H in (-np.eye(eng.nz), np.full((eng.nz, eng.nz), np.nan)):
         bad = eng.prepare(w0, ref, tau, mu_prev)
         bad.H = H
         z, _, flag, _, _ = a._qp(bad, x_hat, ref, tau, mu_prev, sense)
         assert z is None and flag in (-5, nmpc_rti.DAQP_NOT_FINITE)
-    after = a.solve(x_hat, ref, tau, mu_prev, w0, lam_x, first.lam_g)
-    fresh = b.solve(x_hat, ref, tau, mu_prev, w0, lam_x, first.lam_g)
-    assert after.status == nmpc_ocp.SOLVED and np.array_equal(after.w, fresh.w)
+    assert_solved_as_by_the_fresh_twin(a, b, inputs, w0, lam_x, first.lam_g)
