@@ -53,7 +53,7 @@ import components
 from pythonfmu.builder import FmuBuilder
 
 PACKAGE_DIR = Path(components.__file__).resolve().parent
-REQUIREMENTS = ("numpy", "scipy", "casadi")
+REQUIREMENTS = ("numpy", "scipy", "casadi", "daqp")
 DISTRIBUTION = "wave-preview-nmpc"
 PACKAGE = "components"
 # Package data an FMU carries when one of its modules names the file (bundled_files).
