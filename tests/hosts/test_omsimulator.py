@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from orchestrator import ssp
+from orchestrator.observers import is_wall_clock
 from tests.hosts import wiring as w
 
 HOME = os.environ.get("OMSIMULATOR_HOME")
@@ -124,16 +125,19 @@ def result_columns(path, names):
 
 
 def _compare(system, got, what):
-    """OMSimulator's columns at the communication points against the master's Gauss-Seidel run."""
+    """OMSimulator's columns at the communication points against the master's Gauss-Seidel run
+    (but a wall-clock output, the NMPC's solve time, which differs between any two runs)."""
     times, ref, result = w.master_series(system)
     assert result.status == "ok", result.message
     names = [v.full for v in system.record]
+    compared = [j for j, v in enumerate(system.record) if not is_wall_clock(v)]
     # OMSimulator writes two rows per communication point, after the step and after the
     # exchange: the last one is the exchanged state the master records
     t = got["time"]
     idx = [int(np.flatnonzero(np.isclose(t, tk, rtol=0, atol=1e-9))[-1]) for tk in times]
     worst = (0.0, "")
-    for j, name in enumerate(names):
+    for j in compared:
+        name = names[j]
         err = np.abs(got[name][idx] - ref[:, j])
         k = int(np.argmax(err))
         if err[k] > worst[0]:
