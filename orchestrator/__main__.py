@@ -1,7 +1,15 @@
 import sys
 
-from .cli import main
+from .signals import run_command
 
-# A normal exit: the FMUs' own teardown (components/fmi/teardown.py) makes it safe, and the
-# FMU extraction folders are removed on the way out.
-sys.exit(main())
+
+def _load():
+    from .cli import main
+
+    return main
+
+
+# Signals are deferred from here on (orchestrator/signals.py). A normal exit: the FMUs' own
+# teardown (components/fmi/teardown.py) makes it safe, and the FMU extraction folders are
+# removed on the way out.
+sys.exit(run_command(_load))

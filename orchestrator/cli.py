@@ -19,6 +19,7 @@ results up to then are written). docs/reliability.md lists every case.
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 import tempfile
 import tomllib
@@ -70,9 +71,11 @@ def _run(args, ssp_workdir: Optional[str] = None) -> int:
             message = f"{args.scenario}: SystemStructure.ssd: {message}"
         print(f"error: {message}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:   # before the run started (no handler of the master's yet)
-        print("interrupted before the run started; nothing was simulated", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:   # before the run started (orchestrator.signals)
+        sig = getattr(exc, "signal", 2)
+        print(f"interrupted by {signal.Signals(sig).name} before the run started; nothing was simulated",
+              file=sys.stderr)
+        return 128 + sig
     result = outcome.result
     wall = result.wall
     for text in outcome.warnings:
@@ -80,8 +83,6 @@ def _run(args, ssp_workdir: Optional[str] = None) -> int:
     if result.status == "interrupted":
         print(f"{result.message}; the results up to then are written", file=sys.stderr)
     elif result.signal:
-        import signal
-
         print(f"{signal.Signals(result.signal).name} arrived after the last step: the run is complete",
               file=sys.stderr)
     elif outcome.ok:

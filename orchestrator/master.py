@@ -92,6 +92,7 @@ from fmpy import sharedLibraryExtension as fmpy_extension
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 
+from . import signals
 from .system import Instance, Schedule, System, Variable
 
 STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
@@ -409,44 +410,9 @@ class _Slave:
                 del _BY_NAME[self.inst.name]
 
 
-_SIGNALS = (signal.SIGINT, signal.SIGTERM)
-
-
-class deferred_signals:
-    """``with deferred_signals() as caught:`` SIGINT and SIGTERM during the block only set
-    ``caught[0]`` (the run's figures are written whole; the caller acts on the signal)."""
-
-    def __enter__(self):
-        self.caught: List[Optional[int]] = [None]
-        self.previous = _install_handlers(self.caught)
-        return self.caught
-
-    def __exit__(self, *exc):
-        _restore_handlers(self.previous)
-        return False
-
-
-def _install_handlers(stop_flag: List[Optional[int]]):
-    """Handlers of SIGINT and SIGTERM that only record the signal (Master.run); the
-    previous handlers, to restore. Outside the main thread Python allows no handler: none."""
-    if threading.current_thread() is not threading.main_thread():
-        return None
-
-    def handler(signum, frame):
-        if stop_flag[0] is None:
-            stop_flag[0] = signum
-
-    previous = {}
-    for sig in _SIGNALS:
-        previous[sig] = signal.getsignal(sig)
-        signal.signal(sig, handler)
-    return previous
-
-
-def _restore_handlers(previous) -> None:
-    if previous:
-        for sig, old in previous.items():
-            signal.signal(sig, old if old is not None else signal.SIG_DFL)
+# The block of :mod:`orchestrator.signals` the run's figures are written in (kept under this
+# name for the callers that import it from here).
+deferred_signals = signals.deferred
 
 
 class _Exchange:
@@ -463,6 +429,42 @@ class _Exchange:
         else:                # an output block: written straight into the value vector
             self.buffer = values
             self.ptr = ctypes.cast(values.ctypes.data + 8 * offset, ctypes.POINTER(ctypes.c_double))
+
+
+class _Live:
+    """What the watchdog's exit (:meth:`Master._abort`) needs of a run in progress; ``lock``
+    is held around every observer call, so that the two threads never write at once."""
+
+    def __init__(self, observers):
+        self.observers = list(observers)
+        self.lock = threading.Lock()
+        self.started = self.ended = False
+        self.result: Optional[RunResult] = None
+        self.layout: Optional[Layout] = None
+        self.slaves: Dict[str, "_Slave"] = {}
+        self.phase = ["instantiation"]
+        self.wall0 = time.perf_counter()
+
+
+def _stuck_in(slaves: Dict[str, "_Slave"]) -> str:
+    """Which instance's FMI call the main thread is in, for the watchdog's message: read
+    from the main thread's frames of this module (the stepping loop's ``j``, a slave's
+    method, the FMI function being called in ``initialise``)."""
+    import sys
+
+    frame = sys._current_frames().get(threading.main_thread().ident)
+    loops = (Master._loop.__code__, Master._settle.__code__)
+    while frame is not None:
+        local = frame.f_locals
+        me = local.get("self")
+        if isinstance(me, _Slave):
+            step = local.get("step") if frame.f_code is _Slave.initialise.__code__ else None
+            call = {"__init__": "fmi2Instantiate", "close": "fmi2Terminate"}.get(frame.f_code.co_name, step)
+            return f"{me.inst.label}" + (f" (in {call})" if call else "")
+        if frame.f_code in loops and isinstance(local.get("j"), int) and local.get("order"):
+            return f"{local['order'][local['j']].inst.label}"
+        frame = frame.f_back
+    return "an FMU call"
 
 
 class Master:
@@ -482,13 +484,60 @@ class Master:
         installed for the run (main thread only; the previous ones are restored after it):
         they set a flag the loop reads once per communication point, so an FMU is never
         interrupted inside a call, and the run ends with status "interrupted" and
-        ``signal`` set, after the observers have written what was recorded."""
-        stop_flag: List[Optional[int]] = [None]
-        previous = _install_handlers(stop_flag)
+        ``signal`` set, after the observers have written what was recorded. An FMU call
+        that does not return in time after the signal (:mod:`orchestrator.signals`) ends
+        the run from the watchdog's thread: :meth:`_abort`."""
+        with signals.deferred() as stop_flag:
+            if stop_flag[0] is None:
+                stop_flag[0] = signals.pending()     # arrived just before the run
+            self._live = _Live(observers)
+            watchdog = signals.Watchdog(self._abort)
+            try:
+                return self._run(observers, stop_flag)
+            finally:
+                watchdog.stop()
+
+    def _abort(self, signum: int, repeated: bool) -> None:
+        """The watchdog's exit (its thread, the main thread still inside an FMU call):
+        the observers get ``on_end`` with status "interrupted" (so what was recorded is
+        written), the registered clean-ups run, and the process exits 128 + the signal.
+        Returns without doing anything when the run has ended meanwhile, or when an observer
+        is busy (the watchdog tries again)."""
+        live = self._live
+        if not live.lock.acquire(timeout=0.5):
+            return
+        if live.ended:
+            live.lock.release()
+            return
+        # The lock stays held: the main thread, if its call ever returns, stops at the next
+        # observer call while this thread writes and exits.
+        exp = self.system.scenario.experiment
+        name = signal.Signals(signum).name
+        grace = signals.REPEAT_GRACE if repeated else signals.FIRST_GRACE
+        where = _stuck_in(live.slaves)
+        result = live.result
+        result.status = "interrupted"
+        result.signal = int(signum)
+        result.phase = result.phase or live.phase[0]
+        t = exp.time(result.steps) if live.started else exp.start
+        result.message = (f"interrupted by {name} at t = {t:.10g} s: {where} did not return within "
+                          f"{grace:g} s of the {'repeated' if repeated else 'first'} signal, so the run was "
+                          f"ended there ({live.phase[0]})")
+        result.logs = {n: [m.as_dict() for m in s.messages] for n, s in live.slaves.items()}
+        result.wall = {"total": time.perf_counter() - live.wall0, "aborted": True}
         try:
-            return self._run(observers, stop_flag)
+            if not live.started:
+                for ob in live.observers:
+                    ob.on_start(self.system, live.layout)
+            for ob in live.observers:
+                ob.on_end(result)
+        except BaseException as exc:   # noqa: BLE001 - say so, and still leave
+            result.message += f"; writing the results failed: {exc}"
+        signals.run_cleanups()
+        try:
+            os.write(2, f"{result.message}; the results up to then are written\n".encode(errors="replace"))
         finally:
-            _restore_handlers(previous)
+            os._exit(128 + int(signum))
 
     def _run(self, observers, stop_flag) -> RunResult:
         system, exp = self.system, self.system.scenario.experiment
@@ -501,6 +550,8 @@ class Master:
         t_init = cpu0 = 0.0
         started = False
         phase = ["instantiation"]
+        live = self._live
+        live.result, live.layout, live.slaves, live.phase, live.wall0 = result, layout, slaves, phase, wall0
         try:
             for name in self.order:
                 inst = system.instances[name]
@@ -511,9 +562,10 @@ class Master:
             phase[0] = "stepping"
             t_init = time.perf_counter() - wall0
             cpu0 = time.process_time()
-            started = True
-            for ob in observers:
-                ob.on_start(system, layout)
+            with live.lock:
+                started = live.started = True
+                for ob in observers:
+                    ob.on_start(system, layout)
             if stop_flag[0] is None:
                 self._loop(slaves, layout, values, observers, result, stop_flag)
         except FmuCallError as exc:
@@ -552,11 +604,13 @@ class Master:
                 result.message = (f"interrupted by {signal.Signals(stop_flag[0]).name} at "
                                   f"t = {exp.time(result.steps):.10g} s")
             # (a signal after the last step leaves a complete run "ok", with its signal noted)
-        if not started:  # failed before the observers started: let them start on an empty run
+        with live.lock:
+            if not started:  # failed before the observers started: let them start on an empty run
+                for ob in observers:
+                    ob.on_start(system, layout)
             for ob in observers:
-                ob.on_start(system, layout)
-        for ob in observers:
-            ob.on_end(result)
+                ob.on_end(result)
+            live.ended = True
         return result
 
     # ------------------------------------------------------------------ stepping
@@ -593,6 +647,7 @@ class Master:
         clock = time.perf_counter
         take = np.take
         on_step = [ob.on_step for ob in observers]
+        lock = self._live.lock
         try:
             if self.algorithm == "jacobi":
                 self._settle(phase1, phase2, values, take, spent_set, spent_get, order, start)
@@ -616,8 +671,9 @@ class Master:
                     if len(order[j].messages) != order[j].seen:
                         order[j].check_log(t)
                 result.samples = k + 1
-                for f in on_step:
-                    f(k, t, values)
+                with lock:
+                    for f in on_step:
+                        f(k, t, values)
                 if k == n or stop_flag[0] is not None:
                     break
                 # Phase 2: the remaining inputs, now that every source holds its t_k value.

@@ -12,7 +12,9 @@ import signal
 import tempfile
 
 from . import scenario as scenario_mod
-from .master import Master, OutputError, RunResult, deferred_signals
+from . import signals
+from .locks import FolderLock
+from .master import Master, OutputError, RunResult
 from .observers import RESERVE_BYTES, Metrics, Progress, Recorder, StopAtBreach, is_wall_clock
 from .scenario import Scenario, ScenarioError
 from .system import System, build_system
@@ -148,18 +150,34 @@ def run(scenario: Union[Scenario, str, Path], out_dir=None, algorithm: Optional[
         quiet: bool = True, fmu_dir=None, figures: bool = True,
         log: Optional[Callable[[str], None]] = print) -> Outcome:
     """Co-simulate ``scenario`` (a :class:`Scenario` or a path to its file) and write the
-    results into ``out_dir`` (default ``results/<scenario name>/``). Scenario errors and a
-    results folder that cannot take the run (:func:`check_output`) raise ``ScenarioError``
-    before any FMU is instantiated; an FMU failing during the run, or the disk filling up,
-    gives an :class:`Outcome` with status "failed", SIGINT / SIGTERM one with status
-    "interrupted", each with everything recorded up to then written."""
+    results into ``out_dir`` (default ``results/<scenario name>/``), which the run holds
+    locked for its life (:mod:`orchestrator.locks`). Scenario errors, a results folder that
+    cannot take the run (:func:`check_output`) or is another run's raise ``ScenarioError``
+    before any FMU is instantiated; a signal before the run starts raises
+    :class:`orchestrator.signals.Interrupted` (a ``KeyboardInterrupt``). An FMU failing
+    during the run, or the disk filling up, gives an :class:`Outcome` with status "failed",
+    SIGINT / SIGTERM one with status "interrupted", each with everything recorded up to
+    then written."""
     if not isinstance(scenario, Scenario):
         scenario = scenario_mod.load(scenario)
     if algorithm is not None and algorithm != scenario.experiment.algorithm:
         scenario = scenario.with_algorithm(algorithm)
     system = build_system(scenario, fmu_dir=fmu_dir, log=None if quiet else log)
     out = Path(out_dir) if out_dir is not None else default_out_dir(scenario)
-    check_output(out, system)
+    signals.check()                  # a signal so far: nothing is written, the run does not start
+    lock = FolderLock(out).acquire()     # one run or study per folder, before anything is written
+    release = signals.at_abort(lock.release)
+    try:
+        check_output(out, system)
+        signals.check()
+        signals.commit()             # from here on the run's folder is written: signals wait
+        return _run(system, out, quiet, figures)
+    finally:
+        signals.discard(release)
+        lock.release()
+
+
+def _run(system: System, out: Path, quiet: bool, figures: bool) -> Outcome:
     metrics = Metrics()
     recorder = Recorder(out, metrics)
     progress = Progress(disable=True if quiet else None)
@@ -173,9 +191,9 @@ def run(scenario: Union[Scenario, str, Path], out_dir=None, algorithm: Optional[
     if any(is_wall_clock(v) for v in system.record):
         files.append(out / "walltime.csv")
     if figures and not recorder.error:
-        from . import figures as figures_mod
+        with signals.deferred() as caught:
+            from . import figures as figures_mod
 
-        with deferred_signals() as caught:
             try:
                 files += figures_mod.write_all(metrics, out)
             except OSError as exc:

@@ -1,5 +1,12 @@
 import sys
 
-from .command import main
+from ..signals import run_command
 
-sys.exit(main())
+
+def _load():
+    from .command import main
+
+    return main
+
+
+sys.exit(run_command(_load))

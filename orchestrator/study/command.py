@@ -44,7 +44,10 @@ def _cli_run(path, out, quiet, fmu_dir, algorithm, controllers, cases, seeds, wo
              log, received, scheduler=None) -> int:
     import signal
 
+    from ..signals import check
+
     try:
+        check()                 # a signal while the command started: no study is begun
         study = select(load(path), controllers=controllers, cases=cases, seeds=seeds, workers=workers,
                        experiment=experiment, scheduler=scheduler)
         outcome = run_study(study, out_dir=out, fmu_dir=fmu_dir, reuse=reuse, quiet=quiet,
