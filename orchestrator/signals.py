@@ -154,7 +154,7 @@ def run_command(load: Callable[[], Callable[[], int]]) -> int:
             print(f"interrupted by {signal.Signals(exc.signal).name} before anything was written; "
                   f"nothing was done", file=sys.stderr)
             return 128 + exc.signal
-    if caught[0] is not None and not (code or 0) >= 128:
+    if caught[0] is not None and not (isinstance(code, int) and code >= 128):
         return 128 + caught[0]
     return code
 
