@@ -19,6 +19,7 @@ results up to then are written). docs/reliability.md lists every case.
 from __future__ import annotations
 
 import argparse
+import shutil
 import signal
 import sys
 import tempfile
@@ -44,8 +45,14 @@ def cmd_run(args) -> int:
     from . import study
 
     if args.scenario.suffix.lower() == ".ssp":   # an SSP archive, extracted for the run
+        from .signals import at_abort, discard
+
         with tempfile.TemporaryDirectory(prefix="wave_nmpc_ssp_") as workdir:
-            return _run(args, workdir)
+            cleanup = at_abort(lambda: shutil.rmtree(workdir, ignore_errors=True))
+            try:
+                return _run(args, workdir)
+            finally:
+                discard(cleanup)
     if study.is_study(args.scenario):   # a study file ([study] table): the whole matrix
         return study.cli_run(args.scenario, out=args.out, quiet=args.quiet, fmu_dir=args.fmu_dir,
                              algorithm=args.algorithm)

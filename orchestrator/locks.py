@@ -45,7 +45,7 @@ class FolderLockError(ScenarioError):
 
 def _owner_text() -> str:
     return json.dumps({"pid": os.getpid(), "host": socket.gethostname(),
-                       "command": " ".join([os.path.basename(sys.executable)] + sys.argv)[:500],
+                       "command": " ".join(getattr(sys, "orig_argv", None) or [sys.executable] + sys.argv)[:500],
                        "since": time.strftime("%Y-%m-%dT%H:%M:%S%z")}) + "\n"
 
 

@@ -86,13 +86,13 @@ import numpy as np
 # builder from such a copy builds FMUs without binaries.
 import components  # noqa: F401
 import pythonfmu  # noqa: F401
-from fmpy import calloc, extract, free
+from fmpy import calloc, free
 from fmpy import platform as fmpy_platform
 from fmpy import sharedLibraryExtension as fmpy_extension
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 
-from . import signals
+from . import archives, signals
 from .system import Instance, Schedule, System, Variable
 
 STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
@@ -261,16 +261,43 @@ def remove_stale_extractions() -> List[str]:
 
 def unzipped(path) -> str:
     """The folder an FMU file is extracted to: once per file and content per process (its
-    shared library stays loaded, see :meth:`_Slave.close`), removed at exit."""
+    shared library stays loaded, see :meth:`_Slave.close`), removed at exit. Extracted within
+    the limits of :mod:`orchestrator.archives` (an :class:`~orchestrator.archives.ArchiveError`
+    says what to change)."""
     global _UNZIP_ROOT
     st = os.stat(path)
     key = (str(path), st.st_mtime_ns, st.st_size)
     if key not in _UNZIPPED:
         if _UNZIP_ROOT is None:
             remove_stale_extractions()
-            _UNZIP_ROOT = tempfile.TemporaryDirectory(prefix=f"{_UNZIP_PREFIX}{os.getpid()}_")
-        _UNZIPPED[key] = extract(str(path), unzipdir=os.path.join(_UNZIP_ROOT.name, str(len(_UNZIPPED))))
+            try:
+                _UNZIP_ROOT = tempfile.TemporaryDirectory(prefix=f"{_UNZIP_PREFIX}{os.getpid()}_")
+            except OSError as exc:
+                raise archives.ArchiveError(f"cannot create the FMUs' extraction folder in "
+                                            f"{tempfile.gettempdir()}: {exc.strerror or exc}; set TMPDIR to a "
+                                            f"folder that can take it") from None
+            signals.at_abort(_UNZIP_ROOT.cleanup)     # the watchdog's exit skips the interpreter's
+        folder = os.path.join(_UNZIP_ROOT.name, str(len(_UNZIPPED)))
+        _UNZIPPED[key] = str(archives.extract(path, folder, str(path), "FMU"))
     return _UNZIPPED[key]
+
+
+def _resource_uri_refused(unzip_dir: str, model_identifier: str) -> Optional[str]:
+    """Why a pythonfmu FMU without this project's resource-URI fix (components/fmi/
+    resource_uri.c) would crash in fmi2Instantiate from ``unzip_dir``: pythonfmu 0.7 decodes
+    only "%20" of the URI, so a path that needs other escapes (a non-ASCII character) leads
+    it to a folder that does not exist. None when it can start."""
+    if os.path.isfile(os.path.join(unzip_dir, "binaries", fmpy_platform, "libpythonfmu-export.so")):
+        return None
+    from pathlib import Path
+    import re
+
+    uri = Path(unzip_dir, "resources").as_uri()
+    if not re.search(r"%(?!20)[0-9A-Fa-f]{2}", uri):
+        return None
+    return (f"it is a pythonfmu 0.7 FMU, which cannot start from a path that needs percent-encoding in its "
+            f"resource URI ({uri}): set TMPDIR to a plain ASCII path, or rebuild it with this project's "
+            f"build (components/fmi/build.py), whose binary decodes the URI")
 
 
 def shared_library(unzip_dir: str, model_identifier: str) -> Optional[str]:
@@ -321,6 +348,10 @@ class _Slave:
         addLoggerProxy(ctypes.byref(cb))
         self.callbacks = cb
         md = inst.model_description
+        refused = _resource_uri_refused(unzip_dir, inst.model_identifier) if self.pythonfmu else None
+        if refused:
+            self.failed = True
+            raise FmuCallError(f"{inst.label}: cannot instantiate: {refused}", inst.name)
         try:
             self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzip_dir,
                                  modelIdentifier=inst.model_identifier, instanceName=inst.name,
@@ -555,7 +586,11 @@ class Master:
         try:
             for name in self.order:
                 inst = system.instances[name]
-                slaves[name] = _Slave(inst, unzipped(inst.path))
+                try:
+                    folder = unzipped(inst.path)
+                except (archives.ArchiveError, OSError) as exc:
+                    raise FmuCallError(f"{inst.label}: {exc}", name) from None
+                slaves[name] = _Slave(inst, folder)
             phase[0] = "initialisation"
             for name in self.order:
                 slaves[name].initialise(exp.start, exp.stop)

@@ -14,7 +14,7 @@ import tempfile
 from . import scenario as scenario_mod
 from . import signals
 from .locks import FolderLock
-from .master import Master, OutputError, RunResult
+from .master import Master, OutputError, RunResult, unzipped
 from .observers import RESERVE_BYTES, Metrics, Progress, Recorder, StopAtBreach, is_wall_clock
 from .scenario import Scenario, ScenarioError
 from .system import System, build_system
@@ -164,6 +164,8 @@ def run(scenario: Union[Scenario, str, Path], out_dir=None, algorithm: Optional[
         scenario = scenario.with_algorithm(algorithm)
     system = build_system(scenario, fmu_dir=fmu_dir, log=None if quiet else log)
     out = Path(out_dir) if out_dir is not None else default_out_dir(scenario)
+    for inst in system.instances.values():   # archive limits, TMPDIR's name and room: exit 2
+        unzipped(inst.path)
     signals.check()                  # a signal so far: nothing is written, the run does not start
     lock = FolderLock(out).acquire()     # one run or study per folder, before anything is written
     release = signals.at_abort(lock.release)

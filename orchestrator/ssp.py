@@ -346,18 +346,23 @@ def load(ssp_path, workdir) -> Scenario:
         raise SspError(f"SSP file {label!r} does not exist")
     if not ssp_path.is_file():
         raise SspError(f"SSP file {label!r} is not a file")
+    from .archives import ArchiveError, extract
+
     try:
         with zipfile.ZipFile(ssp_path) as z:
             names = set(z.namelist())
-            if SSD_NAME not in names:
-                raise SspError(f"{label}: not an SSP archive: it has no {SSD_NAME} at its root "
-                               f"(members: {sorted(names)[:10]})")
-            dest = Path(workdir) / "ssp"
-            z.extractall(dest)
     except (zipfile.BadZipFile, zipfile.LargeZipFile, EOFError) as exc:
         raise SspError(f"{label}: not an SSP archive (not a readable zip file: {exc})") from None
     except OSError as exc:
         raise SspError(f"{label}: cannot be read or extracted: {exc.strerror or exc}") from None
+    if SSD_NAME not in names:
+        raise SspError(f"{label}: not an SSP archive: it has no {SSD_NAME} at its root "
+                       f"(members: {sorted(names)[:10]})")
+    dest = Path(workdir) / "ssp"
+    try:   # within the limits of orchestrator.archives (a zip bomb is refused)
+        extract(ssp_path, dest, label, "SSP")
+    except ArchiveError as exc:
+        raise SspError(str(exc) if str(exc).startswith(label) else f"{label}: {exc}") from None
     return _read(dest, label, ssp_path.resolve())
 
 

@@ -35,7 +35,6 @@ been read, before stepping (:mod:`orchestrator.master`).
 from __future__ import annotations
 
 import re
-import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
@@ -216,18 +215,14 @@ def read_instance(name: str, spec: str, path: Path) -> Instance:
 
 
 def _check_archive(name: str, path: Path) -> None:
-    """The FMU file is a zip archive whose entries all extract inside its folder."""
+    """The FMU file is a zip archive whose entries all extract inside its folder, within the
+    limits of :mod:`orchestrator.archives` (a zip bomb is refused before anything is read)."""
+    from .archives import ArchiveError, check
+
     try:
-        with zipfile.ZipFile(path) as z:
-            names = z.namelist()
-    except (zipfile.BadZipFile, OSError, ValueError) as exc:
-        raise SystemError_(f"fmus.{name}: {path} is not a readable FMU (zip) archive: {exc}") from None
-    for entry in names:
-        parts = entry.split("/")
-        if (entry.startswith("/") or "\\" in entry or re.match(r"^[A-Za-z]:", entry)
-                or ".." in parts):
-            raise SystemError_(f"fmus.{name}: {path} is a malformed FMU archive: entry {entry!r} is "
-                               f"absolute, has a backslash or a '..' component")
+        names = [i.filename for i in check(path, f"fmus.{name}: {path}", "FMU")]
+    except ArchiveError as exc:
+        raise SystemError_(str(exc)) from None
     if "modelDescription.xml" not in names:
         raise SystemError_(f"fmus.{name}: {path} is a malformed FMU archive: no modelDescription.xml")
 

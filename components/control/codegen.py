@@ -13,9 +13,11 @@ once and kept:
 * the compiler is ``$CC`` if set, else ``gcc``, else ``cc``, with ``-O2`` (measured on the
   NMPC's N = 20 problem: 3 s of compilation, and -O3 runs no faster);
 * the folder is created private to the user (mode 0700); an existing folder that is not the
-  user's own or that group or others can write is refused (whoever can write it could put
-  code into every NMPC process): the cache then falls back, with a warning, to the private
-  folder ``<tempdir>/wave-preview-nmpc-<uid>`` (refused in turn if it is not private);
+  user's own, that group or others can write, or that sits in a folder others could write
+  without the sticky bit is refused (whoever can write or replace it could put code into
+  every NMPC process, :mod:`components.private_folders`): the cache then falls back, with a
+  warning, to the private folder ``<tempdir>/wave-preview-nmpc-<uid>`` (refused in turn if it
+  is not private);
 * each library ``<name>_<key>.so`` is stored with a record ``<name>_<key>.json`` of its
   full key and SHA-256, and verified against both before it is returned: a truncated,
   foreign (another configuration's) or modified library is rebuilt with a warning
@@ -39,12 +41,13 @@ import os
 import platform
 import shlex
 import shutil
-import stat
 import subprocess
 import tempfile
 import warnings
 from pathlib import Path
 from typing import Iterable, Optional, Sequence
+
+from .. import private_folders
 
 try:
     import fcntl
@@ -100,58 +103,23 @@ def generate_source(functions: Iterable, name: str) -> str:
 
 def fallback_dir() -> Path:
     """The private folder used when the configured one is not private."""
-    return Path(tempfile.gettempdir()) / f"wave-preview-nmpc-{os.getuid()}"
-
-
-def _insecure(folder: Path) -> Optional[str]:
-    """Why ``folder`` (an existing path) must not hold code to load, or None."""
-    st = os.stat(folder)
-    if not stat.S_ISDIR(st.st_mode):
-        return "it is not a folder"
-    if hasattr(os, "getuid") and st.st_uid != os.getuid():
-        return f"it belongs to user id {st.st_uid}, not to this user ({os.getuid()})"
-    if st.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
-        return f"group or others can write it (mode {stat.S_IMODE(st.st_mode):04o})"
-    return None
-
-
-def _make_private(folder: Path) -> None:
-    if not folder.exists():
-        folder.parent.mkdir(parents=True, exist_ok=True)
-        try:
-            folder.mkdir(mode=0o700)
-        except FileExistsError:
-            pass
+    return private_folders.fallback_root()
 
 
 def private_cache_dir() -> Path:
-    """The cache folder, created private (0700) if missing; a folder others could write
-    falls back to :func:`fallback_dir` with a warning (module docstring)."""
+    """The cache folder, created private (0700) if missing; a folder others could write (or
+    replace) falls back to :func:`fallback_dir` with a warning
+    (:func:`components.private_folders.private_folder`)."""
     folder = cache_dir()
     try:
-        _make_private(folder)
-        why = _insecure(folder)
+        return private_folders.private_folder(folder, fallback_dir(), "compile cache")
+    except private_folders.FolderRefused as e:
+        raise CodegenError(str(e)) from e
     except OSError as e:
         raise CodegenError(f"cannot write the compiled library to {folder}: {e}") from e
-    if why is None:
-        return folder
-    other = fallback_dir()
-    try:
-        _make_private(other)
-        why_other = _insecure(other)
-    except OSError as e:
-        raise CodegenError(f"the cache folder {folder} is refused ({why}) and the private fallback "
-                           f"{other} cannot be made: {e}") from e
-    if why_other is not None:
-        raise CodegenError(f"the cache folder {folder} is refused ({why}) and so is {other} ({why_other})")
-    warnings.warn(f"the compile cache {folder} is refused ({why}): using the private folder {other}",
-                  RuntimeWarning, stacklevel=3)
-    return other
 
 
-def _sha256(path: Path) -> str:
-    with open(path, "rb") as f:
-        return hashlib.file_digest(f, "sha256").hexdigest()
+_sha256 = private_folders.sha256
 
 
 def verify(target: Path, key: str) -> Optional[str]:
@@ -226,8 +194,12 @@ def library(source: str, name: str) -> Path:
     return target
 
 
-def discard(path: Path) -> None:
-    """Remove a cached library that would not load (it is rebuilt on the next request)."""
+def discard(path: Path, why: str = "") -> None:
+    """Remove a cached library that would not load (it is rebuilt on the next request), with
+    a warning saying why (the first line of the loader's error)."""
+    why = (why.strip().splitlines() or [""])[0][:200]
+    warnings.warn(f"the cached library {path} could not be loaded{': ' + why if why else ''}; rebuilding it",
+                  RuntimeWarning, stacklevel=2)
     for p in (Path(path), Path(path).with_suffix(".json")):
         try:
             p.unlink()

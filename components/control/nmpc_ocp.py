@@ -462,7 +462,7 @@ def _compiled_solver(c: OcpConfig, nlp, hess_lag, opts):
         try:
             return casadi.nlpsol("nmpc", c.solver, str(path), opts)
         except RuntimeError as e:
-            codegen.discard(path)          # unloadable (truncated, foreign): rebuild once
+            codegen.discard(path, str(e))          # unloadable (truncated, foreign): rebuild once
             if attempt:
                 raise codegen.CodegenError(f"cannot load {path}: {e}") from e
 

@@ -101,7 +101,7 @@ def source_hash() -> str:
 def _bundled_files() -> Iterable[Path]:
     for f in PACKAGE_DIR.rglob("*"):
         if (f.is_file() and "__pycache__" not in f.parts and not set(BUILD_ONLY) & set(f.parts)
-                and f.suffix in (".py", ".csv", ".txt", ".json")):
+                and f.suffix in (".py", ".csv", ".txt", ".json", ".c")):
             yield f
 
 
@@ -224,7 +224,7 @@ def build(name: str, dest: Optional[Path] = None, sources: Optional[Dict[str, Fm
         out = dest / f"{name}.fmu"
         part = dest / f".{name}.fmu.{os.getpid()}.part"
         try:
-            _deflate(Path(staged), part)
+            _deflate(Path(staged), part, _binary_replacements(name))
             os.replace(part, out)
         finally:
             part.unlink(missing_ok=True)
@@ -262,14 +262,76 @@ def _check_step_flag(path: Path, slave) -> None:
         raise RuntimeError(f"{path.name}: canHandleVariableCommunicationStepSize={declared}, expected {expected}")
 
 
-def _deflate(src: Path, dest: Path) -> None:
-    """A deflated copy of the (stored) archive pythonfmu writes."""
+def _deflate(src: Path, dest: Path, replace: Optional[Dict[str, tuple]] = None) -> None:
+    """A deflated copy of the (stored) archive pythonfmu writes; ``replace`` maps an entry to
+    (the name its bytes move to, the bytes that take its place)."""
+    replace = replace or {}
     with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dest, "w", zipfile.ZIP_DEFLATED, compresslevel=9) as zout:
         for info in zin.infolist():
             data = zin.read(info.filename)
-            out = zipfile.ZipInfo(info.filename, info.date_time)
-            out.external_attr = info.external_attr
-            zout.writestr(out, data, compress_type=zipfile.ZIP_DEFLATED, compresslevel=9)
+            entries = [(info.filename, data)]
+            if info.filename in replace:
+                moved_to, instead = replace[info.filename]
+                entries = [(moved_to, data), (info.filename, instead)]
+            for filename, payload in entries:
+                out = zipfile.ZipInfo(filename, info.date_time)
+                out.external_attr = info.external_attr
+                zout.writestr(out, payload, compress_type=zipfile.ZIP_DEFLATED, compresslevel=9)
+
+
+# pythonfmu 0.7.0's wrapper reads a percent-encoded resource URI (a non-ASCII path) wrong and
+# crashes in fmi2Instantiate in every host; each FMU's binary for this platform is therefore
+# resource_uri.c, which decodes the URI and passes every call through to the wrapper shipped
+# beside it under WRAPPER (docs/fmi/index.md).
+URI_FIX_SOURCE = Path(__file__).with_name("resource_uri.c")
+WRAPPER = "libpythonfmu-export.so"
+_URI_FIX: Dict[str, Optional[bytes]] = {}
+
+
+def uri_fix_binary() -> Optional[bytes]:
+    """resource_uri.c compiled for this machine (once per process); None, with a warning,
+    without a working C compiler (the FMUs then keep pythonfmu's wrapper alone)."""
+    if "binary" in _URI_FIX:
+        return _URI_FIX["binary"]
+    import subprocess
+    import warnings
+
+    from ..control.codegen import CodegenError, compiler
+    binary, why = None, ""
+    try:
+        cc = compiler()
+    except CodegenError as exc:
+        cc, why = None, str(exc)
+    if cc is None:
+        why = why or "no C compiler found (set CC, or install gcc)"
+    else:
+        with tempfile.TemporaryDirectory(prefix="wave_nmpc_urifix_") as tmp:
+            lib = Path(tmp) / "fix.so"
+            cmd = [*cc, "-O2", "-fPIC", "-shared", str(URI_FIX_SOURCE), "-o", str(lib), "-ldl"]
+            try:
+                proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+                if proc.returncode == 0 and lib.is_file():
+                    binary = lib.read_bytes()
+                else:
+                    why = f"{' '.join(cmd)} failed: {(proc.stderr or proc.stdout).strip()[-300:]}"
+            except (OSError, subprocess.TimeoutExpired) as exc:
+                why = f"{' '.join(cmd)} failed: {exc}"
+    if binary is None:
+        warnings.warn(f"the FMUs are built without the resource-URI fix ({why}): they crash when started "
+                      f"from a path that is not plain ASCII", RuntimeWarning, stacklevel=2)
+    _URI_FIX["binary"] = binary
+    return binary
+
+
+def _binary_replacements(name: str) -> Dict[str, tuple]:
+    """The entries :func:`_deflate` replaces: this platform's binary, on Linux."""
+    import sys
+    if not sys.platform.startswith("linux"):
+        return {}
+    binary = uri_fix_binary()
+    if binary is None:
+        return {}
+    return {f"binaries/linux64/{name}.so": (f"binaries/linux64/{WRAPPER}", binary)}
 
 
 def _check_binaries(path: Path) -> None:

@@ -246,11 +246,21 @@ def run_study(study: Study, out_dir=None, fmu_dir=None, reuse: bool = False, qui
     out = Path(out_dir) if out_dir is not None else Path("results") / study.name
     runs = plan(study)
     names = fmu_names(study, runs)
+    from ..locks import FolderLock
     from ..run import check_folder
-    from ..system import build_system
 
     created = [p for p in (out, out / "fmus") if not p.exists()]
-    check_folder(out, "study folder", StudyError)
+    lock = FolderLock(out, "study folder").acquire()   # one study or run per folder: else exit 2
+    try:
+        check_folder(out, "study folder", StudyError)
+        return _run_study(study, out, runs, names, created, fmu_dir, reuse, say, t_start, report)
+    finally:
+        lock.release()
+
+
+def _run_study(study, out, runs, names, created, fmu_dir, reuse, say, t_start, report) -> StudyOutcome:
+    from ..system import build_system
+
     try:
         fmu_paths = prepare_fmus(names, out, fmu_dir, log=say)
         hashes = {n: fmu_source_hash(p) for n, p in fmu_paths.items()}
@@ -350,6 +360,8 @@ def _execute(study, out, todo, content, fmu_paths, results, executor_info, progr
                 r = {"status": "crashed", "message": f"{type(exc).__name__}: {exc}", "files": {}}
             fut.release()
             running.pop(key, None)
+            for note in r.get("warnings") or ():
+                say(f"warning: {key}: {note}")
             if r["status"] == "crashed":
                 if attempts[key] < 2:
                     say(f"{key}: {r['message']}; retrying once")
@@ -449,7 +461,8 @@ def _manifest(study: Study, out: Path, entries, results, wall: float, hashes, ex
                      "scenario_file": str(spec.scenario_path),
                      "folder": str(Path("runs") / spec.key), "status": r["status"],
                      "message": r.get("message", ""), "wall_s": r.get("wall_s"),
-                     "loop_cpu_s": r.get("loop_cpu_s"), "host": r.get("host"), "traceback": r.get("traceback")})
+                     "loop_cpu_s": r.get("loop_cpu_s"), "host": r.get("host"), "traceback": r.get("traceback"),
+                     "warnings": r.get("warnings") or []})
     return {
         "name": study.name, "description": study.description,
         "source": str(study.source) if study.source else None,

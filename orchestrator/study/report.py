@@ -459,7 +459,15 @@ def main(argv: Optional[List[str]] = None) -> int:
     if not (a.folder / "study.json").is_file():
         print(f"error: {a.folder} has no study.json", file=sys.stderr)
         return 2
-    for f in write_report(a.folder, figures=not a.no_figures):
+    from ..locks import FolderLock
+
+    try:
+        with FolderLock(a.folder, "study folder"):   # not while a study writes it
+            files = write_report(a.folder, figures=not a.no_figures)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    for f in files:
         print(f)
     return 0
 

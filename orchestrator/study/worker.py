@@ -6,7 +6,8 @@ FMUs named by model identifier, and the FMUs themselves as bytes keyed by their 
 
 * FMU cache: each FMU is written once per content hash and machine into
   :func:`fmu_cache_dir` with a temporary name and an atomic rename, and every run of that
-  FMU loads the same file.
+  FMU loads the same file, once its full SHA-256 is checked. The folder is private to the
+  user (0700; refused for a private fallback when others can write it), as the NMPC's.
 * NMPC library: :mod:`components.control.codegen` compiles it once per machine into its
   disk cache (keyed by the hash of the generated C source, locked between processes), so
   the first NMPC run on a machine compiles and the others load; a worker machine needs a
@@ -47,7 +48,8 @@ _SCRATCH_PREFIX = "wave_nmpc_run_"
 
 def fmu_cache_dir() -> Path:
     """``$WAVE_PREVIEW_NMPC_FMU_CACHE``, else ``fmus/`` in the NMPC's compile cache folder
-    (``$XDG_CACHE_HOME/wave-preview-nmpc``, :func:`components.control.codegen.cache_dir`)."""
+    (``$XDG_CACHE_HOME/wave-preview-nmpc``, :func:`components.control.codegen.cache_dir`);
+    not created here."""
     if os.environ.get(FMU_CACHE_ENV):
         return Path(os.environ[FMU_CACHE_ENV]).expanduser()
     from components.control.codegen import cache_dir
@@ -55,30 +57,60 @@ def fmu_cache_dir() -> Path:
     return cache_dir() / "fmus"
 
 
-def cached_fmu(digest: str, blob: bytes) -> Path:
-    """The cached FMU file of content hash ``digest`` (written from ``blob`` if missing)."""
-    import hashlib
+def private_fmu_cache() -> Path:
+    """:func:`fmu_cache_dir`, created private (0700); refused when others can write or
+    replace it, for ``<tempdir>/wave-preview-nmpc-<uid>/fmus`` (with a warning), as the
+    NMPC's compile cache (:mod:`components.private_folders`)."""
+    from components import private_folders
 
-    folder = fmu_cache_dir()
-    folder.mkdir(parents=True, exist_ok=True, mode=0o700)
+    return private_folders.private_folder(fmu_cache_dir(), private_folders.fallback_root() / "fmus",
+                                          "FMU cache")
+
+
+def cached_fmu(digest: str, blob: bytes, notes: Optional[list] = None) -> Path:
+    """The cached FMU file of content hash ``digest``, verified by its full SHA-256 before it
+    is used: written from ``blob`` (atomically) when missing or when the file there is not
+    that FMU (a note is appended to ``notes`` then: planted, truncated or modified)."""
+    import hashlib
+    import warnings
+
+    from components.private_folders import sha256
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", RuntimeWarning)
+        folder = private_fmu_cache()
+    if notes is not None:
+        notes.extend(str(w.message) for w in caught)
     target = folder / f"{digest}.fmu"
-    if target.is_file() and target.stat().st_size == len(blob):
-        return target
+    if target.is_file():
+        if sha256(target) == digest:
+            return target
+        if notes is not None:
+            notes.append(f"the cached FMU {target} is not the FMU of that SHA-256 (planted, truncated or "
+                         f"modified): replaced by the study's copy")
     if hashlib.sha256(blob).hexdigest() != digest:
         raise ValueError(f"FMU bytes do not match their hash {digest[:12]}... (corrupted in transit)")
     fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{digest[:12]}.", suffix=".tmp")
-    with os.fdopen(fd, "wb") as f:
-        f.write(blob)
-    os.replace(tmp, target)     # atomic: a concurrent run sees the old file or the whole new one
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(blob)
+        os.replace(tmp, target)     # atomic: a concurrent run sees the old file or the whole new one
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
     return target
 
 
-def localise(task: Dict[str, Any], blobs: Dict[str, bytes], hashes: Dict[str, str]) -> Dict[str, Any]:
+def localise(task: Dict[str, Any], blobs: Dict[str, bytes], hashes: Dict[str, str],
+             notes: Optional[list] = None) -> Dict[str, Any]:
     """The task with each FMU (model identifier) pointing at this machine's cached copy."""
     task = json.loads(json.dumps(task))
     for inst, name in task.get("fmus", {}).items():
         digest = hashes[name]
-        task["data"]["fmus"][inst]["fmu"] = str(cached_fmu(digest, blobs[digest]))
+        task["data"]["fmus"][inst]["fmu"] = str(cached_fmu(digest, blobs[digest], notes))
     return task
 
 
@@ -222,10 +254,12 @@ def dask_task(task: Dict[str, Any], hashes: Dict[str, str], stop_event: Optional
     """The function the Dask workers run: ``blobs`` are the FMUs' bytes by content hash
     (keyword ``fmu_<hash>``, resolved by Dask from the scattered data)."""
     by_hash = {k[len("fmu_"):]: v for k, v in blobs.items()}
+    notes: list = []
     try:
-        job = localise(task, by_hash, hashes)
+        job = localise(task, by_hash, hashes, notes)
     except Exception as exc:   # noqa: BLE001 - reported as the run's error
-        return {"key": task["key"], "status": "error", "message": f"{type(exc).__name__}: {exc}", "files": {}}
+        return {"key": task["key"], "status": "error", "message": f"{type(exc).__name__}: {exc}", "files": {},
+                "warnings": list(dict.fromkeys(notes))}
     check = None
     if stop_event is not None:
         from distributed import Event
@@ -240,7 +274,10 @@ def dask_task(task: Dict[str, Any], hashes: Dict[str, str], stop_event: Optional
 
         if check():     # the study was stopped before this run started: it is not started
             return {"key": task["key"], "status": "not run", "message": "", "files": {}}
-    return run_in_subprocess(job, should_stop=check)
+    result = run_in_subprocess(job, should_stop=check)
+    if notes:
+        result["warnings"] = list(dict.fromkeys(notes))
+    return result
 
 
 def main(argv=None) -> int:

@@ -82,6 +82,19 @@ def test_a_library_without_its_record_is_rebuilt(cache):
         assert TrackingOcp(OcpConfig(**SMALL)).compiled
 
 
+def test_an_unloadable_library_with_a_matching_record_is_rebuilt_with_a_warning(cache):
+    """Verified but not loadable (e.g. built broken): it used to be rebuilt silently."""
+    TrackingOcp(OcpConfig(**SMALL))
+    lib = only_library(cache)
+    garbage = b"\x7fELF but not a library"
+    lib.write_bytes(garbage)
+    record = json.loads(lib.with_suffix(".json").read_text())
+    lib.with_suffix(".json").write_text(json.dumps({**record, "sha256": codegen._sha256(lib)}))
+    with pytest.warns(RuntimeWarning, match=rf"the cached library {lib} could not be loaded: .*; rebuilding it"):
+        ocp = TrackingOcp(OcpConfig(**SMALL))
+    assert ocp.compiled and lib.read_bytes() != garbage
+
+
 def test_a_folder_others_can_write_is_refused_for_a_private_one(tmp_path, monkeypatch):
     shared = tmp_path / "shared"
     shared.mkdir()

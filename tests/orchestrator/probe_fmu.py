@@ -10,9 +10,12 @@ output, a clock, parameters of every FMI type, and a failure switch.
 
 ``fail_at`` >= 0 makes the FMU fail from that time on: ``fail_mode`` "raise" (output raises),
 "nan" (y becomes NaN, so the FMU it feeds rejects its input), "step" (do_step raises),
-"silent" (do_step raises an exception without a message) or "base" (do_step raises
-SystemExit, which is not an Exception).
+"silent" (do_step raises an exception without a message), "base" (do_step raises
+SystemExit, which is not an Exception) or "hang" (do_step never returns: a call stuck in
+the FMU's Python code).
 """
+import time
+
 import numpy as np
 
 from components.component import Component
@@ -49,6 +52,8 @@ class ProbeModel(Component):
             raise AssertionError()     # an exception without a message
         if self.fail_mode == "base" and self._failing(t):
             raise SystemExit(3)        # not an Exception: escapes the adapter
+        while self.fail_mode == "hang" and self._failing(t):
+            time.sleep(0.01)
         self.s = self.s + h * inputs["u"]
         self.k += 1
 
@@ -66,7 +71,7 @@ class Probe(ComponentSlave):
     PARAMETERS = (
         Param("gain", 1.0, "1", "feedthrough gain"),
         Param("fail_at", -1.0, "s", "time from which the FMU fails (< 0: never)"),
-        Param("fail_mode", "raise", description="raise, nan, step, silent or base", kind=str),
+        Param("fail_mode", "raise", description="raise, nan, step, silent, base or hang", kind=str),
         Param("noise_seed", 0, description="seed of the noise output", kind=int),
         Param("noise", False, description="noise output on", kind=bool),
         Param("dt", 1.0, "s", "echoed on echo.dt (to test scenario bindings)"),
@@ -85,7 +90,7 @@ class Probe(ComponentSlave):
 
     @staticmethod
     def build(p):
-        if p["fail_mode"] not in ("raise", "nan", "step", "silent", "base"):
-            raise ValueError(f"fail_mode must be raise, nan, step, silent or base, got {p['fail_mode']!r}")
+        if p["fail_mode"] not in ("raise", "nan", "step", "silent", "base", "hang"):
+            raise ValueError(f"fail_mode must be raise, nan, step, silent, base or hang, got {p['fail_mode']!r}")
         return ProbeModel(p["gain"], p["fail_at"], p["fail_mode"], p["noise_seed"], p["noise"],
                           p["rate"], [p["dt"], p["mission_start"]], p["s0"])

@@ -136,7 +136,7 @@ def test_a_failure_at_initialisation_names_the_parameter(tmp_path, probe):
     out = run(write_scenario(tmp_path, text), out_dir=tmp_path / "out", figures=False)
     assert not out.ok
     assert "a (FMU Probe) failed at t = 0 s: it logged an error during initialisation" in out.result.message
-    assert "fail_mode must be raise, nan, step, silent or base, got 'bogus'" in out.result.message
+    assert "fail_mode must be raise, nan, step, silent, base or hang, got 'bogus'" in out.result.message
     assert out.result.phase == "initialisation" and out.exit_code == 2   # a bad input: rc 2
     lines = (tmp_path / "out" / "timeseries.csv").read_text().splitlines()
     assert len(lines) == 1 and lines[0].startswith("time,")     # the header only
