@@ -45,8 +45,9 @@ def non_negative(name: str, value) -> float:
     return float(v)
 
 
-def integer(name: str, value, minimum: int | None = None) -> int:
-    """Return ``value`` as an int; raise if it is not integral or below ``minimum``."""
+def integer(name: str, value, minimum: int | None = None, maximum: int | None = None) -> int:
+    """Return ``value`` as an int; raise if it is not integral, below ``minimum`` or above
+    ``maximum`` (the bounds of :mod:`components.limits`)."""
     try:
         iv = int(value)
     except (TypeError, ValueError, OverflowError):
@@ -55,6 +56,8 @@ def integer(name: str, value, minimum: int | None = None) -> int:
         raise ValueError(f"{name} must be an integer, got {value!r}")
     if minimum is not None and iv < minimum:
         raise ValueError(f"{name} must be >= {minimum}, got {iv!r}")
+    if maximum is not None and iv > maximum:
+        raise ValueError(f"{name} must be <= {maximum} (components/limits.py), got {iv!r}")
     return iv
 
 

@@ -605,7 +605,9 @@ class Master:
                 self._loop(slaves, layout, values, observers, result, stop_flag)
         except FmuCallError as exc:
             result.status = "failed"
-            result.phase = phase[0]
+            # The initial outputs (t_0, before the observers saw it) come from the parameters
+            # and start values alone: failing there is a bad input, as in initialisation.
+            result.phase = "initialisation" if phase[0] == "stepping" and result.samples == 0 else phase[0]
             result.message = str(exc)
             result.failed_instance = exc.instance
             if result.failed_time is None:

@@ -154,6 +154,7 @@ class Recorder(Series):
         self._file = None
         self._wfile = None
         self._written = 0
+        self._whole = [0, 0]          # each file's size after its last whole row (byte offsets)
 
     def on_start(self, system: System, layout: Layout) -> None:
         self.system = system
@@ -185,6 +186,10 @@ class Recorder(Series):
             if len(self._wall):
                 self._wfile = open(out / WALL_PARTIAL, "w", newline="\n")
                 self._wfile.write(",".join(["time"] + [self.variables[i].full for i in self._wall]) + "\n")
+            for f in (self._file, self._wfile):
+                if f is not None:
+                    f.flush()
+            self._whole = [f.tell() if f is not None else 0 for f in (self._file, self._wfile)]
         except OSError as exc:
             self.error = describe_os_error(exc, exc.filename or out)
             self._close()
@@ -204,9 +209,30 @@ class Recorder(Series):
                 self._wfile.flush()
         except OSError as exc:
             self.error = describe_os_error(exc, self.out_dir / PARTIAL)
+            self._cut_to_whole_rows()
             self._close()
             raise OutputError(self.error) from None
         self._written = self.rows
+        self._whole = [f.tell() if f is not None else 0 for f in (self._file, self._wfile)]
+
+    def _cut_to_whole_rows(self) -> None:
+        """After a failed write (a full disk), cut each file back to its last whole row
+        (part of a chunk may have reached the disk; shortening a file needs no space) and
+        close it under its buffer, whose rest must never reach the disk."""
+        for attr, size in zip(("_file", "_wfile"), self._whole):
+            f = getattr(self, attr)
+            if f is None:
+                continue
+            setattr(self, attr, None)
+            try:
+                os.ftruncate(f.fileno(), size)
+            except (OSError, ValueError):
+                pass
+            try:
+                f.buffer.raw.close()
+                f.close()
+            except (OSError, ValueError, AttributeError):
+                pass
 
     def _write_rows(self, f, start: int, stop: int, columns) -> None:
         if stop > start:
@@ -274,7 +300,9 @@ class Recorder(Series):
             "signal": result.signal,
             "output_error": self.error,
             "files": {"timeseries": TIMESERIES if (self.out_dir / TIMESERIES).exists() else PARTIAL,
-                      "timeseries_rows": self._written, "timeseries_complete": not self.error,
+                      # complete: the run went to its end (or its outcome) and every row is written
+                      "timeseries_rows": self._written,
+                      "timeseries_complete": not self.error and result.status == "ok",
                       "walltime": WALLTIME if len(self._wall) else None},
             "failed_instance": result.failed_instance,
             "failed_time": result.failed_time,

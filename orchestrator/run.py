@@ -6,10 +6,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Dict, List, Optional, Union
 
+import contextlib
 import os
 import shutil
 import signal
 import tempfile
+import warnings
 
 from . import scenario as scenario_mod
 from . import signals
@@ -64,7 +66,7 @@ class Outcome:
                     text = text if text.startswith(f"{name}:") else f"{name}: {text}"
                     if text not in seen:
                         seen.append(text)
-        seen += [n for n in self.summary.get("notes", []) if n.startswith("preview:")]
+        seen += [n for n in self.summary.get("notes", []) if n.startswith(("preview:", "python:"))]
         return seen
 
 
@@ -142,6 +144,29 @@ def check_output(out: Path, system: System) -> None:
                                 f"{free / 1e6:.3g} MB free)")
 
 
+@contextlib.contextmanager
+def python_warnings_as_notes(notes: List[str]):
+    """Python warnings during the block (numpy's "overflow encountered in multiply" from an
+    FMU's model, say) become notes ("python: RuntimeWarning: ... (waves/loads.py:96)", each
+    once), which the summary records and the command line prints, instead of raw lines on
+    stderr. Attributed to the module, not to an instance: FMUs built from the same sources
+    share their modules."""
+    previous = warnings.showwarning
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        where = str(filename).replace(os.sep, "/").rsplit("/resources/", 1)[-1]
+        where = where.split("/", 1)[-1] if where.startswith("wave_preview_") else where
+        note = f"python: {category.__name__}: {message} ({where}:{lineno})"
+        if note not in notes:
+            notes.append(note)
+
+    warnings.showwarning = show
+    try:
+        yield notes
+    finally:
+        warnings.showwarning = previous
+
+
 def default_out_dir(scenario: Scenario) -> Path:
     return Path("results") / scenario.name
 
@@ -184,7 +209,8 @@ def _run(system: System, out: Path, quiet: bool, figures: bool) -> Outcome:
     recorder = Recorder(out, metrics)
     progress = Progress(disable=True if quiet else None)
     try:
-        result = Master(system).run([metrics, recorder, progress, StopAtBreach()])
+        with python_warnings_as_notes(system.notes):
+            result = Master(system).run([metrics, recorder, progress, StopAtBreach()])
     except OutputError as exc:    # the folder became unusable before the run started
         raise OutputFolderError(str(exc)) from None
     if recorder.error and result.status == "ok":

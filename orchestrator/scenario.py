@@ -370,8 +370,10 @@ def name_and_description(data: Dict[str, Any], default_name: str, error=None) ->
     study file."""
     error = error or ScenarioError
     name = data.get("name", default_name)
-    if not isinstance(name, str) or not name or "/" in name or "\\" in name or name in (".", ".."):
-        raise error(f"name must be a non-empty string usable as a folder name, got {name!r}")
+    if (not isinstance(name, str) or not name or "/" in name or "\\" in name or name in (".", "..")
+            or any(ord(c) < 32 or ord(c) == 127 for c in name)):
+        raise error(f"name must be a non-empty string usable as a folder name (no '/', '\\' or control "
+                    f"character such as NUL), got {name!r}")
     description = data.get("description", "")
     if not isinstance(description, str):
         raise error(f"description must be a string, got {description!r}")

@@ -63,6 +63,7 @@ class Variable:
     description: str
     # Outputs: the input names this output depends on (None: not declared, i.e. all inputs).
     depends_on: Optional[Tuple[str, ...]] = None
+    maximum: Optional[float] = None      # the model description's max (a Real or an Integer)
 
     @property
     def full(self) -> str:
@@ -163,6 +164,9 @@ def resolve_fmus(specs: Dict[str, str], base_dir: Path, fmu_dir: Optional[Path] 
             path = Path(spec).expanduser()
             if not path.is_absolute():
                 path = Path(base_dir) / path
+            if path.is_dir():
+                raise SystemError_(f"{where}: {spec!r} is a folder ({path}), not an FMU file: give the "
+                                   f"path of a .fmu file or a model identifier")
             if not path.is_file():
                 raise SystemError_(f"{where}: unknown FMU {spec!r}: no such file {path}")
             out[where] = path.resolve()
@@ -210,8 +214,28 @@ def read_instance(name: str, spec: str, path: Path) -> Instance:
         unit = v.unit or (v.declaredType.unit if v.declaredType is not None else None)
         variables[v.name] = Variable(name, v.name, int(v.valueReference), v.causality, v.variability,
                                      v.type, unit or None, v.start, v.description or "",
-                                     deps.get(v.name) if v.causality == "output" else None)
+                                     deps.get(v.name) if v.causality == "output" else None,
+                                     _number(getattr(v, "max", None)))
     return Instance(name, spec, Path(path), md, variables, {})
+
+
+def _number(text) -> Optional[float]:
+    try:
+        return None if text is None else float(text)
+    except (TypeError, ValueError):
+        return None
+
+
+def _check_bounds(inst: Instance) -> None:
+    """Every parameter value within the maximum its FMU declares (this project's FMUs
+    declare the bounds of components/limits.py): refused before any FMU is loaded."""
+    for pname, value in inst.parameters.items():
+        v = inst.variables.get(pname)
+        if (v is not None and v.maximum is not None and isinstance(value, (int, float))
+                and not isinstance(value, bool) and value > v.maximum):
+            bound = int(v.maximum) if v.type == "Integer" else v.maximum
+            raise SystemError_(f"fmus.{inst.name}: parameter {pname} = {value!r} exceeds the maximum {bound!r} "
+                               f"that {inst.label} declares")
 
 
 def _check_archive(name: str, path: Path) -> None:
@@ -237,6 +261,7 @@ def build_system(scenario: Scenario, fmu_dir: Optional[Path] = None,
         inst = read_instance(name, spec.fmu, paths[f"fmus.{name}"])
         declared = {v.name: v.type for v in inst.variables.values() if v.causality == "parameter"}
         inst.parameters = resolve_parameters(scenario, name, declared, inst.model_identifier)
+        _check_bounds(inst)
         instances[name] = inst
 
     links = _links(scenario, instances)

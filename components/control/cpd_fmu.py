@@ -1,4 +1,5 @@
 """FMU adapter of the cascaded PD controller (:class:`components.control.cpd.CascadedPD`)."""
+from components import limits
 from components.control import cpd
 from components.fmi.adapter import (DOF_LABELS, POSE_LABELS, POSE_UNITS, STATE_LABELS, STATE_UNITS,
                                     ComponentSlave, Param, Port)
@@ -20,7 +21,7 @@ GAINS = (
 LAG = Param("lag_steps", 0, description="0: off; L >= 1: compensate an estimate L steps old when the command acts "
             "(L - 1 steps late at the input, the command applied one step late; a Jacobi master: 2) by predicting it "
             "L steps with the vehicle model and the commands sent, the reference one step ahead; mu is then "
-            "computed at the step before and held", kind=int)
+            "computed at the step before and held", kind=int, maximum=limits.LAG_STEPS)
 ESTIMATE = Port("x_hat", STATE_LABELS, STATE_UNITS, "state estimate", (50.0, 8.0, 0.0, 0.0, 0.0, 0.0))
 REFERENCE = Port("x_ref", POSE_LABELS, POSE_UNITS, "reference pose at t_k", (50.0, 8.0, 0.0))
 

@@ -118,7 +118,7 @@ from typing import Any, Dict, List, Optional
 
 import numpy as np
 
-from .. import checks
+from .. import checks, limits
 from ..parameters import BlueROV2
 from ..vehicle import thrusters
 from ..vehicle.model import numeric_transition
@@ -131,7 +131,7 @@ def lag_steps(value) -> int:
     """``value`` as a lag (int >= 0), or a ValueError naming it."""
     if isinstance(value, (bool, np.bool_)):
         raise ValueError(f"lag_steps must be an integer >= 0, got {value!r}")
-    return checks.integer("lag_steps", value, minimum=0)
+    return checks.integer("lag_steps", value, minimum=0, maximum=limits.LAG_STEPS)
 
 
 class LagPredictor:
@@ -147,7 +147,7 @@ class LagPredictor:
         if self.steps < 1:
             raise ValueError(f"LagPredictor needs lag_steps >= 1, got {steps!r}")
         self.dt = checks.positive("dt", dt)
-        self.n_substeps = checks.integer("n_substeps", n_substeps, minimum=1)
+        self.n_substeps = checks.integer("n_substeps", n_substeps, minimum=1, maximum=limits.SUBSTEPS)
         self.observer = bool(observer)
         self._tau_max = thrusters.tau_max(params)
         self._step = numeric_transition(params, self.n_substeps)

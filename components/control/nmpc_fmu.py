@@ -1,4 +1,5 @@
 """FMU adapter of the NMPC with disturbance preview (:class:`components.control.nmpc.NMPC`)."""
+from components import limits
 from components.control import nmpc
 from components.control.cpd_fmu import LAG
 from components.fmi.adapter import (DOF_LABELS, HORIZON_MAX, LOAD_JACOBIAN_LABELS, LOAD_JACOBIAN_UNITS, LOAD_LABELS,
@@ -22,7 +23,7 @@ class NMPC(ComponentSlave):
 
     description = "NMPC with disturbance preview: mu from the estimate, the reference horizon and the predicted wave load"
     PARAMETERS = (
-        Param("N", 20, description=f"horizon steps (<= {HORIZON_MAX})", kind=int),
+        Param("N", 20, description=f"horizon steps (<= {HORIZON_MAX})", kind=int, maximum=HORIZON_MAX),
         Param("dt", 0.1, "s", "controller sample time and shooting interval"),
         Param("Q", nmpc.PAPER_WEIGHTS["Q"], "1", "stage weight on the pose error (per m^2, m^2, rad^2)", POSE_LABELS),
         Param("P", nmpc.PAPER_WEIGHTS["P"], "1", "terminal weight on the pose error (per m^2, m^2, rad^2)", POSE_LABELS),
@@ -34,10 +35,12 @@ class NMPC(ComponentSlave):
         Param("solver", "ipopt", description="ipopt (the paper's) or sqpmethod", kind=str),
         Param("qp_solver", "qrqp", description="QP solver of sqpmethod", kind=str),
         Param("hessian", "auto", description="exact, gauss-newton, or auto (the solver's default)", kind=str),
-        Param("max_iter", -1, description="solver iteration limit; -1: the solver's default", kind=int),
+        Param("max_iter", -1, description="solver iteration limit; -1: the solver's default", kind=int,
+              maximum=limits.MAX_ITER),
         Param("tol", 0.0, "1", "solver tolerance (sqpmethod: primal); 0: the solver's default"),
         Param("tol_du", 0.0, "1", "sqpmethod stationarity tolerance; 0: the solver's default"),
-        Param("n_substeps", 1, description="RK4 sub-steps per shooting interval", kind=int),
+        Param("n_substeps", 1, description="RK4 sub-steps per shooting interval", kind=int,
+              maximum=limits.NMPC_SUBSTEPS),
         Param("codegen", True, description="evaluate the NLP as compiled C (a disk cache; without a C compiler: "
               "CasADi's virtual machine, with a warning)", kind=bool),
         Param("use_preview", True, description="use tau_pred when preview_valid (false: zero load)", kind=bool),

@@ -95,7 +95,7 @@ from typing import Dict, Optional, Tuple
 
 import numpy as np
 
-from .. import caches, checks
+from .. import caches, checks, limits
 from . import codegen
 from ..parameters import TABLE_II, BlueROV2
 from ..vehicle import dynamics, thrusters
@@ -175,10 +175,10 @@ class OcpConfig:
             raise ValueError(f"qp_solver must be one of {QP_SOLVERS}, got {self.qp_solver!r}")
         if self.hessian not in HESSIANS:
             raise ValueError(f"hessian must be one of {HESSIANS}, got {self.hessian!r}")
-        checks.integer("max_iter", self.max_iter, minimum=0)
+        checks.integer("max_iter", self.max_iter, minimum=0, maximum=limits.MAX_ITER)
         checks.positive("tol", self.tol)
         checks.positive("tol_du", self.tol_du)
-        checks.integer("n_substeps", self.n_substeps, minimum=1)
+        checks.integer("n_substeps", self.n_substeps, minimum=1, maximum=limits.NMPC_SUBSTEPS)
         if not isinstance(self.codegen, (bool, np.bool_)):
             raise ValueError(f"codegen must be True or False, got {self.codegen!r}")
         if not isinstance(self.load_velocity, (bool, np.bool_)):

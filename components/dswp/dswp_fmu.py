@@ -1,4 +1,5 @@
 """FMU adapter of the DSWP wave predictor (:class:`components.dswp.predictor.DSWP`)."""
+from components import limits
 from components.dswp import predictor
 from components.fmi.adapter import (HORIZON_MAX, LOAD_JACOBIAN_LABELS, LOAD_JACOBIAN_UNITS, LOAD_LABELS,
                                     LOAD_UNITS, STATE_LABELS, STATE_UNITS, ComponentSlave, Param, Port,
@@ -17,11 +18,14 @@ class DSWP(ComponentSlave):
 
     description = "DSWP predictor: wave load tau_E and elevation at the vehicle over a horizon, from the buoy record"
     PARAMETERS = (
-        Param("record_length", predictor.RECORD_LENGTH_DEFAULT, "s", "length T_M of the buoy record"),
+        Param("record_length", predictor.RECORD_LENGTH_DEFAULT, "s", "length T_M of the buoy record",
+              maximum=limits.RECORD_LENGTH),
         Param("dt", 0.1, "s", "sample time of the record and of the horizon"),
-        Param("update_interval", 1, description="steps between two estimates of the spectrum", kind=int),
+        Param("update_interval", 1, description="steps between two estimates of the spectrum", kind=int,
+              maximum=limits.UPDATE_INTERVAL),
         Param("estimator", "ls", description="ls: least-squares fit; fft: the paper's plain FFT", kind=str),
-        Param("oversampling", 2, description="least-squares frequency grid: this many times finer than the FFT's", kind=int),
+        Param("oversampling", 2, description="least-squares frequency grid: this many times finer than the FFT's", kind=int,
+              maximum=limits.OVERSAMPLING),
         Param("ridge", 1e-3, "1", "least-squares ridge, relative to the diagonal of the normal equations"),
         Param("f_min", predictor.F_MIN_DEFAULT, "Hz", "frequency threshold: lowest component"),
         Param("f_max", predictor.F_MAX_DEFAULT, "Hz", "frequency threshold: highest component"),
@@ -29,13 +33,14 @@ class DSWP(ComponentSlave):
               "amplitude threshold, relative to the largest component"),
         Param("dispersion", "finite", description="finite: omega^2 = g k tanh kd; deep: k = omega^2 / g", kind=str),
         Param("window_velocity", "group", description="speed bounding the predictable window: group or phase", kind=str),
-        Param("N", predictor.N_DEFAULT, description=f"horizon steps predicted (<= {HORIZON_MAX})", kind=int),
+        Param("N", predictor.N_DEFAULT, description=f"horizon steps predicted (<= {HORIZON_MAX})", kind=int,
+              maximum=HORIZON_MAX),
         Param("buoy_x", 0.0, "m", "x of the wave buoy"),
         Param("water_depth", 54.0, "m", "water depth d"),
         Param("noise_std", 0.0, "m", "standard deviation of the buoy measurement noise"),
         Param("noise_seed", 0, description="seed of the buoy measurement noise", kind=int),
         Param("second_order", False, description="add the second-order terms to the reconstructed sea", kind=bool),
-        Param("n_strips", 8, description="hull strips for the pitch moment M_E", kind=int),
+        Param("n_strips", 8, description="hull strips for the pitch moment M_E", kind=int, maximum=limits.STRIPS),
     ) + physics_params() + rov_params()
     INPUTS = (
         Port("zeta_buoy", ("value",), "m", "surface elevation at the buoy at t_k"),

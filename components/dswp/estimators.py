@@ -47,7 +47,7 @@ from __future__ import annotations
 import numpy as np
 from scipy import linalg
 
-from .. import checks
+from .. import checks, limits
 
 
 def _band(f_min: float, f_max: float) -> tuple[float, float]:
@@ -90,7 +90,7 @@ class LeastSquares:
         self.n_samples = checks.integer("n_samples", n_samples, minimum=4)
         self.dt = checks.positive("dt", dt)
         lo, hi = _band(f_min, f_max)
-        self.oversampling = checks.integer("oversampling", oversampling, minimum=1)
+        self.oversampling = checks.integer("oversampling", oversampling, minimum=1, maximum=limits.OVERSAMPLING)
         self.ridge = checks.non_negative("ridge", ridge)
         J, o = self.n_samples, self.oversampling
         df = 1.0 / (o * J * self.dt)
@@ -99,6 +99,10 @@ class LeastSquares:
         if m.size == 0:
             raise ValueError(f"the band [{lo!r}, {hi!r}] Hz holds no frequency of the grid "
                              f"df = {df!r} Hz below the Nyquist frequency {0.5 / self.dt!r} Hz")
+        if J * 2 * m.size > limits.LS_ELEMENTS:     # the design matrix A below, before it is made
+            raise ValueError(f"the least-squares fit of {m.size} frequencies to {J} samples needs a "
+                             f"{J} x {2 * m.size} matrix, more than {limits.LS_ELEMENTS} elements "
+                             f"(components/limits.py): shorten the record, narrow the band or lower oversampling")
         self.bins = m
         self.omega = 2.0 * np.pi * m * df
         self.omega.setflags(write=False)

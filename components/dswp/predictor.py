@@ -98,7 +98,7 @@ from typing import Dict, Optional
 
 import numpy as np
 
-from .. import checks, frames
+from .. import checks, frames, limits
 from ..component import Component
 from ..parameters import TABLE_II, BlueROV2
 from ..waves import dispersion as waves_dispersion
@@ -154,12 +154,16 @@ class DSWP(Component):
                  params: BlueROV2 = TABLE_II):
         self.dt = checks.positive("dt", dt)
         self.record_length = checks.positive("record_length", record_length)
+        if self.record_length > limits.RECORD_LENGTH or self.record_length / self.dt > limits.RECORD_SAMPLES:
+            raise ValueError(f"record_length must be <= {limits.RECORD_LENGTH:g} s and <= {limits.RECORD_SAMPLES} "
+                             f"samples of dt = {self.dt!r} s (components/limits.py), got {record_length!r}")
         J = int(round(self.record_length / self.dt))
         if J < 4 or abs(J * self.dt - self.record_length) > 1e-9 * self.record_length:
             raise ValueError(f"record_length must be a whole number (>= 4) of dt = {self.dt!r} s, "
                              f"got {record_length!r}")
         self.n_samples = J
-        self.update_interval = checks.integer("update_interval", update_interval, minimum=1)
+        self.update_interval = checks.integer("update_interval", update_interval, minimum=1,
+                                              maximum=limits.UPDATE_INTERVAL)
         self.f_min, self.f_max = estimators._band(f_min, f_max)
         self.amplitude_threshold = checks.non_negative("amplitude_threshold", amplitude_threshold)
         if self.amplitude_threshold > 1.0:
@@ -187,7 +191,7 @@ class DSWP(Component):
         # The same load model as the true sea (components.waves.physics).
         self.physics = physics.from_flags(
             physics.Physics(munk=munk, drag=drag, wave_inertia=wave_inertia), relative_velocity)
-        self.n_strips = checks.integer("n_strips", n_strips, minimum=1)
+        self.n_strips = checks.integer("n_strips", n_strips, minimum=1, maximum=limits.STRIPS)
         if not isinstance(params, BlueROV2):
             raise ValueError(f"params must be a BlueROV2, got {type(params).__name__}")
         self.params = params

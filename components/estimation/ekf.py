@@ -57,7 +57,7 @@ import math
 
 import numpy as np
 
-from .. import caches, checks
+from .. import caches, checks, limits
 from ..component import Component
 from ..parameters import TABLE_II, BlueROV2
 from ..vehicle import dynamics, thrusters
@@ -124,7 +124,7 @@ class EKF(Component):
         if not isinstance(params, BlueROV2):
             raise ValueError(f"params must be a BlueROV2, got {params!r}")
         self.params = params
-        self.n_substeps = checks.integer("n_substeps", n_substeps, minimum=1)
+        self.n_substeps = checks.integer("n_substeps", n_substeps, minimum=1, maximum=limits.SUBSTEPS)
         self.Q = _diagonal("Q", Q, strictly_positive=False)
         self.R = np.diag(_diagonal("R", R, strictly_positive=True))
         self._tau_max = thrusters.tau_max(params)

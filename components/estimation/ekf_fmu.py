@@ -1,6 +1,7 @@
 """FMU adapter of the state estimator (:class:`components.estimation.ekf.EKF`)."""
 import numpy as np
 
+from components import limits
 from components.estimation import ekf
 from components.fmi.adapter import (DOF_LABELS, LOAD_LABELS, LOAD_UNITS, STATE_LABELS, STATE_UNITS,
                                     ComponentSlave, Param, Port)
@@ -26,7 +27,7 @@ class EKF(ComponentSlave):
               "process-noise intensity (diagonal, continuous time): each prediction over a step h adds Q h "
               "to the covariance", STATE_LABELS),
         Param("R", tuple(ekf.R_DEFAULT), VARIANCE_UNITS, "measurement noise (diagonal)", STATE_LABELS),
-        Param("n_substeps", 5, description="RK4 sub-steps of the prediction", kind=int),
+        Param("n_substeps", 5, description="RK4 sub-steps of the prediction", kind=int, maximum=limits.SUBSTEPS),
     ) + rov_params()
     INPUTS = (
         Port("y", STATE_LABELS, STATE_UNITS, "measurement [x, depth, theta, u, w, q]", ekf.X0_DEFAULT),

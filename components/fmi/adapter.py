@@ -104,6 +104,7 @@ class Param:
     description: str = ""
     labels: Sequence[str] = ()
     kind: type = float  # float, int, bool or str
+    maximum: Optional[float] = None  # the upper bound (components/limits.py): the model description's max
 
     def fmi_names(self) -> List[str]:
         return [f"{self.name}.{lab}" for lab in self.labels] if self.labels else [self.name]
@@ -189,8 +190,9 @@ class ComponentSlave(Fmi2Slave):
       it read NaN; the step is refused until the input is finite again (or a saved state is
       restored with ``fmi2SetFMUstate``);
     * invalid parameters: the model is not built, outputs read NaN, every step is refused;
-    * a fixed parameter set after ``fmi2ExitInitializationMode``: the value is ignored (it
-      reads back unchanged) and an error is logged;
+    * a fixed parameter set after ``fmi2ExitInitializationMode``, or a value of the wrong
+      type: the value is ignored (it reads back unchanged), an error is logged and the next
+      step is refused (once);
     * a step size other than ``FIXED_STEP``'s value, or a communication point that is not
       where the last step ended (a time jump): the step is refused;
     * a model failure while stepping or computing outputs: the step is refused, or the
@@ -236,7 +238,9 @@ class ComponentSlave(Fmi2Slave):
         self._model_key: Optional[tuple] = None      # the parameter values the model was built from
         self._build_error: Optional[tuple] = None    # (parameter values, message) of a failed build
         self._state_error: Optional[str] = None      # a failed fmi2SetFMUstate
+        self._refused_value: Optional[str] = None    # a parameter value ignored: the next step is refused
         self._meta: Dict[str, tuple] = {}  # FMI name -> (unit, dependency port names)
+        self._maxima: Dict[str, float] = {}  # FMI name of a bounded parameter -> its maximum
         # Value reference -> (container, index, kind, name) of every Real, for the vectorised
         # get_real/set_real below; kind is "param", "input" or "output".
         self._reals: Dict[int, tuple] = {}
@@ -285,6 +289,8 @@ class ComponentSlave(Fmi2Slave):
             self.register_variable(var, nested=False)
             if p.kind is float:
                 self._reals[var.value_reference] = (values, i, "param", name)
+            if p.maximum is not None:
+                self._maxima[name] = p.maximum
             unit = p.unit if isinstance(p.unit, str) else p.unit[i]
             self._meta[name] = (unit if p.kind is float else None, None)
 
@@ -416,6 +422,9 @@ class ComponentSlave(Fmi2Slave):
             return f"the FMU is in {self._mode} mode (a step needs fmi2ExitInitializationMode first)"
         if self._state_error:
             return self._state_error
+        if self._refused_value:
+            refused, self._refused_value = self._refused_value, None
+            return refused
         if self.model is None:
             return self._build_error[1] if self._build_error else "the model is not built"
         if self._maybe_nonfinite:
@@ -598,16 +607,25 @@ class ComponentSlave(Fmi2Slave):
         try:
             x = kind(x)
         except (TypeError, ValueError) as exc:
-            self._error(f"parameter {name}: cannot take {x!r} ({exc}); value ignored")
+            self._refuse(f"parameter {name}: cannot take {x!r} ({exc}); value ignored")
             return
         if values[i] == x:
             return
+        if name in self._maxima and x > self._maxima[name]:
+            self._refuse(f"parameter {name} = {x!r} exceeds its maximum {self._maxima[name]!r} (the model "
+                         f"description's max); value ignored")
+            return
         if self._mode in ("step", "terminated"):
-            self._error(f"parameter {name} is fixed: it cannot change after initialisation "
-                        f"(kept {values[i]!r}, ignored {x!r})")
+            self._refuse(f"parameter {name} is fixed: it cannot change after initialisation "
+                         f"(kept {values[i]!r}, ignored {x!r})")
             return
         values[i] = x
         self._dirty = True
+
+    def _refuse(self, msg: str) -> None:
+        """A value that was ignored: logged, and the next step is refused (Discard) saying so."""
+        self._error(msg)
+        self._refused_value = msg
 
     def _error(self, msg: str) -> None:
         """Log at error level, with the traceback (if any) at logAll, and carry on."""
@@ -674,6 +692,9 @@ class ComponentSlave(Fmi2Slave):
             unit, _ = self._meta[name]
             if unit is not None:
                 sv[0].set("unit", unit)
+            if name in self._maxima:
+                bound = self._maxima[name]
+                sv[0].set("max", str(int(bound)) if sv[0].tag == "Integer" else repr(float(bound)))
             if sv[0].tag == "Real" and sv[0].get("start") is not None:
                 # pythonfmu writes 16 significant digits, which do not always give the double
                 # back (0.1**2 is written 0.01): a master applying the start values would move

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import caches, checks
+from .. import caches, checks, limits
 from ..component import Component
 from ..parameters import TABLE_II, BlueROV2
 from . import dynamics, thrusters
@@ -51,7 +51,7 @@ class Vehicle(Component):
         if not isinstance(params, BlueROV2):
             raise ValueError(f"params must be a BlueROV2, got {params!r}")
         self.params = params
-        self.n_substeps = checks.integer("n_substeps", n_substeps, minimum=1)
+        self.n_substeps = checks.integer("n_substeps", n_substeps, minimum=1, maximum=limits.SUBSTEPS)
         self.sensors = Sensors(sigma, noise_seed, sample_time)
         self._tau_max = thrusters.tau_max(params)
         self._step = numeric_transition(params, self.n_substeps)

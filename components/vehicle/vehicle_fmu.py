@@ -1,6 +1,7 @@
 """FMU adapter of the vehicle (:class:`components.vehicle.model.Vehicle`)."""
 from components.fmi.adapter import (DOF_LABELS, LOAD_LABELS, LOAD_UNITS, POSE_LABELS, POSE_UNITS, STATE_LABELS,
                                     STATE_UNITS, VELOCITY_LABELS, VELOCITY_UNITS, ComponentSlave, Param, Port)
+from components import limits
 from components.fmi.table_ii import rov_from, rov_params
 from components.vehicle import model
 from components.vehicle.sensors import SIGMA_DEFAULT
@@ -13,7 +14,8 @@ class Vehicle(ComponentSlave):
     description = "BlueROV2 Heavy 3-DoF dynamics with thrusters and sensors"
     PARAMETERS = (
         Param("x0", tuple(model.X0_DEFAULT), STATE_UNITS, "initial state", STATE_LABELS),
-        Param("n_substeps", 10, description="RK4 sub-steps per communication step", kind=int),
+        Param("n_substeps", 10, description="RK4 sub-steps per communication step", kind=int,
+              maximum=limits.SUBSTEPS),
         Param("noise_seed", 2, description="seed of the sensor noise", kind=int),
         Param("sigma", tuple(SIGMA_DEFAULT), STATE_UNITS, "sensor noise standard deviation", STATE_LABELS),
         Param("sample_time", 0.1, "s", "interval of the sensors' noise samples (held between samples)"),

@@ -27,7 +27,7 @@ from typing import Dict, Mapping
 
 import numpy as np
 
-from .. import checks
+from .. import checks, limits
 from ..component import Component
 from ..parameters import TABLE_II, BlueROV2
 from . import loads, spectrum
@@ -78,7 +78,7 @@ class WaveField(Component):
         self.sea_state = sea_state
         self.wave_seed = checks.integer("wave_seed", wave_seed, minimum=0)
         self.water_depth = checks.positive("water_depth", water_depth)
-        self.n_components = checks.integer("n_components", n_components, minimum=0)
+        self.n_components = checks.integer("n_components", n_components, minimum=0, maximum=limits.WAVE_COMPONENTS)
         if self.n_components == 1:
             raise ValueError("n_components must be 0 (measured bins) or >= 2, got 1")
         if not isinstance(second_order, (bool, np.bool_)):
@@ -86,7 +86,7 @@ class WaveField(Component):
         self.second_order = bool(second_order)
         self.physics = from_flags(Physics(munk=munk, drag=drag, wave_inertia=wave_inertia),
                                   relative_velocity)
-        self.n_strips = checks.integer("n_strips", n_strips, minimum=1)
+        self.n_strips = checks.integer("n_strips", n_strips, minimum=1, maximum=limits.STRIPS)
         self.buoy_x = float(checks.finite("buoy_x", buoy_x, shape=()))
         if not isinstance(params, BlueROV2):
             raise ValueError(f"params must be a BlueROV2, got {type(params).__name__}")

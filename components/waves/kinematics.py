@@ -43,7 +43,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .. import checks
+from .. import checks, limits
 from ..parameters import GRAVITY
 from . import dispersion, spectrum
 
@@ -194,7 +194,7 @@ class WaveComponents:
                                  f"{f!r}")
             f_c, S_c = f[keep], S[keep]
         else:
-            n = checks.integer("n_components", n_components, minimum=2)
+            n = checks.integer("n_components", n_components, minimum=2, maximum=limits.WAVE_COMPONENTS)
             f_c = spectrum.frequencies(lo, hi, n, spacing, seed)
             S_c = np.interp(f_c, f, S, left=0.0, right=0.0)
         amplitude = np.sqrt(2.0 * S_c * spectrum.bin_widths(f_c))

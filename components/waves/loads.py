@@ -60,7 +60,7 @@ import functools
 
 import numpy as np
 
-from .. import checks, frames
+from .. import checks, frames, limits
 from ..parameters import TABLE_II, BlueROV2
 from .kinematics import WaveComponents
 from .physics import Physics, from_flags
@@ -71,7 +71,7 @@ DEFAULT_N_STRIPS = 8
 def strip_offsets(length: float, n_strips: int) -> np.ndarray:
     """Body x' [m] of the strip midpoints: -L/2 + (j + 1/2) L/n, j = 0..n-1."""
     length = checks.positive("length", length)
-    n = checks.integer("n_strips", n_strips, minimum=1)
+    n = checks.integer("n_strips", n_strips, minimum=1, maximum=limits.STRIPS)
     return (np.arange(n) + 0.5) * (length / n) - 0.5 * length
 
 
@@ -237,7 +237,7 @@ def wave_loads(waves: WaveComponents, x, depth, theta, t, params: BlueROV2 = TAB
         raise ValueError(f"waves must be a WaveComponents, got {type(waves).__name__}")
     if not isinstance(params, BlueROV2):
         raise ValueError(f"params must be a BlueROV2, got {type(params).__name__}")
-    n_strips = checks.integer("n_strips", n_strips, minimum=1)
+    n_strips = checks.integer("n_strips", n_strips, minimum=1, maximum=limits.STRIPS)
     arrays = [_pose_array("x", x), _pose_array("depth", depth),
               _pose_array("theta", theta), _pose_array("t", t)]
     scalar = all(a.ndim == 0 for a in arrays)

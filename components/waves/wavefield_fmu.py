@@ -2,6 +2,7 @@
 from components.fmi.adapter import (LOAD_LABELS, LOAD_UNITS, POSE_LABELS, POSE_UNITS, VELOCITY_LABELS,
                                     VELOCITY_UNITS, ComponentSlave, Param, Port)
 from components.fmi.table_ii import physics_from, physics_params, rov_from, rov_params
+from components import limits
 from components.waves import field
 
 
@@ -14,9 +15,10 @@ class WaveField(ComponentSlave):
         Param("sea_state", "W1", description="W1, W2, W3 (measured buoy spectra, Table I) or JONSWAP", kind=str),
         Param("wave_seed", 1, description="seed of the random component phases", kind=int),
         Param("water_depth", 54.0, "m", "water depth d"),
-        Param("n_components", 0, description="0: the measured bins as they are; >= 2: resampled to this many", kind=int),
+        Param("n_components", 0, description="0: the measured bins as they are; >= 2: resampled to this many", kind=int,
+              maximum=limits.WAVE_COMPONENTS),
         Param("second_order", True, description="include the second-order terms of eqs. WaveEquation, ParticleVelocityX/Z", kind=bool),
-        Param("n_strips", 8, description="hull strips for the pitch moment M_E", kind=int),
+        Param("n_strips", 8, description="hull strips for the pitch moment M_E", kind=int, maximum=limits.STRIPS),
         Param("buoy_x", 0.0, "m", "x of the wave buoy"),
         Param("Hs", 2.78, "m", "JONSWAP significant wave height (sea_state = JONSWAP only)"),
         Param("Tp", 7.1, "s", "JONSWAP peak period (sea_state = JONSWAP only)"),

@@ -157,6 +157,112 @@ def _answers(url: str, timeout: float = 2.0) -> bool:
         return False
 
 
+DASK_PREFIX = "wave_nmpc_dask_"
+
+
+def _reaper(folder: str):
+    """A small process that removes ``folder`` once this one has ended, however it ended (a
+    SIGKILL too): it waits for the end of its stdin, a pipe only this process writes to.
+    Its own session, so that a Ctrl-C at the terminal does not stop it first."""
+    import subprocess
+    import sys
+
+    code = "import shutil, sys; sys.stdin.buffer.read(); shutil.rmtree(sys.argv[1], ignore_errors=True)"
+    try:
+        return subprocess.Popen([sys.executable, "-S", "-c", code, folder], stdin=subprocess.PIPE,
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    except OSError:
+        return None
+
+
+CONNECT_TIMEOUT = 10.0      # s: to connect to a scheduler, and for it to answer as one
+_HANDSHAKE_MAX = 1 << 20    # bytes: a Dask handshake is about 60
+
+
+def _host_port(address: str):
+    """(host, port) of a ``[tcp://]host:port`` address (planning checked its form)."""
+    rest = address.split("://", 1)[-1]
+    host, _, port = rest.rpartition(":")
+    return host.strip("[]"), int(port)
+
+
+def _probe(address: str, timeout: float) -> None:
+    """Raise :class:`StudyError` unless the server at a ``tcp://`` address answers as a Dask
+    scheduler: on a connection it sends its handshake at once (8 bytes of length, then a
+    short msgpack message). Anything else (an HTTP server, the dashboard's port, an SSH
+    server) is named here, before Dask's client, which would wait for ever or try to
+    allocate what a stranger's first bytes say. Other schemes (``tls://``) are left to the
+    client, under :func:`_connect`'s deadline."""
+    import socket
+    import struct
+
+    if "://" in address and not address.startswith("tcp://"):
+        return
+    host, port = _host_port(address)
+    try:
+        sock = socket.create_connection((host, port), timeout=timeout)
+    except OSError as exc:
+        raise StudyError(f"cannot reach the Dask scheduler {address!r}: {exc.strerror or exc}") from None
+    data, deadline = b"", time.monotonic() + timeout
+    with sock:
+        try:
+            while len(data) < 8 or len(data) < 8 + min(struct.unpack("<Q", data[:8])[0], _HANDSHAKE_MAX):
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    break
+                sock.settimeout(left)
+                chunk = sock.recv(4096)
+                if not chunk:
+                    break
+                data += chunk
+                if len(data) >= 8 and not 0 < struct.unpack("<Q", data[:8])[0] <= _HANDSHAKE_MAX:
+                    break
+        except OSError:
+            pass
+    what = f"{address!r} is not a Dask scheduler"
+    if not data:
+        raise StudyError(f"{what}: it sent nothing within {timeout:g} s of the connection (a scheduler sends "
+                         f"its handshake at once; is it an HTTP server, or the dashboard's port?)")
+    if len(data) < 8 or not 0 < struct.unpack("<Q", data[:8])[0] <= _HANDSHAKE_MAX or b"compression" not in data:
+        raise StudyError(f"{what}: it answered {data[:40]!r}")
+
+
+def _connect(address: str, timeout: float):
+    """A Dask client of the scheduler at ``address``, or :class:`StudyError` saying why not,
+    within about twice ``timeout`` however the server behaves."""
+    import threading
+
+    from distributed import Client
+
+    _probe(address, timeout)
+    box: Dict[str, Any] = {}
+
+    def connect():
+        try:
+            box["client"] = Client(address, timeout=f"{timeout:g}s")
+        except BaseException as exc:   # noqa: BLE001 - reported below
+            box["error"] = exc
+
+    thread = threading.Thread(target=connect, name="wave-nmpc-dask-connect", daemon=True)
+    thread.start()
+    thread.join(2 * timeout + 5)
+    if thread.is_alive():
+        raise StudyError(f"the Dask scheduler {address!r} did not complete the connection within "
+                         f"{2 * timeout + 5:g} s")
+    if "error" in box:
+        exc = box["error"]
+        raise StudyError(f"cannot reach the Dask scheduler {address!r}: {type(exc).__name__}: "
+                         f"{str(exc).splitlines()[0][:300] if str(exc) else ''}") from None
+    return box["client"]
+
+
+def scheduler_lost(client, exc: BaseException) -> bool:
+    """True when ``exc`` (from a future's result) means the client lost its scheduler."""
+    if getattr(exc, "reason", None) == "scheduler-connection-lost":
+        return True
+    return getattr(client, "status", "running") in ("connecting", "closing", "closed")
+
+
 class Executor:
     """A Dask client on a local cluster (``scheduler`` None) or on a running scheduler."""
 
@@ -167,14 +273,21 @@ class Executor:
         self.cluster = None
         self.local_dir: Optional[str] = None
         self.stop_names: List[str] = []
+        self.lost = False
+        self._reaper = None
         self.kind = "external" if scheduler else "local"
         if scheduler is None:
             # One retry of a task whose worker died (Dask's own count); ours is on top.
             import tempfile
 
             # The workers' own folder, removed with the cluster (Dask leaves its default,
-            # <tmp>/dask-scratch-space, behind).
-            self.local_dir = tempfile.mkdtemp(prefix="wave_nmpc_dask_")
+            # <tmp>/dask-scratch-space, behind), and by a reaper process if this one is
+            # killed; a folder of a dead client that a reaper missed goes at the next study.
+            from .worker import remove_stale_scratch
+
+            remove_stale_scratch(DASK_PREFIX)
+            self.local_dir = tempfile.mkdtemp(prefix=f"{DASK_PREFIX}{os.getpid()}_")
+            self._reaper = _reaper(self.local_dir)
             with dask.config.set({"distributed.scheduler.allowed-failures": 1, "temporary-directory": self.local_dir,
                                   "distributed.worker.daemon": False}):
                 self.cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
@@ -189,10 +302,7 @@ class Executor:
             # started by the constructor above).
             self.client.run(_die_with_client)
         else:
-            try:
-                self.client = Client(scheduler, timeout="10s")
-            except (OSError, TimeoutError) as exc:
-                raise StudyError(f"cannot reach the Dask scheduler {scheduler!r}: {exc}") from None
+            self.client = _connect(scheduler, CONNECT_TIMEOUT)
         self.scheduler = self.client.scheduler.address
         self.dashboard = None
         try:
@@ -216,10 +326,18 @@ class Executor:
         return max(1, sum((self.client.nthreads() or {}).values()))
 
     def close(self) -> None:
+        import logging
+
+        quiet = logging.getLogger("distributed.client")
+        level = quiet.level
+        if self.lost:       # its attempts to reconnect would print tracebacks while it closes
+            quiet.setLevel(logging.CRITICAL + 1)
         try:
-            self.client.close(timeout=10)
+            self.client.close(timeout=2 if self.lost else 10)
         except Exception:   # noqa: BLE001 - closing anyway
             pass
+        finally:
+            quiet.setLevel(level)
         if self.cluster is not None:
             try:
                 self.cluster.close(timeout=20)
@@ -227,6 +345,12 @@ class Executor:
                 pass
         if self.local_dir is not None:
             shutil.rmtree(self.local_dir, ignore_errors=True)
+        if self._reaper is not None:
+            try:
+                self._reaper.stdin.close()      # the reaper removes nothing more and exits
+                self._reaper.wait(timeout=10)
+            except Exception:   # noqa: BLE001
+                pass
 
 
 # ---------------------------------------------------------------------------- the study
@@ -357,6 +481,10 @@ def _execute(study, out, todo, content, fmu_paths, results, executor_info, progr
             try:
                 r = fut.result()
             except Exception as exc:   # noqa: BLE001 - a lost worker (KilledWorker) or similar
+                if scheduler_lost(ex.client, exc):
+                    _lost(ex, running, results, executor_info, exc, say)
+                    _write_manifest(out, manifest_now())
+                    return
                 r = {"status": "crashed", "message": f"{type(exc).__name__}: {exc}", "files": {}}
             fut.release()
             running.pop(key, None)
@@ -385,6 +513,22 @@ def _execute(study, out, todo, content, fmu_paths, results, executor_info, progr
         raise
     finally:
         ex.close()
+
+
+def _lost(ex: "Executor", running: Dict[str, Any], results, executor_info, exc: BaseException, say) -> None:
+    """The scheduler is gone: every run not finished is "not run" (the runs it took down are
+    not failures of theirs; ``--reuse`` runs them), and study.json's ``executor.lost`` says
+    what happened."""
+    when = time.strftime("%Y-%m-%dT%H:%M:%S%z")
+    reason = getattr(exc, "reason", None) or type(exc).__name__
+    message = f"the Dask scheduler at {ex.scheduler} was lost ({reason}) at {when}"
+    executor_info["lost"] = {"scheduler": ex.scheduler, "time": when, "reason": reason,
+                             "runs_not_run": sorted(running)}
+    for key in running:
+        results[key] = {"status": "not run", "message": f"{message}: not run (--reuse runs it)"}
+    running.clear()
+    ex.lost = True
+    say(f"{message}: {len(executor_info['lost']['runs_not_run'])} run(s) not run; --reuse completes the study")
 
 
 def _key_of(dask_key: str) -> str:

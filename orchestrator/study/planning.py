@@ -75,12 +75,15 @@ import copy
 import hashlib
 import math
 import os
+import re
 import shutil
 import tomllib
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
+
+from components.limits import STUDY_WORKERS
 
 from .. import scenario as sc
 from ..scenario import ScenarioError, name_and_description, read_toml
@@ -203,7 +206,8 @@ def parse(data: Dict[str, Any], default_name: str = "study", base_dir=None,
     wave_seed = _int("study.wave_seed", st.get("wave_seed", 1), minimum=0)
     noise_seed = _int("study.noise_seed", st.get("noise_seed", 2), minimum=0)
     _seed_range(seeds, wave_seed, noise_seed)
-    workers = _int("study.workers", st.get("workers", os.cpu_count() or 1), minimum=1)
+    workers = _int("study.workers", st.get("workers", min(os.cpu_count() or 1, STUDY_WORKERS)), minimum=1,
+                   maximum=STUDY_WORKERS)
     scheduler = _scheduler("study.scheduler", st.get("scheduler"))
     run_figures = st.get("run_figures", False)
     if not isinstance(run_figures, bool):
@@ -235,13 +239,26 @@ def parse(data: Dict[str, Any], default_name: str = "study", base_dir=None,
 
 
 def _scheduler(key: str, value) -> Optional[str]:
-    """A Dask scheduler address ("tcp://host:port", "host:port", "tls://...") or None."""
+    """A Dask scheduler address ("tcp://host:port", "host:port", "tls://host:port", or
+    another Dask transport's "scheme://...") or None."""
     if value is None:
         return None
+    usage = f"{key} must be a Dask scheduler address such as \"tcp://10.0.0.5:8786\", got {value!r}"
     if not isinstance(value, str) or not value.strip() or any(c.isspace() for c in value.strip()):
-        raise StudyError(f"{key} must be a Dask scheduler address such as \"tcp://10.0.0.5:8786\", "
-                         f"got {value!r}")
-    return value.strip()
+        raise StudyError(usage)
+    value = value.strip()
+    scheme, sep, rest = value.partition("://")
+    if not sep:
+        scheme, rest = "tcp", value
+    if scheme in ("tcp", "tls"):
+        host, colon, port = rest.rpartition(":")
+        if not colon or not host.strip("[]") or "/" in rest:
+            raise StudyError(f"{usage} (no HOST:PORT)")
+        if not port.isdigit() or not 0 < int(port) < 65536:
+            raise StudyError(f"{usage} (the port {port!r} is not a number in 1..65535)")
+    elif not re.fullmatch(r"[a-z][a-z0-9+.-]*", scheme) or not rest:
+        raise StudyError(usage)
+    return value
 
 
 def _physics(key: str, table) -> Dict[str, str]:
@@ -375,7 +392,7 @@ def select(study: Study, controllers: Optional[Sequence[str]] = None, cases: Opt
     return Study(study.name, study.description, tuple(chosen_cases), ctrl,
                  _int("seeds", seeds, 1) if seeds is not None else study.seeds,
                  study.wave_seed, study.noise_seed,
-                 _int("workers", workers, 1) if workers is not None else study.workers,
+                 _int("workers", workers, 1, STUDY_WORKERS) if workers is not None else study.workers,
                  study.run_figures, exp, compare, figures, study.base_dir, study.source, study.data,
                  study.physics,
                  _scheduler("scheduler", scheduler) if scheduler is not None else study.scheduler)

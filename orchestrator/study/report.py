@@ -238,6 +238,11 @@ def markdown(manifest, runs: Sequence[Run], analysis, figures: Sequence[Path]) -
           "- Values: mean ± half-width of the 95 % confidence interval (Student t, n - 1 dof) over "
           "the seeds" + (" (one seed: no interval)" if M < 2 else "") + "; 'lost control': runs that lost "
           "control of those that completed, with the 95 % Wilson interval of the rate", ""]
+    lost = (manifest.get("executor") or {}).get("lost")
+    if lost:
+        L += [f"**The Dask scheduler at {lost.get('scheduler')} was lost at {lost.get('time')} "
+              f"({lost.get('reason')}): {len(lost.get('runs_not_run') or [])} run(s) were not run, and the "
+              f"tables below hold only the runs that finished before. `--reuse` completes the study.**", ""]
     bad = [r for r in runs if not r.ok]
     if bad:
         L += ["## Runs that did not succeed", ""]

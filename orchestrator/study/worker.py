@@ -200,9 +200,10 @@ def run_in_subprocess(task: Dict[str, Any], should_stop: Optional[Callable[[], b
         shutil.rmtree(scratch, ignore_errors=True)
 
 
-def remove_stale_scratch() -> list:
-    """Remove the scratch folders of workers of this user that no longer exist (a worker
-    killed with its client cannot remove its own; the next study on the machine does)."""
+def remove_stale_scratch(prefix: str = _SCRATCH_PREFIX) -> list:
+    """Remove the scratch folders (``<tempdir>/<prefix><pid>_*``) of processes of this user
+    that no longer exist (a worker killed with its client cannot remove its own; the next
+    study on the machine does)."""
     removed = []
     root = Path(tempfile.gettempdir())
     try:
@@ -210,9 +211,9 @@ def remove_stale_scratch() -> list:
     except OSError:
         return removed
     for path in entries:
-        if not path.name.startswith(_SCRATCH_PREFIX):
+        if not path.name.startswith(prefix):
             continue
-        pid = path.name[len(_SCRATCH_PREFIX):].split("_", 1)[0]
+        pid = path.name[len(prefix):].split("_", 1)[0]
         try:
             if not pid.isdigit() or path.stat().st_uid != os.getuid():
                 continue

@@ -178,12 +178,38 @@ class FmuContract:
         inst.close()
 
     def test_a_fixed_parameter_set_after_initialisation_is_refused(self, fmu):
+        """Ignored, logged, and the next step refused with Discard (once): the master sees
+        the refusal as every other bad value."""
+        from fmpy.fmi1 import FMICallException
         inst = Instance(fmu, "late", self.case.params, self.case.t0)
         real = next(v for v in inst.md.modelVariables if v.causality == "parameter" and v.type == "Real")
         before = inst.fmu.getReal([real.valueReference])
         inst.fmu.setReal([real.valueReference], [before[0] + 1.0])
         assert inst.fmu.getReal([real.valueReference]) == before
         assert any(f"{real.name} is fixed" in m for m in inst.log), inst.log
+        with pytest.raises(FMICallException) as exc:
+            inst.fmu.doStep(self.case.t0, self.case.h)
+        assert exc.value.status == 2 and any("refused" in m and f"{real.name} is fixed" in m for m in inst.log)
+        inst.fmu.doStep(self.case.t0, self.case.h)          # the value was ignored: the FMU goes on
+        inst.close()
+
+    def test_a_parameter_beyond_its_declared_maximum_is_refused(self, fmu):
+        """Every bounded parameter (components/limits.py) declares its max; a host that sets
+        more gets an error naming it, the value ignored and the first step refused, before
+        the model is built (no allocation of that size, no hang)."""
+        from fmpy import read_model_description
+        from fmpy.fmi1 import FMICallException
+        bounded = [v for v in read_model_description(str(fmu)).modelVariables
+                   if v.causality == "parameter" and v.max is not None]
+        if not bounded:
+            pytest.skip(f"{fmu.name} has no bounded parameter")
+        v = bounded[0]
+        too_big = int(v.max) + 1 if v.type == "Integer" else float(v.max) * 2
+        inst = Instance(fmu, "big", {**self.case.params, v.name: too_big}, self.case.t0)
+        assert any(f"parameter {v.name} = {too_big!r} exceeds its maximum" in m for m in inst.log), inst.log
+        with pytest.raises(FMICallException) as exc:
+            inst.fmu.doStep(self.case.t0, self.case.h)
+        assert exc.value.status == 2
         inst.close()
 
     def test_a_nan_input_refuses_the_step_and_the_instance_still_answers(self, fmu):
