@@ -296,6 +296,9 @@ def main(argv=None) -> int:
             shutil.rmtree(scratch, ignore_errors=True)
 
     atexit.register(orphaned_cleanup)
+    from ..signals import at_abort
+
+    at_abort(orphaned_cleanup)      # the master's watchdog leaves through os._exit
     task = json.loads(Path(argv[0]).read_text())
     result = run_in_process(task)
     tmp = Path(argv[1]).with_suffix(".tmp")

@@ -66,7 +66,7 @@ def test_a_signal_mid_run_writes_everything_recorded_and_exits_128_plus_it(tmp_p
     assert "Traceback" not in err and s["failed_instance"] is None
     rows = (out / "timeseries.csv").read_text().splitlines()
     assert len(rows) - 1 == s["samples"] == s["steps_done"] + 1 and 200 < s["samples"] < 6001
-    assert not (out / "timeseries.partial.csv").exists()
+    assert not (out / "timeseries.partial.csv").exists() and s["files"]["timeseries_complete"] is False
     assert {p.name for p in out.iterdir()} == {"summary.json", "timeseries.csv"}
 
 
@@ -141,6 +141,10 @@ def test_a_disk_that_fills_up_mid_run_is_a_named_error_with_the_summary_written(
     assert s["status"] == "failed" and s["files"]["timeseries"] == "timeseries.partial.csv"
     assert s["files"]["timeseries_complete"] is False and s["files"]["timeseries_rows"] >= 100
     assert not (out / "timeseries.csv").exists()
+    text = (out / "timeseries.partial.csv").read_text()      # cut back to its last whole row
+    lines = text.splitlines()
+    assert text.endswith("\n") and len(lines) == s["files"]["timeseries_rows"] + 1
+    assert {line.count(",") for line in lines} == {lines[0].count(",")}
 
 
 def test_a_disk_too_small_for_the_run_is_refused_before_it_starts(tmp_path, fmu_dir, tmpfs):

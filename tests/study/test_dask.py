@@ -93,7 +93,7 @@ def scratch():
 
 
 def leftovers(tmp: Path):
-    return sorted(p.name for p in tmp.iterdir() if p.name.startswith(("wave_nmpc_run_", "wave_nmpc_fmus_")))
+    return sorted(p.name for p in tmp.iterdir() if p.name.startswith(("wave_nmpc_run_", "wave_nmpc_fmus_", "wave_nmpc_dask_")))
 
 
 # ---------------------------------------------------------------------------- Wilson
