@@ -109,7 +109,7 @@ def check(path, label: str, kind: str = "FMU") -> List[zipfile.ZipInfo]:
 
 
 def check_destination(dest: Path, infos: List[zipfile.ZipInfo], label: str) -> None:
-    """``dest`` (an existing folder's child) can take the archive's entries: encodable,
+    """``dest`` (a child of an existing folder) can take the archive's entries: encodable,
     short enough, with room (module docstring)."""
     try:
         encoded = os.fsencode(str(dest))
@@ -143,11 +143,16 @@ def check_destination(dest: Path, infos: List[zipfile.ZipInfo], label: str) -> N
 
 
 def extract(path, dest, label: str, kind: str = "FMU") -> Path:
-    """Extract the ``kind`` archive at ``path`` into the new folder ``dest`` (its parent
-    exists), within the limits (module docstring); return ``dest``. A failure removes what
+    """Extract the ``kind`` archive at ``path`` into the new folder ``dest`` (its missing
+    parents are made), within the limits (module docstring); return ``dest``. A failure removes what
     was extracted and raises :class:`ArchiveError`."""
     dest = Path(dest)
     infos = check(path, label, kind)
+    try:
+        dest.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ArchiveError(f"cannot extract {label} into {dest}: {exc.strerror or exc}; set TMPDIR to a "
+                           f"folder that can take it") from None
     check_destination(dest, infos, label)
     try:
         dest.mkdir()

@@ -103,14 +103,15 @@ def _umask() -> int:
 _FILE_MODE = 0o666 & ~_umask()
 
 
-def write_atomic(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file in the same folder and
-    ``os.replace``: a reader (or a kill) never sees a half-written file."""
+def write_atomic(path: Path, text, mode: int = _FILE_MODE) -> None:
+    """Write ``text`` (str, or bytes) to ``path`` through a temporary file in the same folder
+    and ``os.replace``: a reader (or a kill) never sees a half-written file. ``mode``: as
+    open() would create it (mkstemp makes it 0600)."""
     path = Path(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
-        os.fchmod(fd, _FILE_MODE)     # as open() would create it (mkstemp makes it 0600)
-        with os.fdopen(fd, "w", newline="\n") as f:
+        os.fchmod(fd, mode)
+        with (os.fdopen(fd, "wb") if isinstance(text, bytes) else os.fdopen(fd, "w", newline="\n")) as f:
             f.write(text)
             f.flush()
             os.fsync(f.fileno())

@@ -90,17 +90,9 @@ def cached_fmu(digest: str, blob: bytes, notes: Optional[list] = None) -> Path:
                          f"modified): replaced by the study's copy")
     if hashlib.sha256(blob).hexdigest() != digest:
         raise ValueError(f"FMU bytes do not match their hash {digest[:12]}... (corrupted in transit)")
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{digest[:12]}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(blob)
-        os.replace(tmp, target)     # atomic: a concurrent run sees the old file or the whole new one
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
+    from ..observers import write_atomic
+
+    write_atomic(target, blob, mode=0o600)    # a concurrent run sees the old file or the whole new one
     return target
 
 
