@@ -157,7 +157,18 @@ SCENARIO_KEYS: Tuple[Key, ...] = (
     Key("experiment", "algorithm", "choice", "the master algorithm (docs/architecture.md, \"Master "
         "semantics\")", default="gauss-seidel", choices=("gauss-seidel", "jacobi")),
     Key("sea", "state", "string", "the sea: W1, W2, W3 (the measured buoy spectra of Table I) or JONSWAP "
-        "(bound to every FMU's sea_state)", default_doc="absent: the FMUs' own (W1)"),
+        "(bound to every FMU's sea_state); or give sea.spectrum or sea.record instead",
+        default_doc="absent: the FMUs' own (W1)"),
+    Key("sea", "spectrum", "string", "a measured one-sided spectrum to synthesise the sea from, instead of "
+        "sea.state: a CSV (its header names the units Hz and m^2/Hz), an NDBC spectral wave density "
+        "file or a CDIP netCDF file (these two need the buoy extra); a path relative to the scenario's "
+        "folder (orchestrator/measured_sea.py)", default_doc="none"),
+    Key("sea", "spectrum_time", "string", "which spectrum of an NDBC or CDIP sea.spectrum, by its time "
+        "stamp (UTC, \"2023-01-01 01:40\")", default_doc="required when the file holds several"),
+    Key("sea", "record", "string", "a measured surface elevation record at the buoy (a CSV of time [s] "
+        "and elevation [m], at least 1 Hz): the run's sea is the linear sea fitted to it, instead of "
+        "sea.state; a path relative to the scenario's folder (orchestrator/measured_sea.py)",
+        default_doc="none"),
     Key("sea", "seed", "seed", "the seed of the wave phases (bound to wave_seed)",
         default_doc="absent: the FMUs' own (1)"),
     Key("sea", "frequency_spacing", "choice", "how the component frequencies are placed where they are "

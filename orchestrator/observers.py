@@ -46,7 +46,10 @@ _GRID_TOL = 1e-6
 
 
 def versions() -> Dict[str, str]:
-    out = {"python": platform.python_version()}
+    """This package's version (also every FMU's), Python's and the third-party packages'."""
+    from components import __version__
+
+    out = {"wave-preview-nmpc": __version__, "python": platform.python_version()}
     for pkg in PACKAGES:
         try:
             out[pkg] = metadata.version(pkg)
@@ -84,7 +87,9 @@ TIMESERIES, PARTIAL, WALLTIME, SUMMARY = ("timeseries.csv", "timeseries.partial.
                                          "summary.json")
 WALL_PARTIAL = "walltime.partial.csv"
 # Files of an earlier run in the folder that would look current next to a new run's.
-STALE = (TIMESERIES, PARTIAL, WALLTIME, WALL_PARTIAL, "trajectory.png", "errors.png")
+# (The figures are orchestrator.figures.NAMES, listed here without importing matplotlib.)
+STALE = (TIMESERIES, PARTIAL, WALLTIME, WALL_PARTIAL, "trajectory.png", "errors.png", "thrust.png", "waves.png",
+         "preview.png")
 RESERVE = ".space-reserve"       # freed to write the summary when the disk fills up
 RESERVE_BYTES = 256 * 1024
 _OUT_OF_SPACE = (errno.ENOSPC, errno.EFBIG, getattr(errno, "EDQUOT", errno.ENOSPC))
@@ -319,7 +324,8 @@ class Recorder(Series):
             "wall_time": result.wall,
             "real_time_factor": _rtf(result.steps * exp.step, result.wall.get("loop", 0.0)),
             "fmus": {name: {"fmu": inst.fmu, "path": str(inst.path),
-                            "model_identifier": inst.model_identifier, "parameters": inst.parameters}
+                            "model_identifier": inst.model_identifier,
+                            "parameters": inst.readable_parameters()}
                      for name, inst in self.system.instances.items()},
             "metrics": self.metrics.result() if self.metrics is not None else None,
             # A run that completed but in which the vehicle lost control (metrics.loss_of_control).
@@ -330,7 +336,10 @@ class Recorder(Series):
             "outcome": _outcome(self.metrics),
             "events": self.metrics.events() if self.metrics is not None else [],
             "ended": result.ended,
-            "notes": list(self.system.notes) + (self.metrics.notes if self.metrics is not None else []),
+            # A sea read from a file (orchestrator.measured_sea): what was read, Hs, Tp, the fit.
+            "sea": scenario.measured.summary() if scenario.measured is not None else None,
+            "notes": list(self.system.notes) + (list(scenario.measured.notes) if scenario.measured is not None else [])
+                     + (self.metrics.notes if self.metrics is not None else []),
             "versions": versions(),
             "logs": result.logs,
         }

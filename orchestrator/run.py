@@ -1,5 +1,5 @@
 """One run end to end: scenario -> checked system -> co-simulation -> results folder
-(``timeseries.csv``, ``summary.json``, ``trajectory.png``, ``errors.png``)."""
+(``timeseries.csv``, ``summary.json`` and the figures of :mod:`orchestrator.figures`)."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -15,6 +15,7 @@ import warnings
 
 from . import scenario as scenario_mod
 from . import signals
+from .feedthrough import check as check_feedthrough
 from .locks import FolderLock
 from .master import Master, OutputError, RunResult, unzipped
 from .observers import RESERVE_BYTES, Metrics, Progress, Recorder, StopAtBreach, is_wall_clock
@@ -57,7 +58,8 @@ class Outcome:
 
     @property
     def warnings(self) -> List[str]:
-        """The FMUs' logged warnings (each once) and the summary's notes on the preview."""
+        """The FMUs' logged warnings (each once) and the summary's notes on the preview and on
+        outputs that do not follow their inputs (orchestrator.feedthrough)."""
         seen: List[str] = []
         for name, messages in self.result.logs.items():
             for m in messages:
@@ -66,7 +68,8 @@ class Outcome:
                     text = text if text.startswith(f"{name}:") else f"{name}: {text}"
                     if text not in seen:
                         seen.append(text)
-        seen += [n for n in self.summary.get("notes", []) if n.startswith(("preview:", "python:"))]
+        seen += [n for n in self.summary.get("notes", []) if n.startswith(("preview:", "feedthrough:", "sea:",
+                                                                           "python:"))]
         return seen
 
 
@@ -196,6 +199,7 @@ def run(scenario: Union[Scenario, str, Path], out_dir=None, algorithm: Optional[
     release = signals.at_abort(lock.release)
     try:
         check_output(out, system)
+        system.notes.extend(check_feedthrough(system))
         signals.check()
         signals.commit()             # from here on the run's folder is written: signals wait
         return _run(system, out, quiet, figures)
@@ -223,7 +227,7 @@ def _run(system: System, out: Path, quiet: bool, figures: bool) -> Outcome:
             from . import figures as figures_mod
 
             try:
-                files += figures_mod.write_all(metrics, out)
+                files += figures_mod.write_all(out)   # from the files just written, as `plot`
             except OSError as exc:
                 result.status = "failed" if result.status == "ok" else result.status
                 result.message = result.message or f"cannot write the figures in {out}: {exc.strerror or exc}"

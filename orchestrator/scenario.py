@@ -20,6 +20,10 @@ Format
     seed = 1
     frequency_spacing = "geometric" # optional: "uniform" (default), "geometric", "random"
     scale_to_Hs = true              # optional, default false: the sea's Hs = Table I's
+    # or, instead of state: a sea from data (orchestrator/measured_sea.py)
+    # spectrum = "buoy.csv"         # a measured spectrum: CSV, NDBC or CDIP file
+    # spectrum_time = "2023-01-01 01:40"   # which spectrum of an NDBC / CDIP file (UTC)
+    # record = "zeta.csv"           # a measured elevation record at the buoy (time, elevation)
     [noise]
     seed = 2
     [geometry]
@@ -78,6 +82,8 @@ scenario value                          FMU parameter(s)
 ``sea.seed``                            ``wave_seed``
 ``sea.frequency_spacing``               ``frequency_spacing`` (uniform, geometric, random)
 ``sea.scale_to_Hs``                     ``scale_to_Hs`` (true: Hs of Table I)
+``sea.spectrum`` (+ ``spectrum_time``)  ``sea_state`` = "spectrum", ``spectrum`` (the bins read)
+``sea.record``                          ``sea_state`` = "record", ``record_sea`` (the fitted sea)
 ``noise.seed``                          ``noise_seed``
 ``geometry.water_depth``                ``water_depth``
 ``geometry.buoy_distance``              ``buoy_distance``, ``start_x``, ``x0.x``
@@ -203,6 +209,7 @@ class Scenario:
     base_dir: Path
     source: Optional[Path]
     data: Dict[str, Any] = field(repr=False)   # the parsed TOML, for the summary
+    measured: Optional[Any] = None             # measured_sea.MeasuredSea: [sea] spectrum / record
 
     def seeds(self) -> Dict[str, Any]:
         return {"sea.seed": self.sea.get("seed"), "noise.seed": self.noise.get("seed")}
@@ -217,7 +224,7 @@ class Scenario:
         return Scenario(self.name, self.description,
                         Experiment(e.start, e.stop, e.step, e.warmup, algorithm), self.sea, self.noise,
                         self.geometry, self.fmus, self.connections, self.record, self.roles,
-                        self.explicit_roles, self.base_dir, self.source, data)
+                        self.explicit_roles, self.base_dir, self.source, data, self.measured)
 
 
 def physics_of(data: Mapping[str, Any], predictor: bool = False):
@@ -286,10 +293,24 @@ _PREDICTOR_BINDINGS: Tuple[Binding, ...] = tuple(
 _STRICT = set(PHYSICS_TERMS)
 
 
-def coerce_parameter(where: str, name: str, fmi_type: str, value: Any) -> Any:
+def coerce_parameter(where: str, name: str, fmi_type: str, value: Any,
+                     items: Optional[Mapping[str, int]] = None) -> Any:
     """``value`` as the Python value of an FMI parameter of type ``fmi_type``; raise naming
-    ``where`` and ``name`` if it has the wrong type."""
+    ``where`` and ``name`` if it has the wrong type. An Enumeration takes an item's name (the
+    scenario's text form, ``"W2"``) or its value, and so does an Integer choice (a parameter
+    with ``items``); with its ``items`` (name -> value) known, the value is returned, else the
+    name or value as given."""
     ok = False
+    if fmi_type in ("Integer", "Enumeration") and items is not None or (
+            fmi_type == "Enumeration" and isinstance(value, str)):
+        if items is None:
+            return value
+        if isinstance(value, str) and value in items:
+            return int(items[value])
+        if isinstance(value, int) and not isinstance(value, bool) and value in items.values():
+            return int(value)
+        listed = ", ".join(f"{n!r} ({v})" for n, v in items.items())
+        raise ScenarioError(f"{where}: parameter {name} takes one of {listed}, got {value!r}")
     if fmi_type == "Real":
         ok = isinstance(value, (int, float)) and not isinstance(value, bool)
         out = float(value) if ok else None
@@ -312,10 +333,13 @@ def coerce_parameter(where: str, name: str, fmi_type: str, value: Any) -> Any:
 
 
 def resolve_parameters(scenario: Scenario, instance: str, declared: Mapping[str, str],
-                       fmu_label: str = "") -> Dict[str, Any]:
+                       fmu_label: str = "", items: Optional[Mapping[str, Mapping[str, int]]] = None
+                       ) -> Dict[str, Any]:
     """The parameter values to set on ``instance``: its own ``parameters`` and the bound
     scenario-level values (table in the module docstring), checked against ``declared``
-    (FMI parameter name -> FMI type name) and converted to the declared types."""
+    (FMI parameter name -> FMI type name) and converted to the declared types; a choice's
+    item names to their values where ``items`` (parameter -> item name -> value) gives them."""
+    items = items or {}
     spec = scenario.fmus[instance]
     where = f"fmus.{instance}.parameters"
     label = fmu_label or spec.fmu
@@ -324,10 +348,22 @@ def resolve_parameters(scenario: Scenario, instance: str, declared: Mapping[str,
         if name not in declared:
             raise ScenarioError(f"{where}: FMU {label} has no parameter {name!r}; its parameters: "
                                 f"{sorted(declared)}")
-        values[name] = coerce_parameter(where, name, declared[name], value)
+        values[name] = coerce_parameter(where, name, declared[name], value, items.get(name))
     bindings = BINDINGS
     if label == PREDICTOR_FMU:
         bindings = tuple(b for b in BINDINGS if not b.source.startswith("physics.")) + _PREDICTOR_BINDINGS
+    if scenario.measured is not None:
+        # The sea read from a file (orchestrator.measured_sea) goes to the FMUs that declare its
+        # parameters (the WaveField), never overridden by an instance's own.
+        for name, value in scenario.measured.parameters.items():
+            if name not in declared:
+                continue
+            if name in spec.parameters:
+                raise ScenarioError(f"{where}.{name} = {spec.parameters[name]!r} contradicts "
+                                    f"{scenario.measured.key} (the scenario's sea is read from a file): "
+                                    f"remove it from the instance's parameters")
+            values[name] = coerce_parameter(f"{scenario.measured.key} bound to instance {instance}",
+                                            name, declared[name], value)
     for binding in bindings:
         value = binding.value(scenario)
         if value is None:
@@ -335,8 +371,10 @@ def resolve_parameters(scenario: Scenario, instance: str, declared: Mapping[str,
         for target in binding.targets:
             if target in declared and target not in values:
                 values[target] = coerce_parameter(
-                    f"{binding.source} bound to instance {instance}", target, declared[target], value)
-            elif target in _STRICT and target in values and values[target] != value:
+                    f"{binding.source} bound to instance {instance}", target, declared[target], value,
+                    items.get(target))
+            elif (target in _STRICT and target in values
+                  and values[target] != coerce_parameter("", target, declared[target], value, items.get(target))):
                 raise ScenarioError(
                     f"{where}.{target} = {values[target]!r} contradicts {binding.source} = {value!r} "
                     f"(from [physics]): set it in [physics] so that every model uses it")
@@ -418,14 +456,17 @@ def parse(data: Mapping[str, Any], default_name: str = "scenario", base_dir=None
 
     experiment = _experiment(data.get("experiment"))
     for section in _PLAIN:
-        for name, value in data.get(section, {}).items():
-            _checked(f"{section}.{name}", value)
+        for key, value in data.get(section, {}).items():   # (not `name`: the scenario's)
+            _checked(f"{section}.{key}", value)
     sea = dict(data.get("sea", {}))
     noise = dict(data.get("noise", {}))
     geometry = dict(data.get("geometry", {}))
 
     fmus = _fmus(data.get("fmus"))
     connections = _connections(data.get("connections", []), fmus)
+    from . import measured_sea
+    measured = measured_sea.load(data, Path(base_dir) if base_dir else Path.cwd(), experiment.start,
+                                 experiment.stop, experiment.step, ScenarioError)
 
     record = None
     if "record" in data.get("output", {}):
@@ -447,7 +488,7 @@ def parse(data: Mapping[str, Any], default_name: str = "scenario", base_dir=None
 
     return Scenario(name, description, experiment, sea, noise, geometry, fmus, connections, record,
                     roles, tuple(explicit), Path(base_dir) if base_dir else Path.cwd(), source,
-                    _plain(data))
+                    _plain(data), measured)
 
 
 def split_reference(ref: str) -> Tuple[str, str]:
