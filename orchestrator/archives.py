@@ -8,10 +8,11 @@ An archive is checked before anything of it is read or extracted:
   compression ratio (uncompressed / compressed) of at most :data:`MAX_RATIO`, over the
   whole archive and for every entry of more than 1 MB: a small file that unpacks to
   gigabytes (a zip bomb) is refused. The defaults are our own archives times a margin
-  (measured: an FMU of this project is 0.37 MB holding 1.35 MB in 70 entries, ratio 3.8 in
-  all and 29 at most for one entry, its model description; an SSP of the paper's loop holds
-  its eight FMUs, ratio about 1). Each is overridable by an environment variable
-  (:data:`ENV`), for a foreign FMU that is legitimately larger;
+  (measured: an FMU of this project is 0.25-0.36 MB holding 0.8-1.7 MB in 29-58 entries,
+  ratio 3-5.4 in all and 52 at most for one entry, the DSWP's model description; the SSP of
+  the NMPC loop holds 2.2 MB in 13 entries, ratio 1.2 in all, 24 at most). Each is
+  overridable by an environment variable (:data:`ENV`), for a foreign FMU that is
+  legitimately larger;
 * the folder it is extracted to must be encodable in the file system's encoding, and every
   entry's path in it short enough (``PC_PATH_MAX``, ``PC_NAME_MAX``); there must be room for
   the declared size. Each failure names what to change (``TMPDIR``, the limit's variable).
@@ -34,9 +35,9 @@ from typing import List
 
 from .scenario import ScenarioError
 
-MAX_BYTES = 256 * 2 ** 20         # 190 x our largest FMU's 1.35 MB
-MAX_ENTRIES = 10_000              # 140 x our FMUs' 70
-MAX_RATIO = 200.0                 # 7 x our largest entry's 29 (deflate reaches about 1000)
+MAX_BYTES = 256 * 2 ** 20         # 150 x our largest FMU's 1.7 MB
+MAX_ENTRIES = 10_000              # 170 x our FMUs' 58 at most
+MAX_RATIO = 400.0                 # 7.6 x our largest entry's 52 (deflate reaches about 1000)
 _RATIO_FROM = 2 ** 20             # entries smaller than this may compress better (short text)
 ENV = {"bytes": "WAVE_NMPC_ARCHIVE_MAX_MB", "entries": "WAVE_NMPC_ARCHIVE_MAX_ENTRIES",
        "ratio": "WAVE_NMPC_ARCHIVE_MAX_RATIO"}

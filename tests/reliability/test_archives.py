@@ -41,7 +41,7 @@ def test_a_zip_bomb_fmu_is_refused_before_anything_is_read(tmp_path, probe, caps
     code, err = run_cli(tmp_path, bomb, capsys)
     assert code == 2
     assert f"error: fmus.a: {bomb}: entry 'resources/data.bin' is compressed " in err
-    assert "more than the limit of 200 to 1: refused as a zip bomb (raise WAVE_NMPC_ARCHIVE_MAX_RATIO" in err
+    assert "more than the limit of 400 to 1: refused as a zip bomb (raise WAVE_NMPC_ARCHIVE_MAX_RATIO" in err
     assert not (tmp_path / "out").exists()
 
 

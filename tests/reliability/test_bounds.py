@@ -11,6 +11,7 @@ from components.dswp.predictor import DSWP
 from components.vehicle.model import Vehicle
 from components.waves.field import WaveField
 from orchestrator import cli
+from orchestrator.system import choice_items
 
 from .conftest import ROOT
 
@@ -47,13 +48,16 @@ def test_a_parameter_beyond_its_bound_is_refused_before_any_fmu_is_loaded(tmp_pa
 
 
 def test_every_integer_and_size_parameter_of_every_fmu_declares_its_bound(fmu_dir):
-    """Seeds are bounded by their type (a 32-bit FMI Integer, orchestrator.scenario), the rest
-    by components/limits.py; the declared max is the constant's."""
+    """Seeds are bounded by their type (a 32-bit FMI Integer, orchestrator.scenario), choices
+    by their items (the FMU's table of them), the rest by components/limits.py; the declared
+    max is the constant's."""
     declared = {}
     for path in sorted(fmu_dir.glob("*.fmu")):
         md = read_model_description(str(path))
+        choices = choice_items(path)
         for v in md.modelVariables:
-            if v.causality == "parameter" and v.type == "Integer" and not v.name.endswith("seed"):
+            if (v.causality == "parameter" and v.type == "Integer" and not v.name.endswith("seed")
+                    and v.name not in choices):
                 assert v.max is not None, f"{path.name}: {v.name} has no max"
                 declared[(md.coSimulation.modelIdentifier, v.name)] = int(v.max)
             if v.name == "record_length":
