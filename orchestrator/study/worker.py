@@ -125,13 +125,20 @@ def run_in_process(task: Dict[str, Any]) -> Dict[str, Any]:
                 "failed_instance": res.failed_instance, "failed_time": res.failed_time,
                 "wall_s": time.perf_counter() - t0, "loop_s": res.wall.get("loop"),
                 "loop_cpu_s": res.wall.get("loop_cpu")}
+    except KeyboardInterrupt as exc:   # a signal before the run touched its folder (orchestrator.signals)
+        name = signal.Signals(getattr(exc, "signal", signal.SIGINT)).name
+        return {**base, "status": "not run", "message": f"interrupted by {name} before the run started",
+                "wall_s": time.perf_counter() - t0}
     except Exception as exc:   # noqa: BLE001 - any failure of one run must not stop the study
         return {**base, "status": "error", "message": f"{type(exc).__name__}: {exc}",
                 "traceback": traceback.format_exc(), "wall_s": time.perf_counter() - t0}
 
 
 def _die_with_parent() -> None:
-    """In the child, before exec: SIGTERM when the worker that started it dies (Linux)."""
+    """In the child, before exec: SIGTERM when the worker that started it dies (Linux),
+    held back (blocked) until the child's handlers are in place (:func:`main`): a SIGTERM
+    while Python starts would otherwise end it at once, with its scratch folder left."""
+    signal.pthread_sigmask(signal.SIG_BLOCK, (signal.SIGINT, signal.SIGTERM))
     try:
         libc = ctypes.CDLL(None, use_errno=True)
         libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
@@ -154,7 +161,7 @@ def run_in_subprocess(task: Dict[str, Any], should_stop: Optional[Callable[[], b
         job = dict(task, out_dir=str(scratch / "run"))
         (scratch / "task.json").write_text(json.dumps(job))
         cmd = [sys.executable, "-m", "orchestrator.study.worker", str(scratch / "task.json"),
-               str(scratch / "result.json")]
+               str(scratch / "result.json"), str(os.getpid())]
         env = run_environment(dict(os.environ, TMPDIR=str(scratch)))   # FMU extraction goes there too
         proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
                                 stderr=subprocess.PIPE, preexec_fn=_die_with_parent, env=env)
@@ -274,11 +281,24 @@ def dask_task(task: Dict[str, Any], hashes: Dict[str, str], stop_event: Optional
 
 
 def main(argv=None) -> int:
-    """The child: run the job in ``argv[0]`` (JSON), write its result to ``argv[1]``."""
+    """The child: run the job in ``argv[0]`` (JSON), write its result to ``argv[1]``;
+    ``argv[2]``: the pid of the worker that started it. SIGINT and SIGTERM are deferred for
+    the child's whole life (:mod:`orchestrator.signals`; the worker started it with both
+    blocked, so one that came first is delivered here, to the handlers)."""
+    from ..signals import SIGNALS, deferred
+
+    with deferred():
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, SIGNALS)
+        return _child(sys.argv[1:] if argv is None else argv)
+
+
+def _child(argv) -> int:
     import atexit
 
-    argv = sys.argv[1:] if argv is None else argv
-    scratch, parent = Path(argv[0]).parent, os.getppid()
+    # The worker's pid as it was when it started this process: if it died while Python was
+    # starting, this process has been re-parented already.
+    scratch = Path(argv[0]).parent
+    parent = int(argv[2]) if len(argv) > 2 else os.getppid()
 
     def orphaned_cleanup() -> None:
         # Registered first, so it runs last (after the FMU extraction folder is removed):
