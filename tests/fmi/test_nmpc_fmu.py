@@ -5,6 +5,8 @@ and an invalid horizon, through FMPy."""
 import numpy as np
 import pytest
 
+from fmpy import read_model_description
+
 from components.fmi.adapter import HORIZON_MAX
 
 from .contract import FmuContract
@@ -82,10 +84,14 @@ def test_preview_used_follows_preview_valid(fmu):
     np.testing.assert_array_equal(rows[:, output_index("preview_used")], [0.0] * 10 + [1.0] * 2)
 
 
-def test_horizon_longer_than_the_ports_fails_initialisation_naming_it(fmu):
+def test_horizon_longer_than_the_ports_is_refused_naming_its_maximum(fmu):
+    """N's maximum is the ports' horizon, declared in the model description: a larger value
+    is ignored with an error and the next step is refused (Discard)."""
     from fmpy.fmi1 import FMICallException
+    n_max = next(v for v in read_model_description(str(fmu)).modelVariables if v.name == "N").max
+    assert int(n_max) == HORIZON_MAX
     inst = Instance(fmu, "too_long", {"N": HORIZON_MAX + 1})
-    assert any(f"N must be <= {HORIZON_MAX}" in m for m in inst.log), inst.log
+    assert any(f"parameter N = {HORIZON_MAX + 1} exceeds its maximum {HORIZON_MAX}" in m for m in inst.log), inst.log
     with pytest.raises(FMICallException) as exc:     # every step is refused, nothing is Fatal
         inst.fmu.doStep(0.0, 0.1)
     assert exc.value.status == 2

@@ -95,17 +95,26 @@ def test_streaming_keeps_the_format_byte_for_byte(tmp_path, probe):
     assert header == "time,a.r.v,a.s.a,a.s.b"
 
 
-def test_running_out_of_space_mid_run_is_a_named_error_with_the_partial_file_marked(tmp_path, probe, monkeypatch):
-    """The writer is monkeypatched to fail with ENOSPC on its third chunk (the subprocess
-    variant on a real full tmpfs is in test_subprocess.py)."""
+def disk_full_at_third_chunk(monkeypatch, fitted: str = "") -> None:
+    """The time-series writer fails with ENOSPC on its third chunk, after writing ``fitted``
+    (the part of it that got onto the disk, as a real full disk does)."""
     real, calls = np.savetxt, []
 
     def savetxt(f, *args, **kwargs):
         calls.append(1)
         if len(calls) >= 3:
+            if fitted:
+                f.write(fitted)
+                f.flush()
             raise OSError(errno.ENOSPC, "No space left on device")
         return real(f, *args, **kwargs)
     monkeypatch.setattr(observers.np, "savetxt", savetxt)
+
+
+def test_running_out_of_space_mid_run_is_a_named_error_with_the_partial_file_marked(tmp_path, probe, monkeypatch):
+    """The writer is monkeypatched to fail with ENOSPC on its third chunk (the subprocess
+    variant on a real full tmpfs is in test_subprocess.py)."""
+    disk_full_at_third_chunk(monkeypatch)
     out = tmp_path / "out"
     outcome = run(probe_scenario(tmp_path, probe, stop=10.0), out_dir=out)
     assert outcome.result.status == "failed" and outcome.exit_code == 1

@@ -2,14 +2,12 @@
 record: an interrupted run's time series is not "complete", a full disk leaves whole rows,
 a vehicle below the seabed at t = 0 is a bad input, a folder given as an FMU, a name with a
 NUL, numpy's warnings from a model."""
-import errno
 import json
 import os
 import signal
 import subprocess
 import sys
 
-import numpy as np
 import pytest
 
 from orchestrator import cli, observers
@@ -17,7 +15,7 @@ from orchestrator.run import run
 from tests.orchestrator.helpers import load, scenario_text, write_scenario
 
 from .conftest import ROOT
-from .test_inprocess import SendSignal, probe_scenario
+from .test_inprocess import SendSignal, disk_full_at_third_chunk, probe_scenario
 from .test_bounds import scenario_with
 
 
@@ -36,16 +34,7 @@ def test_an_interrupted_runs_time_series_is_not_marked_complete(tmp_path, probe)
 def test_a_disk_that_fills_up_inside_a_chunk_leaves_the_file_on_a_whole_row(tmp_path, probe, monkeypatch):
     """The writer gets half a row onto the disk before ENOSPC (as a real full disk does):
     the file is cut back to the last whole row and the summary counts those."""
-    real, calls = np.savetxt, []
-
-    def savetxt(f, *args, **kwargs):
-        calls.append(1)
-        if len(calls) >= 3:
-            f.write("2.0000000000000004,1.234")          # the part that fitted
-            f.flush()
-            raise OSError(errno.ENOSPC, "No space left on device")
-        return real(f, *args, **kwargs)
-    monkeypatch.setattr(observers.np, "savetxt", savetxt)
+    disk_full_at_third_chunk(monkeypatch, fitted="2.0000000000000004,1.234")
     out = tmp_path / "out"
     outcome = run(probe_scenario(tmp_path, probe, stop=10.0), out_dir=out)
     assert outcome.result.status == "failed" and outcome.exit_code == 1
