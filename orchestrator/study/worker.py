@@ -126,9 +126,11 @@ def run_in_process(task: Dict[str, Any]) -> Dict[str, Any]:
                 "wall_s": time.perf_counter() - t0, "loop_s": res.wall.get("loop"),
                 "loop_cpu_s": res.wall.get("loop_cpu")}
     except KeyboardInterrupt as exc:   # a signal before the run touched its folder (orchestrator.signals)
-        name = signal.Signals(getattr(exc, "signal", signal.SIGINT)).name
-        return {**base, "status": "not run", "message": f"interrupted by {name} before the run started",
-                "wall_s": time.perf_counter() - t0}
+        # "interrupted", as a run stopped between two steps: its process was started (the
+        # study records it so, and does not keep it)
+        sig = getattr(exc, "signal", signal.SIGINT)
+        return {**base, "status": "interrupted", "signal": sig, "wall_s": time.perf_counter() - t0,
+                "message": f"interrupted by {signal.Signals(sig).name} before the run started; nothing was simulated"}
     except Exception as exc:   # noqa: BLE001 - any failure of one run must not stop the study
         return {**base, "status": "error", "message": f"{type(exc).__name__}: {exc}",
                 "traceback": traceback.format_exc(), "wall_s": time.perf_counter() - t0}
