@@ -16,6 +16,22 @@ docstring: why soft, and why this penalty). ``solver="sqpmethod"`` selects CasAD
 method with a QP solver (default qrqp) and the Gauss-Newton Hessian (convex QPs), the fast
 option; use it with ``RETUNED_WEIGHTS`` (with the paper's weights the swinging pitch makes
 its problems hard: hundreds of fallbacks per run, in-process measurement).
+``solver="rti"`` is the real-time iteration of ``components.control.nmpc_rti``: one
+Gauss-Newton SQP step per sample on the same problem, the QP condensed to the controls and
+solved by DAQP from the last active set, its preparation in ``advance`` (after the control is
+applied) and only the QP's feedback in ``output``; ``solver="sqp"`` iterates the same step
+to convergence (its first control equals IPOPT's to 1e-6 relative, ``benchmarks/bench_rti.py``).
+The soft state set X (``pitch_max``, ``pitch_rate_max``, ``soft_weight``; ``nmpc_ocp``) is
+available with every solver; ``ROBUST`` is the configuration beyond the paper that uses it.
+
+Robust configuration (``ROBUST``, ``scenarios/nmpc_robust_W*.toml``; docs/choices.md)
+    The RTI with weights from Bryson's rule, 1 / e_max^2 per component for its largest
+    acceptable value e_max (``bryson``, ``ROBUST_LARGEST``): 5 cm of position error in x and
+    depth, 1 deg of pitch error, |mu| = 1 of control and of its change per step (the paper's
+    R = R_delta = diag(1)); and the state set X the paper states but does not give, as soft
+    bounds |theta| <= 10 deg and |q| <= 30 deg/s over the horizon with the exact penalty
+    1e4 per rad (and rad/s) and stage: inside the hull's small-attitude region, where the
+    thrusters' surge and heave axes are what the model's B_mu says.
 
 Weights (measured: the scenarios ``scenarios/nmpc_*.toml``, 600 s, wave seed 1, noise
 seed 2, DSWP preview, IPOPT; errors over the 300 s mission; pitch in degrees)
@@ -147,7 +163,7 @@ import numpy as np
 from .. import checks
 from ..component import Component
 from ..parameters import TABLE_II, BlueROV2
-from . import nmpc_ocp
+from . import nmpc_ocp, nmpc_rti
 from .cpd import PREVIOUS_GAINS, CascadedPD
 from .lag import LagPredictor, lag_steps as _lag_steps
 from .nmpc_ocp import NP, NU, NX, OcpConfig
@@ -157,6 +173,24 @@ PAPER_WEIGHTS = {"Q": (250.0, 250.0, 250.0), "P": (250.0, 250.0, 250.0),
 RETUNED_WEIGHTS = {"Q": (250.0, 250.0, 5.0e4), "P": (250.0, 250.0, 5.0e4),
                    "R": (1.0, 1.0, 1.0), "R_delta": (1.0, 1.0, 1.0)}
 """Pitch weighted 200 times the paper's (module docstring, "Weights")."""
+
+
+def bryson(largest) -> tuple:
+    """Bryson's rule: the weight 1 / e_max^2 of each component whose largest acceptable value
+    is e_max (the paper's weights were "tuned heuristically using Bryson's rule")."""
+    e = checks.finite("largest acceptable errors", largest)
+    if np.any(e <= 0.0):
+        raise ValueError(f"largest acceptable errors must be > 0, got {e.tolist()!r}")
+    return tuple(float(w) for w in (1.0 / e) ** 2)
+
+
+ROBUST_LARGEST = {"pose": (0.05, 0.05, np.radians(1.0)), "mu": (1.0, 1.0, 1.0), "delta_mu": (1.0, 1.0, 1.0)}
+"""The largest acceptable errors of the robust configuration: x, depth (m), theta (rad); mu and
+its change per step (module docstring, "Robust configuration")."""
+ROBUST = {"solver": "rti", "Q": bryson(ROBUST_LARGEST["pose"]), "P": bryson(ROBUST_LARGEST["pose"]),
+          "R": bryson(ROBUST_LARGEST["mu"]), "R_delta": bryson(ROBUST_LARGEST["delta_mu"]),
+          "pitch_max": float(np.radians(10.0)), "pitch_rate_max": float(np.radians(30.0)), "soft_weight": 1.0e4}
+"""The robust configuration's NMPC parameters (``scenarios/nmpc_robust_W*.toml`` carry them)."""
 TIME_LIMIT_ACTIONS = ("count", "fallback")
 LOAD_VELOCITY = ("linearised", "held")
 STATS_LABELS = ("solve_time", "iterations", "status", "fallback", "fallbacks", "overruns")
@@ -170,9 +204,15 @@ FALLBACK_NONE, FALLBACK_PLAN, FALLBACK_CPD = 0, 1, 2
 # thrusters Gauss-Newton needs tens of iterations (large multipliers times the neglected
 # curvature of the dynamics): max_iter = 100 bounds a solve to ~50 ms, inside the 100 ms
 # step, and a solve still unconverged then is a fallback.
+# The real-time iteration and the converged SQP of ``nmpc_rti``: tol bounds the shooting gaps
+# and tol_du the last step (infinity norms; ``nmpc_rti`` docstring, "SQP"), tight enough that
+# the converged SQP's first control equals a tight IPOPT solution's to 1e-6 relative
+# (benchmarks/bench_rti.py); the RTI takes one step per sample (its first solve converges).
 SOLVER_DEFAULTS = {
     "ipopt": {"hessian": "exact", "max_iter": 100, "tol": 1e-6, "tol_du": 1e-6},
     "sqpmethod": {"hessian": "gauss-newton", "max_iter": 100, "tol": 1e-6, "tol_du": 1e-1},
+    "rti": {"hessian": "gauss-newton", "max_iter": 1, "tol": 1e-8, "tol_du": 1e-8},
+    "sqp": {"hessian": "gauss-newton", "max_iter": 50, "tol": 1e-8, "tol_du": 1e-8},
 }
 
 
@@ -195,7 +235,7 @@ class Decision:
     """What the controller does at t_k for given inputs and hidden state (one solve)."""
 
     __slots__ = ("mu", "eta_end", "preview_used", "solution", "status", "fallback",
-                 "overrun", "solve_time", "iterations", "x_hat", "ref_now")
+                 "overrun", "solve_time", "iterations", "x_hat", "ref_now", "tables")
 
     def outputs(self, fallbacks: int, overruns: int) -> Dict[str, np.ndarray]:
         failed = self.fallback != FALLBACK_NONE
@@ -229,7 +269,8 @@ class NMPC(Component):
                  n_substeps: int = 1, codegen: bool = True, use_preview: bool = True,
                  time_limit: float = 0.0, time_limit_action: str = "count",
                  timing: bool = True, max_horizon: Optional[int] = None, params: BlueROV2 = TABLE_II,
-                 lag_steps: int = 0, load_velocity: str = "linearised"):
+                 lag_steps: int = 0, load_velocity: str = "linearised",
+                 pitch_max: float = 0.0, pitch_rate_max: float = 0.0, soft_weight: float = 1.0e3):
         if solver not in SOLVER_DEFAULTS:
             raise ValueError(f"solver must be one of {tuple(SOLVER_DEFAULTS)}, got {solver!r}")
         if load_velocity not in LOAD_VELOCITY:
@@ -247,6 +288,7 @@ class NMPC(Component):
             tol=d["tol"] if tol is None else tol,
             tol_du=d["tol_du"] if tol_du is None else tol_du,
             n_substeps=n_substeps, codegen=codegen, load_velocity=load_velocity == "linearised",
+            pitch_max=pitch_max, pitch_rate_max=pitch_rate_max, soft_weight=soft_weight,
             params=params)
         if max_horizon is not None:
             max_horizon = checks.integer("max_horizon", max_horizon, minimum=1)
@@ -267,9 +309,16 @@ class NMPC(Component):
         # dtau_dnu (the paper's physics, or no preview) solves the held problem, the same
         # problem without the Jacobian's parameters and terms, so those runs neither pay
         # for it nor change (the two have the same variables, so the warm start carries over).
-        self.ocp = nmpc_ocp.tracking_ocp(dataclasses.replace(self.config, load_velocity=False))
-        self._ocp_linearised = (nmpc_ocp.tracking_ocp(self.config) if self.config.load_velocity
-                                else None)
+        self.rti = self.config.solver in nmpc_ocp.QP_ENGINE_SOLVERS
+        if self.rti:
+            # One solver for both: it takes the load's Jacobian per step (``nmpc_rti``), and
+            # keeps this controller's QP workspace and prepared QP.
+            self.ocp = nmpc_rti.RtiSolver(nmpc_rti.rti_ocp(self.config))
+            self._ocp_linearised = None
+        else:
+            self.ocp = nmpc_ocp.tracking_ocp(dataclasses.replace(self.config, load_velocity=False))
+            self._ocp_linearised = (nmpc_ocp.tracking_ocp(self.config) if self.config.load_velocity
+                                    else None)
         for ocp in (self.ocp, self._ocp_linearised):
             if ocp is not None and ocp.codegen_error:
                 # Every instance says so (the problem is shared per process, built once).
@@ -301,6 +350,9 @@ class NMPC(Component):
         self._generation = 0
         self._cache = None
         self._held: Optional[Dict[str, np.ndarray]] = None   # lag mode: the outputs held
+        self._predicted = None        # RTI: the next problem's parameters, prepared for
+        if self.rti:
+            self.ocp.prepared = None
         if self._lag is not None:
             self._lag.reset()
 
@@ -312,6 +364,8 @@ class NMPC(Component):
             "plan_age": self._plan_age, "mu_prev": self._mu_prev.tolist(),
             "fallbacks": self._fallbacks, "overruns": self._overruns,
             "cpd": self.cpd.get_state(),
+            **({} if not self.rti else {"rti": None if self._predicted is None else {
+                k: None if v is None else v.tolist() for k, v in self._predicted.items()}}),
             **({} if self._lag is None else {"lag": {
                 "predictor": self._lag.get_state(),
                 "held": None if self._held is None else {k: v.tolist() for k, v in self._held.items()}}}),
@@ -319,6 +373,8 @@ class NMPC(Component):
 
     def set_state(self, state: Dict[str, Any]) -> None:
         keys = ("w", "lam_x", "lam_g", "plan", "plan_age", "mu_prev", "fallbacks", "overruns", "cpd")
+        if self.rti:
+            keys += ("rti",)
         if self._lag is not None:
             keys += ("lag",)
         if not isinstance(state, dict) or set(state) != set(keys):
@@ -346,6 +402,16 @@ class NMPC(Component):
                 held = {k: checks.finite(f"state.lag.held.{k}", v, shape=(sizes[k],)).copy()
                         for k, v in lag_state["held"].items()}
             self._lag.set_state(lag_state["predictor"])
+        predicted = None
+        if self.rti and state["rti"] is not None:
+            r = state["rti"]
+            if not isinstance(r, dict) or set(r) != {"ref", "tau_E", "dtau_dnu"} or w is None:
+                raise ValueError(f"state.rti must be None or have the keys 'ref', 'tau_E', 'dtau_dnu' "
+                                 f"(with a warm start w), got {r!r}")
+            predicted = {"ref": checks.finite("state.rti.ref", r["ref"], shape=(c.N, NP)).copy(),
+                         "tau_E": checks.finite("state.rti.tau_E", r["tau_E"], shape=(c.N, NP)).copy(),
+                         "dtau_dnu": None if r["dtau_dnu"] is None else checks.finite(
+                             "state.rti.dtau_dnu", r["dtau_dnu"], shape=(c.N, 9)).copy()}
         self.cpd.set_state(state["cpd"])
         self._held = held
         self._w, self._plan, self._lam_x, self._lam_g = w, plan, lam_x, lam_g
@@ -353,21 +419,34 @@ class NMPC(Component):
         self._fallbacks, self._overruns = fallbacks, overruns
         self._generation += 1
         self._cache = None
+        if self.rti:
+            self._prepare(predicted)
 
     # -- one decision -----------------------------------------------------------------------
     def _read(self, inputs):
+        return self._read_tables(inputs)[:5]
+
+    def _read_tables(self, inputs):
+        """The inputs checked: x_hat, the reference r_0..r_N, the stage loads, whether the
+        preview is used, the load Jacobian (or None), and the whole tables (reference,
+        preview, Jacobian: every row the inputs carry; the RTI predicts its next problem
+        from them)."""
         N = self.N
         x_hat = _vector(inputs, "x_hat", NX)
-        ref = _vector(inputs, "x_ref_horizon", minimum=NP * (N + 1)).reshape(-1, NP)[:N + 1]
+        ref_all = _vector(inputs, "x_ref_horizon", minimum=NP * (N + 1)).reshape(-1, NP)
+        ref = ref_all[:N + 1]
         tau_pred = _vector(inputs, "tau_pred", minimum=NP * N, required=False)
         valid = _vector(inputs, "preview_valid", 1, required=False)
         use = (self.use_preview and tau_pred is not None and valid is not None
                and valid[0] >= 0.5)
         tau_E = tau_pred.reshape(-1, NP)[:N] if use else np.zeros((N, NP))
-        jac = _vector(inputs, "dtau_dnu", minimum=9 * N, required=False, width=9)
+        jac_all = _vector(inputs, "dtau_dnu", minimum=9 * N, required=False, width=9)
         # The load's velocity dependence, with the load it belongs to (module docstring).
-        jac = jac.reshape(-1, 9)[:N] if (use and jac is not None and self.config.load_velocity) else None
-        return x_hat, ref, tau_E, use, jac
+        use_jac = use and jac_all is not None and self.config.load_velocity
+        jac = jac_all.reshape(-1, 9)[:N] if use_jac else None
+        tables = (ref_all, tau_pred.reshape(-1, NP) if use else None,
+                  jac_all.reshape(-1, 9) if use_jac else None)
+        return x_hat, ref, tau_E, use, jac, tables
 
     def _guess(self, x_hat: np.ndarray):
         """Initial guess: the warm start with its first state replaced by x_hat, or cold."""
@@ -380,19 +459,24 @@ class NMPC(Component):
         return w
 
     def _decide(self, inputs) -> Decision:
-        x_hat, ref, tau_E, use, jac = self._read(inputs)
+        x_hat, ref, tau_E, use, jac, tables = self._read_tables(inputs)
         key = (self._generation, x_hat.tobytes(), ref.tobytes(), tau_E.tobytes(), use,
                None if jac is None else jac.tobytes())
         if self._cache is not None and self._cache[0] == key:
             return self._cache[1]
-        if jac is not None and jac.any():
+        if self.rti:
+            # The RTI linearises at the shifted previous solution as it is (its initial state
+            # is embedded in the QP, ``nmpc_rti``); None: the first solve, a converged SQP.
+            sol = self.ocp.solve(x_hat, ref[1:], tau_E, self._mu_prev, self._w, self._lam_x, self._lam_g,
+                                 jac if jac is not None and jac.any() else None)
+        elif jac is not None and jac.any():
             sol = self._ocp_linearised.solve(x_hat, ref[1:], tau_E, self._mu_prev, self._guess(x_hat),
                                              self._lam_x, self._lam_g, jac)
         else:
             sol = self.ocp.solve(x_hat, ref[1:], tau_E, self._mu_prev, self._guess(x_hat),
                                  self._lam_x, self._lam_g)
         d = Decision()
-        d.solution, d.preview_used = sol, use
+        d.solution, d.preview_used, d.tables = sol, use, tables
         d.x_hat, d.ref_now = x_hat, ref[0]        # what _commit steps the C-PD with
         d.solve_time = sol.solve_time if self.timing else 0.0
         d.iterations = sol.iterations
@@ -475,6 +559,10 @@ class NMPC(Component):
                 self._w = lay.shift(self._plan, self._plan_age + 1)
                 if self._plan_age + 1 >= self.N:
                     self._plan = None         # used up: the C-PD takes over from here
+                    if self.rti:
+                        # No plan to linearise at: the next solve starts afresh from the
+                        # estimate (the RTI's first solve, a converged SQP).
+                        self._w = None
             self._lam_x = np.zeros(self.config.n_w)
             self._lam_g = np.zeros(self.config.n_g)
         self._overruns += int(d.overrun)
@@ -482,6 +570,34 @@ class NMPC(Component):
         self.cpd.advance(t, h, {"x_hat": x_hat, "x_ref": ref_now})
         self._generation += 1
         self._cache = None
+        if self.rti:
+            self._prepare(self._predict(d.tables) if self._w is not None else None)
+
+    def _predict(self, tables) -> Dict[str, Optional[np.ndarray]]:
+        """The next problem's parameters from this step's input tables, one row later (the
+        last row repeated where the inputs end): the RTI prepares its next QP with them."""
+        N = self.N
+        ref_all, tau_all, jac_all = tables
+        rows = np.arange(1, N + 1)
+
+        def later(table, first):
+            return table[np.minimum(rows + first, len(table) - 1)]
+        jac = None
+        if jac_all is not None:
+            jac = later(jac_all, 0)
+            jac = jac if jac.any() else None
+        return {"ref": later(ref_all, 1),
+                "tau_E": later(tau_all, 0) if tau_all is not None else np.zeros((N, NP)),
+                "dtau_dnu": jac}
+
+    def _prepare(self, predicted) -> None:
+        """The RTI's preparation of the next QP at the warm start (``nmpc_rti``)."""
+        self._predicted = predicted
+        self.ocp.prepared = None
+        if predicted is not None:
+            self.ocp.prepare(self._w, predicted["ref"], predicted["tau_E"], self._mu_prev,
+                             predicted["dtau_dnu"], self._w[self.layout.x[0][3:]],
+                             self._lam_g[NX * (self.N + 1)])
 
     # -- convenience ------------------------------------------------------------------------
     @property
@@ -505,9 +621,17 @@ class NMPC(Component):
 
 def _shift_constraint_multipliers(lam_g: np.ndarray, N: int) -> np.ndarray:
     """Constraint multipliers one step later. Rows: x_0 = x_hat (6), the N shooting gaps
-    x_{k+1} - F(x_k, ...) (6 each), the terminal set (1). The gap ending at x_1 becomes the
-    initial-value row (the same sign on the same state), the others move up one stage, the
-    last is repeated, the terminal multiplier is kept."""
-    gaps = lam_g[:NX * (N + 1)].reshape(N + 1, NX)
-    shifted = np.concatenate([gaps[1:], gaps[-1:]])
-    return np.concatenate([shifted.ravel(), lam_g[NX * (N + 1):]])
+    x_{k+1} - F(x_k, ...) (6 each), the terminal set (1), and with the soft state set its
+    upper and lower rows (2 per stage 1..N each). The gap ending at x_1 becomes the
+    initial-value row (the same sign on the same state), the others (and the state set's rows)
+    move up one stage, the last is repeated, the terminal multiplier is kept."""
+    def later(block, width):
+        rows = block.reshape(-1, width)
+        return np.concatenate([rows[1:], rows[-1:]]).ravel()
+    n_term = NX * (N + 1)
+    out = [later(lam_g[:n_term], NX), lam_g[n_term:n_term + 1]]
+    soft = lam_g[n_term + 1:]
+    if soft.size:
+        half = soft.size // 2
+        out += [later(soft[:half], 2), later(soft[half:], 2)]
+    return np.concatenate(out)
