@@ -23,8 +23,12 @@ nav:
       - guide/index.md
       - guide/install.md
       - guide/scenarios.md
+      - guide/mission-and-overrides.md
       - guide/studies.md
+      - guide/python-api.md
+      - guide/own-controller.md
       - guide/look-and-compare.md
+      - guide/own-sea.md
       - guide/command-line.md
   - FMUs in other tools:
       - fmi/index.md

@@ -18,6 +18,7 @@ from . import signals
 from .feedthrough import check as check_feedthrough
 from .locks import FolderLock
 from .master import Master, OutputError, RunResult, unzipped
+from .mission import notes as mission_notes
 from .observers import RESERVE_BYTES, Metrics, Progress, Recorder, StopAtBreach, is_wall_clock
 from .scenario import Scenario, ScenarioError
 from .system import System, build_system
@@ -200,6 +201,9 @@ def run(scenario: Union[Scenario, str, Path], out_dir=None, algorithm: Optional[
     try:
         check_output(out, system)
         system.notes.extend(check_feedthrough(system))
+        if any("mission_duration" in i.parameters for i in system.instances.values()):   # a mission is flown
+            exp = system.scenario.experiment
+            system.notes.extend(mission_notes(system.scenario.mission, exp.warmup, exp.stop))
         signals.check()
         signals.commit()             # from here on the run's folder is written: signals wait
         return _run(system, out, quiet, figures)

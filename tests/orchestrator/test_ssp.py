@@ -153,7 +153,7 @@ def test_the_ssd_read_with_pyssp_has_the_scenarios_system(unpacked):
     assert values["waves"] == {"wave_seed": ("Integer", "3"), "water_depth": ("Real", "54.0"),
                                **{k: ("Integer", str(items[k][v])) for k, v in chosen.items()}}
     assert items["sea_state"]["W2"] != items["sea_state"]["W1"]
-    assert values["vehicle"] == {"noise_seed": ("Integer", "5"), "x0.x": ("Real", "50.0")}
+    assert values["vehicle"] == {"noise_seed": ("Integer", "5"), "x0.x": ("Real", "50.0"), "x0.depth": ("Real", "8.0")}
     assert values["reference"]["mission_start"] == ("Real", repr(WARMUP))
     assert values["reference"]["mission_duration"] == ("Real", "300.0")   # the instance's own
     assert values["controller"] == {"dt": ("Real", "0.1")}
