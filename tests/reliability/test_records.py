@@ -48,11 +48,13 @@ def test_a_disk_that_fills_up_inside_a_chunk_leaves_the_file_on_a_whole_row(tmp_
 
 def test_a_vehicle_below_the_seabed_at_the_start_is_a_bad_input(tmp_path, fmu_dir, capsys):
     """The wave field refuses the vehicle's initial depth (8 m in 5 m of water) at t = 0,
-    before any step: exit 2 with the summary's phase "initialisation" (it was 1)."""
+    before any step: exit 2 with the summary's phase "initialisation" (it was 1). The water
+    depth is the WaveField's own parameter here: a geometry.water_depth the mission does not
+    fit above is refused earlier, with the scenario (tests/orchestrator/test_mission.py)."""
     text = (ROOT / "scenarios" / "cpd_W1.toml").read_text()
     path = tmp_path / "seabed.toml"
-    path.write_text(text.replace("water_depth = 54.0", "water_depth = 5.0").replace("stop = 600.0", "stop = 1.0")
-                    .replace("warmup = 300.0", "warmup = 0.6"))
+    path.write_text(text.replace('fmu = "WaveField"', 'fmu = "WaveField"\nparameters = { water_depth = 5.0 }')
+                    .replace("stop = 600.0", "stop = 1.0").replace("warmup = 300.0", "warmup = 0.6"))
     assert cli.main(["run", str(path), "--quiet", "--out", str(tmp_path / "out"), "--fmu-dir", str(fmu_dir)]) == 2
     err = capsys.readouterr().err
     assert "run failed: waves (FMU WaveField) failed at t = 0 s" in err and "is below the seabed" in err
