@@ -24,6 +24,8 @@ results up to then are written). docs/reliability.md lists every case.
 from __future__ import annotations
 
 import argparse
+import shutil
+import signal
 import sys
 import tempfile
 import tomllib
@@ -46,8 +48,14 @@ def cmd_run(args) -> int:
     from . import study
 
     if args.scenario.suffix.lower() == ".ssp":   # an SSP archive, extracted for the run
+        from .signals import at_abort, discard
+
         with tempfile.TemporaryDirectory(prefix="wave_nmpc_ssp_") as workdir:
-            return _run(args, workdir)
+            cleanup = at_abort(lambda: shutil.rmtree(workdir, ignore_errors=True))
+            try:
+                return _run(args, workdir)
+            finally:
+                discard(cleanup)
     if study.is_study(args.scenario):   # a study file ([study] table): the whole matrix
         if getattr(args, "record", None):
             print("error: --record applies to a scenario; a study records what its scenario files list",
@@ -85,9 +93,11 @@ def _run(args, ssp_workdir: Optional[str] = None) -> int:
             message = f"{args.scenario}: SystemStructure.ssd: {message}"
         print(f"error: {message}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:   # before the run started (no handler of the master's yet)
-        print("interrupted before the run started; nothing was simulated", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:   # before the run started (orchestrator.signals)
+        sig = getattr(exc, "signal", 2)
+        print(f"interrupted by {signal.Signals(sig).name} before the run started; nothing was simulated",
+              file=sys.stderr)
+        return 128 + sig
     result = outcome.result
     wall = result.wall
     for text in outcome.warnings:
@@ -98,8 +108,6 @@ def _run(args, ssp_workdir: Optional[str] = None) -> int:
     if result.status == "interrupted":
         print(f"{result.message}; the results up to then are written", file=sys.stderr)
     elif result.signal:
-        import signal
-
         print(f"{signal.Signals(result.signal).name} arrived after the last step: the run is complete",
               file=sys.stderr)
     elif outcome.ok:

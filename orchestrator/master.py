@@ -86,12 +86,13 @@ import numpy as np
 # builder from such a copy builds FMUs without binaries.
 import components  # noqa: F401
 import pythonfmu  # noqa: F401
-from fmpy import calloc, extract, free
+from fmpy import calloc, free
 from fmpy import platform as fmpy_platform
 from fmpy import sharedLibraryExtension as fmpy_extension
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 
+from . import archives, signals
 from .system import Instance, Schedule, System, Variable
 
 STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
@@ -260,16 +261,43 @@ def remove_stale_extractions() -> List[str]:
 
 def unzipped(path) -> str:
     """The folder an FMU file is extracted to: once per file and content per process (its
-    shared library stays loaded, see :meth:`_Slave.close`), removed at exit."""
+    shared library stays loaded, see :meth:`_Slave.close`), removed at exit. Extracted within
+    the limits of :mod:`orchestrator.archives` (an :class:`~orchestrator.archives.ArchiveError`
+    says what to change)."""
     global _UNZIP_ROOT
     st = os.stat(path)
     key = (str(path), st.st_mtime_ns, st.st_size)
     if key not in _UNZIPPED:
         if _UNZIP_ROOT is None:
             remove_stale_extractions()
-            _UNZIP_ROOT = tempfile.TemporaryDirectory(prefix=f"{_UNZIP_PREFIX}{os.getpid()}_")
-        _UNZIPPED[key] = extract(str(path), unzipdir=os.path.join(_UNZIP_ROOT.name, str(len(_UNZIPPED))))
+            try:
+                _UNZIP_ROOT = tempfile.TemporaryDirectory(prefix=f"{_UNZIP_PREFIX}{os.getpid()}_")
+            except OSError as exc:
+                raise archives.ArchiveError(f"cannot create the FMUs' extraction folder in "
+                                            f"{tempfile.gettempdir()}: {exc.strerror or exc}; set TMPDIR to a "
+                                            f"folder that can take it") from None
+            signals.at_abort(_UNZIP_ROOT.cleanup)     # the watchdog's exit skips the interpreter's
+        folder = os.path.join(_UNZIP_ROOT.name, str(len(_UNZIPPED)))
+        _UNZIPPED[key] = str(archives.extract(path, folder, str(path), "FMU"))
     return _UNZIPPED[key]
+
+
+def _resource_uri_refused(unzip_dir: str, model_identifier: str) -> Optional[str]:
+    """Why a pythonfmu FMU without this project's resource-URI fix (components/fmi/
+    resource_uri.c) would crash in fmi2Instantiate from ``unzip_dir``: pythonfmu 0.7 decodes
+    only "%20" of the URI, so a path that needs other escapes (a non-ASCII character) leads
+    it to a folder that does not exist. None when it can start."""
+    if os.path.isfile(os.path.join(unzip_dir, "binaries", fmpy_platform, "libpythonfmu-export.so")):
+        return None
+    from pathlib import Path
+    import re
+
+    uri = Path(unzip_dir, "resources").as_uri()
+    if not re.search(r"%(?!20)[0-9A-Fa-f]{2}", uri):
+        return None
+    return (f"it is a pythonfmu 0.7 FMU, which cannot start from a path that needs percent-encoding in its "
+            f"resource URI ({uri}): set TMPDIR to a plain ASCII path, or rebuild it with this project's "
+            f"build (components/fmi/build.py), whose binary decodes the URI")
 
 
 def shared_library(unzip_dir: str, model_identifier: str) -> Optional[str]:
@@ -320,6 +348,10 @@ class _Slave:
         addLoggerProxy(ctypes.byref(cb))
         self.callbacks = cb
         md = inst.model_description
+        refused = _resource_uri_refused(unzip_dir, inst.model_identifier) if self.pythonfmu else None
+        if refused:
+            self.failed = True
+            raise FmuCallError(f"{inst.label}: cannot instantiate: {refused}", inst.name)
         try:
             self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzip_dir,
                                  modelIdentifier=inst.model_identifier, instanceName=inst.name,
@@ -409,44 +441,9 @@ class _Slave:
                 del _BY_NAME[self.inst.name]
 
 
-_SIGNALS = (signal.SIGINT, signal.SIGTERM)
-
-
-class deferred_signals:
-    """``with deferred_signals() as caught:`` SIGINT and SIGTERM during the block only set
-    ``caught[0]`` (the run's figures are written whole; the caller acts on the signal)."""
-
-    def __enter__(self):
-        self.caught: List[Optional[int]] = [None]
-        self.previous = _install_handlers(self.caught)
-        return self.caught
-
-    def __exit__(self, *exc):
-        _restore_handlers(self.previous)
-        return False
-
-
-def _install_handlers(stop_flag: List[Optional[int]]):
-    """Handlers of SIGINT and SIGTERM that only record the signal (Master.run); the
-    previous handlers, to restore. Outside the main thread Python allows no handler: none."""
-    if threading.current_thread() is not threading.main_thread():
-        return None
-
-    def handler(signum, frame):
-        if stop_flag[0] is None:
-            stop_flag[0] = signum
-
-    previous = {}
-    for sig in _SIGNALS:
-        previous[sig] = signal.getsignal(sig)
-        signal.signal(sig, handler)
-    return previous
-
-
-def _restore_handlers(previous) -> None:
-    if previous:
-        for sig, old in previous.items():
-            signal.signal(sig, old if old is not None else signal.SIG_DFL)
+# The block of :mod:`orchestrator.signals` the run's figures are written in (kept under this
+# name for the callers that import it from here).
+deferred_signals = signals.deferred
 
 
 class _Exchange:
@@ -463,6 +460,42 @@ class _Exchange:
         else:                # an output block: written straight into the value vector
             self.buffer = values
             self.ptr = ctypes.cast(values.ctypes.data + 8 * offset, ctypes.POINTER(ctypes.c_double))
+
+
+class _Live:
+    """What the watchdog's exit (:meth:`Master._abort`) needs of a run in progress; ``lock``
+    is held around every observer call, so that the two threads never write at once."""
+
+    def __init__(self, observers):
+        self.observers = list(observers)
+        self.lock = threading.Lock()
+        self.started = self.ended = False
+        self.result: Optional[RunResult] = None
+        self.layout: Optional[Layout] = None
+        self.slaves: Dict[str, "_Slave"] = {}
+        self.phase = ["instantiation"]
+        self.wall0 = time.perf_counter()
+
+
+def _stuck_in(slaves: Dict[str, "_Slave"]) -> str:
+    """Which instance's FMI call the main thread is in, for the watchdog's message: read
+    from the main thread's frames of this module (the stepping loop's ``j``, a slave's
+    method, the FMI function being called in ``initialise``)."""
+    import sys
+
+    frame = sys._current_frames().get(threading.main_thread().ident)
+    loops = (Master._loop.__code__, Master._settle.__code__)
+    while frame is not None:
+        local = frame.f_locals
+        me = local.get("self")
+        if isinstance(me, _Slave):
+            step = local.get("step") if frame.f_code is _Slave.initialise.__code__ else None
+            call = {"__init__": "fmi2Instantiate", "close": "fmi2Terminate"}.get(frame.f_code.co_name, step)
+            return f"{me.inst.label}" + (f" (in {call})" if call else "")
+        if frame.f_code in loops and isinstance(local.get("j"), int) and local.get("order"):
+            return f"{local['order'][local['j']].inst.label}"
+        frame = frame.f_back
+    return "an FMU call"
 
 
 class Master:
@@ -482,13 +515,60 @@ class Master:
         installed for the run (main thread only; the previous ones are restored after it):
         they set a flag the loop reads once per communication point, so an FMU is never
         interrupted inside a call, and the run ends with status "interrupted" and
-        ``signal`` set, after the observers have written what was recorded."""
-        stop_flag: List[Optional[int]] = [None]
-        previous = _install_handlers(stop_flag)
+        ``signal`` set, after the observers have written what was recorded. An FMU call
+        that does not return in time after the signal (:mod:`orchestrator.signals`) ends
+        the run from the watchdog's thread: :meth:`_abort`."""
+        with signals.deferred() as stop_flag:
+            if stop_flag[0] is None:
+                stop_flag[0] = signals.pending()     # arrived just before the run
+            self._live = _Live(observers)
+            watchdog = signals.Watchdog(self._abort)
+            try:
+                return self._run(observers, stop_flag)
+            finally:
+                watchdog.stop()
+
+    def _abort(self, signum: int, repeated: bool) -> None:
+        """The watchdog's exit (its thread, the main thread still inside an FMU call):
+        the observers get ``on_end`` with status "interrupted" (so what was recorded is
+        written), the registered clean-ups run, and the process exits 128 + the signal.
+        Returns without doing anything when the run has ended meanwhile, or when an observer
+        is busy (the watchdog tries again)."""
+        live = self._live
+        if not live.lock.acquire(timeout=0.5):
+            return
+        if live.ended:
+            live.lock.release()
+            return
+        # The lock stays held: the main thread, if its call ever returns, stops at the next
+        # observer call while this thread writes and exits.
+        exp = self.system.scenario.experiment
+        name = signal.Signals(signum).name
+        grace = signals.REPEAT_GRACE if repeated else signals.FIRST_GRACE
+        where = _stuck_in(live.slaves)
+        result = live.result
+        result.status = "interrupted"
+        result.signal = int(signum)
+        result.phase = result.phase or live.phase[0]
+        t = exp.time(result.steps) if live.started else exp.start
+        result.message = (f"interrupted by {name} at t = {t:.10g} s: {where} did not return within "
+                          f"{grace:g} s of the {'repeated' if repeated else 'first'} signal, so the run was "
+                          f"ended there ({live.phase[0]})")
+        result.logs = {n: [m.as_dict() for m in s.messages] for n, s in live.slaves.items()}
+        result.wall = {"total": time.perf_counter() - live.wall0, "aborted": True}
         try:
-            return self._run(observers, stop_flag)
+            if not live.started:
+                for ob in live.observers:
+                    ob.on_start(self.system, live.layout)
+            for ob in live.observers:
+                ob.on_end(result)
+        except BaseException as exc:   # noqa: BLE001 - say so, and still leave
+            result.message += f"; writing the results failed: {exc}"
+        signals.run_cleanups()
+        try:
+            os.write(2, f"{result.message}; the results up to then are written\n".encode(errors="replace"))
         finally:
-            _restore_handlers(previous)
+            os._exit(128 + int(signum))
 
     def _run(self, observers, stop_flag) -> RunResult:
         system, exp = self.system, self.system.scenario.experiment
@@ -501,24 +581,33 @@ class Master:
         t_init = cpu0 = 0.0
         started = False
         phase = ["instantiation"]
+        live = self._live
+        live.result, live.layout, live.slaves, live.phase, live.wall0 = result, layout, slaves, phase, wall0
         try:
             for name in self.order:
                 inst = system.instances[name]
-                slaves[name] = _Slave(inst, unzipped(inst.path))
+                try:
+                    folder = unzipped(inst.path)
+                except (archives.ArchiveError, OSError) as exc:
+                    raise FmuCallError(f"{inst.label}: {exc}", name) from None
+                slaves[name] = _Slave(inst, folder)
             phase[0] = "initialisation"
             for name in self.order:
                 slaves[name].initialise(exp.start, exp.stop)
             phase[0] = "stepping"
             t_init = time.perf_counter() - wall0
             cpu0 = time.process_time()
-            started = True
-            for ob in observers:
-                ob.on_start(system, layout)
+            with live.lock:
+                started = live.started = True
+                for ob in observers:
+                    ob.on_start(system, layout)
             if stop_flag[0] is None:
                 self._loop(slaves, layout, values, observers, result, stop_flag)
         except FmuCallError as exc:
             result.status = "failed"
-            result.phase = phase[0]
+            # The initial outputs (t_0, before the observers saw it) come from the parameters
+            # and start values alone: failing there is a bad input, as in initialisation.
+            result.phase = "initialisation" if phase[0] == "stepping" and result.samples == 0 else phase[0]
             result.message = str(exc)
             result.failed_instance = exc.instance
             if result.failed_time is None:
@@ -552,11 +641,13 @@ class Master:
                 result.message = (f"interrupted by {signal.Signals(stop_flag[0]).name} at "
                                   f"t = {exp.time(result.steps):.10g} s")
             # (a signal after the last step leaves a complete run "ok", with its signal noted)
-        if not started:  # failed before the observers started: let them start on an empty run
+        with live.lock:
+            if not started:  # failed before the observers started: let them start on an empty run
+                for ob in observers:
+                    ob.on_start(system, layout)
             for ob in observers:
-                ob.on_start(system, layout)
-        for ob in observers:
-            ob.on_end(result)
+                ob.on_end(result)
+            live.ended = True
         return result
 
     # ------------------------------------------------------------------ stepping
@@ -593,6 +684,7 @@ class Master:
         clock = time.perf_counter
         take = np.take
         on_step = [ob.on_step for ob in observers]
+        lock = self._live.lock
         try:
             if self.algorithm == "jacobi":
                 self._settle(phase1, phase2, values, take, spent_set, spent_get, order, start)
@@ -616,8 +708,9 @@ class Master:
                     if len(order[j].messages) != order[j].seen:
                         order[j].check_log(t)
                 result.samples = k + 1
-                for f in on_step:
-                    f(k, t, values)
+                with lock:
+                    for f in on_step:
+                        f(k, t, values)
                 if k == n or stop_flag[0] is not None:
                     break
                 # Phase 2: the remaining inputs, now that every source holds its t_k value.

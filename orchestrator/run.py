@@ -6,15 +6,19 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Dict, List, Optional, Union
 
+import contextlib
 import os
 import shutil
 import signal
 import tempfile
+import warnings
 
 from . import scenario as scenario_mod
+from . import signals
 from .feedthrough import check as check_feedthrough
+from .locks import FolderLock
+from .master import Master, OutputError, RunResult, unzipped
 from .mission import notes as mission_notes
-from .master import Master, OutputError, RunResult, deferred_signals
 from .observers import RESERVE_BYTES, Metrics, Progress, Recorder, StopAtBreach, is_wall_clock
 from .scenario import Scenario, ScenarioError
 from .system import System, build_system
@@ -65,7 +69,8 @@ class Outcome:
                     text = text if text.startswith(f"{name}:") else f"{name}: {text}"
                     if text not in seen:
                         seen.append(text)
-        seen += [n for n in self.summary.get("notes", []) if n.startswith(("preview:", "feedthrough:", "sea:"))]
+        seen += [n for n in self.summary.get("notes", []) if n.startswith(("preview:", "feedthrough:", "sea:",
+                                                                           "python:"))]
         return seen
 
 
@@ -143,6 +148,29 @@ def check_output(out: Path, system: System) -> None:
                                 f"{free / 1e6:.3g} MB free)")
 
 
+@contextlib.contextmanager
+def python_warnings_as_notes(notes: List[str]):
+    """Python warnings during the block (numpy's "overflow encountered in multiply" from an
+    FMU's model, say) become notes ("python: RuntimeWarning: ... (waves/loads.py:96)", each
+    once), which the summary records and the command line prints, instead of raw lines on
+    stderr. Attributed to the module, not to an instance: FMUs built from the same sources
+    share their modules."""
+    previous = warnings.showwarning
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        where = str(filename).replace(os.sep, "/").rsplit("/resources/", 1)[-1]
+        where = where.split("/", 1)[-1] if where.startswith("wave_preview_") else where
+        note = f"python: {category.__name__}: {message} ({where}:{lineno})"
+        if note not in notes:
+            notes.append(note)
+
+    warnings.showwarning = show
+    try:
+        yield notes
+    finally:
+        warnings.showwarning = previous
+
+
 def default_out_dir(scenario: Scenario) -> Path:
     return Path("results") / scenario.name
 
@@ -151,27 +179,46 @@ def run(scenario: Union[Scenario, str, Path], out_dir=None, algorithm: Optional[
         quiet: bool = True, fmu_dir=None, figures: bool = True,
         log: Optional[Callable[[str], None]] = print) -> Outcome:
     """Co-simulate ``scenario`` (a :class:`Scenario` or a path to its file) and write the
-    results into ``out_dir`` (default ``results/<scenario name>/``). Scenario errors and a
-    results folder that cannot take the run (:func:`check_output`) raise ``ScenarioError``
-    before any FMU is instantiated; an FMU failing during the run, or the disk filling up,
-    gives an :class:`Outcome` with status "failed", SIGINT / SIGTERM one with status
-    "interrupted", each with everything recorded up to then written."""
+    results into ``out_dir`` (default ``results/<scenario name>/``), which the run holds
+    locked for its life (:mod:`orchestrator.locks`). Scenario errors, a results folder that
+    cannot take the run (:func:`check_output`) or is another run's raise ``ScenarioError``
+    before any FMU is instantiated; a signal before the run starts raises
+    :class:`orchestrator.signals.Interrupted` (a ``KeyboardInterrupt``). An FMU failing
+    during the run, or the disk filling up, gives an :class:`Outcome` with status "failed",
+    SIGINT / SIGTERM one with status "interrupted", each with everything recorded up to
+    then written."""
     if not isinstance(scenario, Scenario):
         scenario = scenario_mod.load(scenario)
     if algorithm is not None and algorithm != scenario.experiment.algorithm:
         scenario = scenario.with_algorithm(algorithm)
     system = build_system(scenario, fmu_dir=fmu_dir, log=None if quiet else log)
     out = Path(out_dir) if out_dir is not None else default_out_dir(scenario)
-    check_output(out, system)
-    system.notes.extend(check_feedthrough(system))
-    if any("mission_duration" in i.parameters for i in system.instances.values()):   # a mission is flown
-        exp = system.scenario.experiment
-        system.notes.extend(mission_notes(system.scenario.mission, exp.warmup, exp.stop))
+    for inst in system.instances.values():   # archive limits, TMPDIR's name and room: exit 2
+        unzipped(inst.path)
+    signals.check()                  # a signal so far: nothing is written, the run does not start
+    lock = FolderLock(out).acquire()     # one run or study per folder, before anything is written
+    release = signals.at_abort(lock.release)
+    try:
+        check_output(out, system)
+        system.notes.extend(check_feedthrough(system))
+        if any("mission_duration" in i.parameters for i in system.instances.values()):   # a mission is flown
+            exp = system.scenario.experiment
+            system.notes.extend(mission_notes(system.scenario.mission, exp.warmup, exp.stop))
+        signals.check()
+        signals.commit()             # from here on the run's folder is written: signals wait
+        return _run(system, out, quiet, figures)
+    finally:
+        signals.discard(release)
+        lock.release()
+
+
+def _run(system: System, out: Path, quiet: bool, figures: bool) -> Outcome:
     metrics = Metrics()
     recorder = Recorder(out, metrics)
     progress = Progress(disable=True if quiet else None)
     try:
-        result = Master(system).run([metrics, recorder, progress, StopAtBreach()])
+        with python_warnings_as_notes(system.notes):
+            result = Master(system).run([metrics, recorder, progress, StopAtBreach()])
     except OutputError as exc:    # the folder became unusable before the run started
         raise OutputFolderError(str(exc)) from None
     if recorder.error and result.status == "ok":
@@ -180,9 +227,9 @@ def run(scenario: Union[Scenario, str, Path], out_dir=None, algorithm: Optional[
     if any(is_wall_clock(v) for v in system.record):
         files.append(out / "walltime.csv")
     if figures and not recorder.error:
-        from . import figures as figures_mod
+        with signals.deferred() as caught:
+            from . import figures as figures_mod
 
-        with deferred_signals() as caught:
             try:
                 files += figures_mod.write_all(out)   # from the files just written, as `plot`
             except OSError as exc:

@@ -109,7 +109,7 @@ from typing import Dict, Optional, Tuple
 
 import numpy as np
 
-from .. import caches, checks
+from .. import caches, checks, limits
 from . import codegen
 from ..parameters import TABLE_II, BlueROV2
 from ..vehicle import dynamics, thrusters
@@ -195,10 +195,10 @@ class OcpConfig:
             raise ValueError(f"qp_solver must be one of {QP_SOLVERS}, got {self.qp_solver!r}")
         if self.hessian not in HESSIANS:
             raise ValueError(f"hessian must be one of {HESSIANS}, got {self.hessian!r}")
-        checks.integer("max_iter", self.max_iter, minimum=0)
+        checks.integer("max_iter", self.max_iter, minimum=0, maximum=limits.MAX_ITER)
         checks.positive("tol", self.tol)
         checks.positive("tol_du", self.tol_du)
-        checks.integer("n_substeps", self.n_substeps, minimum=1)
+        checks.integer("n_substeps", self.n_substeps, minimum=1, maximum=limits.NMPC_SUBSTEPS)
         if not isinstance(self.codegen, (bool, np.bool_)):
             raise ValueError(f"codegen must be True or False, got {self.codegen!r}")
         if not isinstance(self.load_velocity, (bool, np.bool_)):
@@ -519,7 +519,7 @@ def _compiled_solver(c: OcpConfig, nlp, hess_lag, opts):
         try:
             return casadi.nlpsol("nmpc", c.solver, str(path), opts)
         except RuntimeError as e:
-            codegen.discard(path)          # unloadable (truncated, foreign): rebuild once
+            codegen.discard(path, str(e))          # unloadable (truncated, foreign): rebuild once
             if attempt:
                 raise codegen.CodegenError(f"cannot load {path}: {e}") from e
 

@@ -1,6 +1,13 @@
 import sys
 
-from ..pipes import run_main
-from .command import main
+from ..signals import run_command
 
-sys.exit(run_main(main))
+
+def _load():
+    from ..pipes import run_main
+    from .command import main
+
+    return lambda: run_main(main)
+
+
+sys.exit(run_command(_load))

@@ -6,7 +6,8 @@ FMUs named by model identifier, and the FMUs themselves as bytes keyed by their 
 
 * FMU cache: each FMU is written once per content hash and machine into
   :func:`fmu_cache_dir` with a temporary name and an atomic rename, and every run of that
-  FMU loads the same file.
+  FMU loads the same file, once its full SHA-256 is checked. The folder is private to the
+  user (0700; refused for a private fallback when others can write it), as the NMPC's.
 * NMPC library: :mod:`components.control.codegen` compiles it once per machine into its
   disk cache (keyed by the hash of the generated C source, locked between processes), so
   the first NMPC run on a machine compiles and the others load; a worker machine needs a
@@ -47,7 +48,8 @@ _SCRATCH_PREFIX = "wave_nmpc_run_"
 
 def fmu_cache_dir() -> Path:
     """``$WAVE_PREVIEW_NMPC_FMU_CACHE``, else ``fmus/`` in the NMPC's compile cache folder
-    (``$XDG_CACHE_HOME/wave-preview-nmpc``, :func:`components.control.codegen.cache_dir`)."""
+    (``$XDG_CACHE_HOME/wave-preview-nmpc``, :func:`components.control.codegen.cache_dir`);
+    not created here."""
     if os.environ.get(FMU_CACHE_ENV):
         return Path(os.environ[FMU_CACHE_ENV]).expanduser()
     from components.control.codegen import cache_dir
@@ -55,30 +57,52 @@ def fmu_cache_dir() -> Path:
     return cache_dir() / "fmus"
 
 
-def cached_fmu(digest: str, blob: bytes) -> Path:
-    """The cached FMU file of content hash ``digest`` (written from ``blob`` if missing)."""
-    import hashlib
+def private_fmu_cache() -> Path:
+    """:func:`fmu_cache_dir`, created private (0700); refused when others can write or
+    replace it, for ``<tempdir>/wave-preview-nmpc-<uid>/fmus`` (with a warning), as the
+    NMPC's compile cache (:mod:`components.private_folders`)."""
+    from components import private_folders
 
-    folder = fmu_cache_dir()
-    folder.mkdir(parents=True, exist_ok=True, mode=0o700)
+    return private_folders.private_folder(fmu_cache_dir(), private_folders.fallback_root() / "fmus",
+                                          "FMU cache")
+
+
+def cached_fmu(digest: str, blob: bytes, notes: Optional[list] = None) -> Path:
+    """The cached FMU file of content hash ``digest``, verified by its full SHA-256 before it
+    is used: written from ``blob`` (atomically) when missing or when the file there is not
+    that FMU (a note is appended to ``notes`` then: planted, truncated or modified)."""
+    import hashlib
+    import warnings
+
+    from components.private_folders import sha256
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", RuntimeWarning)
+        folder = private_fmu_cache()
+    if notes is not None:
+        notes.extend(str(w.message) for w in caught)
     target = folder / f"{digest}.fmu"
-    if target.is_file() and target.stat().st_size == len(blob):
-        return target
+    if target.is_file():
+        if sha256(target) == digest:
+            return target
+        if notes is not None:
+            notes.append(f"the cached FMU {target} is not the FMU of that SHA-256 (planted, truncated or "
+                         f"modified): replaced by the study's copy")
     if hashlib.sha256(blob).hexdigest() != digest:
         raise ValueError(f"FMU bytes do not match their hash {digest[:12]}... (corrupted in transit)")
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{digest[:12]}.", suffix=".tmp")
-    with os.fdopen(fd, "wb") as f:
-        f.write(blob)
-    os.replace(tmp, target)     # atomic: a concurrent run sees the old file or the whole new one
+    from ..observers import write_atomic
+
+    write_atomic(target, blob, mode=0o600)    # a concurrent run sees the old file or the whole new one
     return target
 
 
-def localise(task: Dict[str, Any], blobs: Dict[str, bytes], hashes: Dict[str, str]) -> Dict[str, Any]:
+def localise(task: Dict[str, Any], blobs: Dict[str, bytes], hashes: Dict[str, str],
+             notes: Optional[list] = None) -> Dict[str, Any]:
     """The task with each FMU (model identifier) pointing at this machine's cached copy."""
     task = json.loads(json.dumps(task))
     for inst, name in task.get("fmus", {}).items():
         digest = hashes[name]
-        task["data"]["fmus"][inst]["fmu"] = str(cached_fmu(digest, blobs[digest]))
+        task["data"]["fmus"][inst]["fmu"] = str(cached_fmu(digest, blobs[digest], notes))
     return task
 
 
@@ -101,13 +125,22 @@ def run_in_process(task: Dict[str, Any]) -> Dict[str, Any]:
                 "failed_instance": res.failed_instance, "failed_time": res.failed_time,
                 "wall_s": time.perf_counter() - t0, "loop_s": res.wall.get("loop"),
                 "loop_cpu_s": res.wall.get("loop_cpu")}
+    except KeyboardInterrupt as exc:   # a signal before the run touched its folder (orchestrator.signals)
+        # "interrupted", as a run stopped between two steps: its process was started (the
+        # study records it so, and does not keep it)
+        sig = getattr(exc, "signal", signal.SIGINT)
+        return {**base, "status": "interrupted", "signal": sig, "wall_s": time.perf_counter() - t0,
+                "message": f"interrupted by {signal.Signals(sig).name} before the run started; nothing was simulated"}
     except Exception as exc:   # noqa: BLE001 - any failure of one run must not stop the study
         return {**base, "status": "error", "message": f"{type(exc).__name__}: {exc}",
                 "traceback": traceback.format_exc(), "wall_s": time.perf_counter() - t0}
 
 
 def _die_with_parent() -> None:
-    """In the child, before exec: SIGTERM when the worker that started it dies (Linux)."""
+    """In the child, before exec: SIGTERM when the worker that started it dies (Linux),
+    held back (blocked) until the child's handlers are in place (:func:`main`): a SIGTERM
+    while Python starts would otherwise end it at once, with its scratch folder left."""
+    signal.pthread_sigmask(signal.SIG_BLOCK, (signal.SIGINT, signal.SIGTERM))
     try:
         libc = ctypes.CDLL(None, use_errno=True)
         libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
@@ -130,7 +163,7 @@ def run_in_subprocess(task: Dict[str, Any], should_stop: Optional[Callable[[], b
         job = dict(task, out_dir=str(scratch / "run"))
         (scratch / "task.json").write_text(json.dumps(job))
         cmd = [sys.executable, "-m", "orchestrator.study.worker", str(scratch / "task.json"),
-               str(scratch / "result.json")]
+               str(scratch / "result.json"), str(os.getpid())]
         env = run_environment(dict(os.environ, TMPDIR=str(scratch)))   # FMU extraction goes there too
         proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
                                 stderr=subprocess.PIPE, preexec_fn=_die_with_parent, env=env)
@@ -168,9 +201,10 @@ def run_in_subprocess(task: Dict[str, Any], should_stop: Optional[Callable[[], b
         shutil.rmtree(scratch, ignore_errors=True)
 
 
-def remove_stale_scratch() -> list:
-    """Remove the scratch folders of workers of this user that no longer exist (a worker
-    killed with its client cannot remove its own; the next study on the machine does)."""
+def remove_stale_scratch(prefix: str = _SCRATCH_PREFIX) -> list:
+    """Remove the scratch folders (``<tempdir>/<prefix><pid>_*``) of processes of this user
+    that no longer exist (a worker killed with its client cannot remove its own; the next
+    study on the machine does)."""
     removed = []
     root = Path(tempfile.gettempdir())
     try:
@@ -178,9 +212,9 @@ def remove_stale_scratch() -> list:
     except OSError:
         return removed
     for path in entries:
-        if not path.name.startswith(_SCRATCH_PREFIX):
+        if not path.name.startswith(prefix):
             continue
-        pid = path.name[len(_SCRATCH_PREFIX):].split("_", 1)[0]
+        pid = path.name[len(prefix):].split("_", 1)[0]
         try:
             if not pid.isdigit() or path.stat().st_uid != os.getuid():
                 continue
@@ -222,10 +256,12 @@ def dask_task(task: Dict[str, Any], hashes: Dict[str, str], stop_event: Optional
     """The function the Dask workers run: ``blobs`` are the FMUs' bytes by content hash
     (keyword ``fmu_<hash>``, resolved by Dask from the scattered data)."""
     by_hash = {k[len("fmu_"):]: v for k, v in blobs.items()}
+    notes: list = []
     try:
-        job = localise(task, by_hash, hashes)
+        job = localise(task, by_hash, hashes, notes)
     except Exception as exc:   # noqa: BLE001 - reported as the run's error
-        return {"key": task["key"], "status": "error", "message": f"{type(exc).__name__}: {exc}", "files": {}}
+        return {"key": task["key"], "status": "error", "message": f"{type(exc).__name__}: {exc}", "files": {},
+                "warnings": list(dict.fromkeys(notes))}
     check = None
     if stop_event is not None:
         from distributed import Event
@@ -240,15 +276,31 @@ def dask_task(task: Dict[str, Any], hashes: Dict[str, str], stop_event: Optional
 
         if check():     # the study was stopped before this run started: it is not started
             return {"key": task["key"], "status": "not run", "message": "", "files": {}}
-    return run_in_subprocess(job, should_stop=check)
+    result = run_in_subprocess(job, should_stop=check)
+    if notes:
+        result["warnings"] = list(dict.fromkeys(notes))
+    return result
 
 
 def main(argv=None) -> int:
-    """The child: run the job in ``argv[0]`` (JSON), write its result to ``argv[1]``."""
+    """The child: run the job in ``argv[0]`` (JSON), write its result to ``argv[1]``;
+    ``argv[2]``: the pid of the worker that started it. SIGINT and SIGTERM are deferred for
+    the child's whole life (:mod:`orchestrator.signals`; the worker started it with both
+    blocked, so one that came first is delivered here, to the handlers)."""
+    from ..signals import SIGNALS, deferred
+
+    with deferred():
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, SIGNALS)
+        return _child(sys.argv[1:] if argv is None else argv)
+
+
+def _child(argv) -> int:
     import atexit
 
-    argv = sys.argv[1:] if argv is None else argv
-    scratch, parent = Path(argv[0]).parent, os.getppid()
+    # The worker's pid as it was when it started this process: if it died while Python was
+    # starting, this process has been re-parented already.
+    scratch = Path(argv[0]).parent
+    parent = int(argv[2]) if len(argv) > 2 else os.getppid()
 
     def orphaned_cleanup() -> None:
         # Registered first, so it runs last (after the FMU extraction folder is removed):
@@ -258,6 +310,9 @@ def main(argv=None) -> int:
             shutil.rmtree(scratch, ignore_errors=True)
 
     atexit.register(orphaned_cleanup)
+    from ..signals import at_abort
+
+    at_abort(orphaned_cleanup)      # the master's watchdog leaves through os._exit
     task = json.loads(Path(argv[0]).read_text())
     result = run_in_process(task)
     tmp = Path(argv[1]).with_suffix(".tmp")
