@@ -136,6 +136,7 @@ def test_compensated_cpd_at_corners_is_close_to_the_undelayed_loop():
     assert np.all(d_comp[:2] < 0.01) and d_comp[2] < np.radians(0.5)
 
 
+@pytest.mark.slow
 def test_compensated_nmpc_is_the_undelayed_nmpc_exactly_on_the_square():
     n = 120
     undelayed = loop.run(NMPC(timing=False, params=NEUTRAL, **RETUNED), SQUARE, n, vehicle=vehicle())

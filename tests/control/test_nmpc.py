@@ -137,6 +137,7 @@ def test_small_signal_plan_is_the_linear_quadratic_optimum(solver):
     np.testing.assert_allclose(out["mu"], U_lq[0], atol=2e-3 * np.abs(U_lq).max())
 
 
+@pytest.mark.slow
 def test_plan_obeys_the_vehicle_and_the_input_bounds():
     """A reference 2 m ahead and 1 m up: the controls saturate, stay in [-1, 1], and the
     predicted states are the vehicle's own steps under them (the vehicle's 10 RK4 sub-steps

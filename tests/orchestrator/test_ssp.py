@@ -213,6 +213,7 @@ def test_an_archive_without_this_projects_annotation_gets_the_toml_defaults(expo
 
 
 # ---------------------------------------------------------------------------- round trip
+@pytest.mark.slow
 def test_toml_to_ssp_to_run_equals_the_toml_run(exported, fmu_dir, tmp_path):
     direct = run(short_cpd(), out_dir=tmp_path / "toml", fmu_dir=fmu_dir, figures=False)
     assert direct.ok, direct.result.message
@@ -366,6 +367,7 @@ def test_libcosim_applies_parameters_of_every_type(toy_fmus, tmp_path):
         np.testing.assert_allclose(lc[name], ja[name], rtol=0, atol=1e-12, err_msg=name)
 
 
+@pytest.mark.slow
 @needs_libcosim
 def test_libcosim_runs_the_exported_file_as_the_jacobi_master(exported, fmu_dir, tmp_path):
     n = int(round(STOP / 0.1))

@@ -50,6 +50,7 @@ def test_an_nmpc_horizon_longer_than_the_predictors_is_refused_before_any_step(t
     build_system(sc.load(ok), fmu_dir=fmu_dir, log=None)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("distance, why", [(0.0, "buoy at the vehicle"), (-50.0, "buoy behind the vehicle"),
                                            (5000.0, "buoy 5 km away")])
 def test_a_preview_never_valid_in_the_mission_says_so_in_the_summary_and_on_the_console(tmp_path, fmu_dir,
@@ -66,6 +67,7 @@ def test_a_preview_never_valid_in_the_mission_says_so_in_the_summary_and_on_the_
     assert f"warning: {note}" in proc.stderr
 
 
+@pytest.mark.slow
 def test_a_preview_valid_on_part_of_the_mission_says_how_much(tmp_path, fmu_dir):
     # the 60 s record fills at t = 60 s: a mission from 50 s has no preview at first
     path = variant(tmp_path, "ff_W1.toml", short(74.0, 50.0))
@@ -79,6 +81,7 @@ def test_a_preview_valid_on_part_of_the_mission_says_how_much(tmp_path, fmu_dir)
     assert f"warning: {note}" in proc.stderr
 
 
+@pytest.mark.slow
 def test_a_preview_valid_over_the_whole_mission_has_no_note(tmp_path, fmu_dir):
     path = variant(tmp_path, "ff_W1.toml", short(75.0, 65.0))
     assert cli([path, "--fmu-dir", fmu_dir, "--out", tmp_path / "out", "--quiet"]).returncode == 0
@@ -87,6 +90,7 @@ def test_a_preview_valid_over_the_whole_mission_has_no_note(tmp_path, fmu_dir):
     assert s["metrics"]["preview_valid_fraction"] == {"dswp.preview_valid": 1.0}
 
 
+@pytest.mark.slow
 def test_nmpc_reruns_are_byte_identical_and_the_solve_times_have_their_own_file(tmp_path, fmu_dir):
     path = variant(tmp_path, "nmpc_W1.toml", short(64.0, 60.0))
     for out in ("a", "b"):
@@ -102,6 +106,7 @@ def test_nmpc_reruns_are_byte_identical_and_the_solve_times_have_their_own_file(
     assert s["files"]["walltime"] == "walltime.csv" and "solve_time" in s["metrics"]["solver"]
 
 
+@pytest.mark.slow
 def test_the_codegen_fallback_warning_is_printed(tmp_path, fmu_dir):
     path = variant(tmp_path, "nmpc_W1.toml", [("stop = 600.0", "stop = 0.8"), ("warmup = 300.0", "warmup = 0.0")])
     proc = cli([path, "--fmu-dir", fmu_dir, "--out", tmp_path / "out", "--quiet"],

@@ -145,6 +145,7 @@ warmup = 1.0
 """
 
 
+@pytest.mark.slow
 def test_a_failed_run_is_reported_without_losing_the_others_and_ok_runs_are_reused(tmp_path, study_fmu_dir):
     path = write(tmp_path, FAILING)
     out = tmp_path / "out"
@@ -182,6 +183,7 @@ def test_a_case_that_is_no_sea_state_is_refused_before_any_run(tmp_path, study_f
     assert not (out / "runs").exists() or not any((out / "runs").iterdir())
 
 
+@pytest.mark.slow
 def test_a_run_copied_from_another_studys_folder_is_reused_only_when_it_is_the_same_run(tmp_path, study_fmu_dir):
     # A sensitivity study shares its baseline arms with the main study: the copied runs are
     # reused (their FMUs live in the other folder, the other study uses more FMUs); a copied
