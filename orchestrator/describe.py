@@ -121,7 +121,13 @@ def group_rows(variables: Iterable) -> List[Tuple[str, str, str, str, str, str]]
 
 
 def _row(v) -> Tuple[str, str, str, str, str, str]:
-    return v.name, v.causality, v.type, v.unit or "", "" if v.start is None else str(v.start), v.description
+    description = v.description
+    maximum = getattr(v, "maximum", None)
+    bound = None if maximum is None else int(maximum) if v.type == "Integer" else maximum
+    if bound is not None and f"<= {bound}" not in description:
+        # the bound the FMU refuses a larger value by (components.limits)
+        description = f"{description} (at most {bound})" if description else f"at most {bound}"
+    return v.name, v.causality, v.type, v.unit or "", "" if v.start is None else str(v.start), description
 
 
 def dependency_lines(outputs: Iterable, grouped: bool = True) -> List[str]:
