@@ -194,6 +194,8 @@ ROBUST = {"solver": "rti", "Q": bryson(ROBUST_LARGEST["pose"]), "P": bryson(ROBU
 TIME_LIMIT_ACTIONS = ("count", "fallback")
 LOAD_VELOCITY = ("linearised", "held")
 STATS_LABELS = ("solve_time", "iterations", "status", "fallback", "fallbacks", "overruns")
+# Decisions kept per communication point (distinct sets of inputs; the oldest goes first).
+DECISIONS_KEPT = 8
 FALLBACK_NONE, FALLBACK_PLAN, FALLBACK_CPD = 0, 1, 2
 
 # Solver defaults. IPOPT as in the paper (exact Hessian; its tolerance is on its own scaled
@@ -348,7 +350,11 @@ class NMPC(Component):
         self._fallbacks = 0
         self._overruns = 0
         self._generation = 0
-        self._cache = None
+        # The decisions made since the last step or restored state, per set of inputs: a
+        # master that goes back to inputs it has read with (an iterating one), and the step on
+        # inputs the outputs were read with, reuse them (one solve per communication point
+        # and set of inputs, in any order of get, set and step).
+        self._decisions: Dict[tuple, Decision] = {}
         self._held: Optional[Dict[str, np.ndarray]] = None   # lag mode: the outputs held
         self._predicted = None        # RTI: the next problem's parameters, prepared for
         if self.rti:
@@ -418,7 +424,7 @@ class NMPC(Component):
         self._mu_prev, self._plan_age = mu_prev, plan_age
         self._fallbacks, self._overruns = fallbacks, overruns
         self._generation += 1
-        self._cache = None
+        self._decisions.clear()
         if self.rti:
             self._prepare(predicted)
 
@@ -462,8 +468,9 @@ class NMPC(Component):
         x_hat, ref, tau_E, use, jac, tables = self._read_tables(inputs)
         key = (self._generation, x_hat.tobytes(), ref.tobytes(), tau_E.tobytes(), use,
                None if jac is None else jac.tobytes())
-        if self._cache is not None and self._cache[0] == key:
-            return self._cache[1]
+        known = self._decisions.get(key)
+        if known is not None:
+            return known
         if self.rti:
             # The RTI linearises at the shifted previous solution as it is (its initial state
             # is embedded in the QP, ``nmpc_rti``); None: the first solve, a converged SQP.
@@ -497,7 +504,9 @@ class NMPC(Component):
             d.fallback = FALLBACK_CPD
             d.mu = self.cpd.control(x_hat, ref[0])
             d.eta_end = x_hat[:NP].copy()
-        self._cache = (key, d)
+        if len(self._decisions) >= DECISIONS_KEPT:
+            del self._decisions[next(iter(self._decisions))]     # the oldest
+        self._decisions[key] = d
         return d
 
     # -- Component --------------------------------------------------------------------------
@@ -569,7 +578,7 @@ class NMPC(Component):
         self._mu_prev = d.mu.copy()
         self.cpd.advance(t, h, {"x_hat": x_hat, "x_ref": ref_now})
         self._generation += 1
-        self._cache = None
+        self._decisions.clear()
         if self.rti:
             self._prepare(self._predict(d.tables) if self._w is not None else None)
 

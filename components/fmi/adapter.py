@@ -7,8 +7,10 @@ lives here, so no adapter holds physics:
 
 * every array element of a port becomes one FMI scalar (``eta.x``, ``x_ref[3].depth``);
 * all inputs live in one array and all outputs in another (each port a view of its block),
-  so a master's ``fmi2SetReal`` / ``fmi2GetReal`` of a whole block is one slice; re-sent
-  equal inputs keep the computed outputs;
+  so a master's ``fmi2SetReal`` / ``fmi2GetReal`` of a whole block is one slice; the
+  computed outputs are kept per set of input values until the time, the state or a parameter
+  changes, so re-sent equal inputs, or inputs set back to values read with before, keep them
+  (one model evaluation per communication point and set of inputs, in any order of calls);
 * every variable carries a unit (declared in ``UnitDefinitions``) and a description;
 * outputs are ``initial="calculated"``, right from Initialization Mode on (the model is built
   from the parameters set so far when a master first reads them), and ``ModelStructure``
@@ -71,6 +73,8 @@ def choice_items(xml_root) -> Dict[str, Dict[str, int]]:
 # which is a no-op.
 STEP_RTOL = 1e-9
 SHORT_STEP = 1e-9
+# Output blocks kept per communication point (distinct sets of input values; the oldest goes).
+OUTPUTS_KEPT = 8
 
 
 def _all_finite(x: np.ndarray) -> bool:
@@ -310,6 +314,10 @@ class ComponentSlave(Fmi2Slave):
         self._output_block, self._outputs, out_offsets = self._blocks(self.OUTPUTS)
         self._offsets.update(out_offsets)
         self._dirty = True
+        # The output blocks computed since the time, the state or the parameters last changed,
+        # per input block: a master that sets inputs it has read the outputs with before (an
+        # iterating one) gets them again without the model computing them again.
+        self._outputs_by_inputs: Dict[bytes, np.ndarray] = {}
         # False only while every input is known to be finite: a non-finite value can arrive
         # only through _set_input or a restored state, which set it (so that the per-step
         # checks of _refusal and _refresh_outputs scan the inputs only then).
@@ -465,7 +473,7 @@ class ComponentSlave(Fmi2Slave):
             return False
         self._forward_warnings(caught)
         self.model, self._model_key = model, key
-        self._dirty = True
+        self._stale()
         return True
 
     def _forward_warnings(self, caught) -> None:
@@ -513,7 +521,7 @@ class ComponentSlave(Fmi2Slave):
             self._error(f"step from t = {current_time:g} s failed: {_describe(exc)}")
             return False
         self._time = float(current_time) + float(step_size)
-        self._dirty = True
+        self._stale()
         return True
 
     def _refusal(self, t: float, h: float) -> str:
@@ -566,8 +574,14 @@ class ComponentSlave(Fmi2Slave):
         except Exception:   # during interpreter shutdown modules may already be gone
             pass
 
+    def _stale(self) -> None:
+        """The time, the state or the parameters changed: every output computed is stale."""
+        self._dirty = True
+        self._outputs_by_inputs.clear()
+
     def _refresh_outputs(self) -> None:
-        """Outputs at the current time from the current inputs (once per change of either).
+        """Outputs at the current time from the current inputs (once per communication point
+        and set of input values, :attr:`_outputs_by_inputs`).
 
         In Initialization Mode the model is built from the parameters set so far, so a master
         reads the true initial outputs. NaN when they cannot be computed (see the class
@@ -582,6 +596,11 @@ class ComponentSlave(Fmi2Slave):
         if self.model is None:
             self._set_outputs_nan()
             return
+        key = self._input_block.tobytes()
+        kept = self._outputs_by_inputs.get(key)
+        if kept is not None:
+            self._output_block[:] = kept
+            return
         inputs, bad = self._inputs, ()
         if self._maybe_nonfinite:
             bad = frozenset(n for n, a in self._inputs.items() if not np.isfinite(a).all())
@@ -594,6 +613,10 @@ class ComponentSlave(Fmi2Slave):
             out = self.model.output(self._time, inputs)
             for name, arr, depends_on in self._output_arrays:
                 arr[:] = np.nan if bad and depends_on & bad else out[name]
+            if not bad:
+                if len(self._outputs_by_inputs) >= OUTPUTS_KEPT:
+                    del self._outputs_by_inputs[next(iter(self._outputs_by_inputs))]   # the oldest
+                self._outputs_by_inputs[key] = self._output_block.copy()
         except Exception as exc:
             self._error(f"output at t = {self._time:g} s failed: {_describe(exc)}")
             self._set_outputs_nan()
@@ -722,7 +745,7 @@ class ComponentSlave(Fmi2Slave):
                          f"(kept {values[i]!r}, ignored {x!r})")
             return
         values[i] = x
-        self._dirty = True
+        self._stale()
 
     def _refuse(self, msg: str) -> None:
         """A value that was ignored: logged, and the next step is refused (Discard) saying so."""
@@ -763,7 +786,7 @@ class ComponentSlave(Fmi2Slave):
         except Exception as exc:
             self._state_error = f"fmi2SetFMUstate failed: {_describe(exc)}"
             self._error(self._state_error)
-        self._dirty = True
+        self._stale()
 
     # ------------------------------------------------------------------ model description
     def to_xml(self, model_options: Dict[str, str] = dict()) -> Element:

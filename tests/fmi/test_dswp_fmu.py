@@ -32,7 +32,8 @@ def test_one_prediction_per_communication_point_and_set_of_inputs():
     """The prediction (the model's outputs) is computed once per set of inputs at a
     communication point: the outputs read in Initialization Mode serve after it too; a
     Gauss-Seidel or Jacobi master makes one per step, a host that reads before and after
-    setting the inputs two (two sets); re-reading costs none."""
+    setting the inputs two (two sets), and so does one that goes back to the last step's
+    inputs and forth again before stepping; re-reading costs none."""
     from .harness import slave_class
 
     case = TestDswpFmu.case
@@ -53,20 +54,26 @@ def test_one_prediction_per_communication_point_and_set_of_inputs():
     slave.get_real(outputs)
     assert calls == []
     t = 0.0
-    for order, per_step in (("gauss-seidel", 1), ("jacobi", 1), ("get-set-get", 2)):
+    for order, per_step in (("gauss-seidel", 1), ("jacobi", 1), ("get-set-get", 2), ("back-and-forth", 2)):
         for _ in range(3):
             k = int(round(t / 0.1)) + 1
             values = buoy_and_estimate(k, t + 0.1)
             assert slave.do_step(t, 0.1)
             t += 0.1
             before = len(calls)
+            previous = slave.get_real([vr[n] for n in values])
+
             def put():
                 slave.set_real([vr[n] for n in values], list(values.values()))
+
+            def put_back():
+                slave.set_real([vr[n] for n in values], previous)
 
             def get():
                 slave.get_real(outputs)
                 slave.get_real(outputs)    # a second read of the same outputs costs none
-            steps = {"gauss-seidel": (put, get), "jacobi": (get, put), "get-set-get": (get, put, get)}[order]
+            steps = {"gauss-seidel": (put, get), "jacobi": (get, put), "get-set-get": (get, put, get),
+                     "back-and-forth": (get, put, get, put_back, get, put, get)}[order]
             for call in steps:
                 call()
             assert len(calls) - before == per_step, (order, calls)

@@ -176,11 +176,12 @@ def _count_solves(slave):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("lag_steps", [0, 2])
-@pytest.mark.parametrize("order", ["gauss-seidel", "jacobi", "get-set-get", "scalar-sets"])
+@pytest.mark.parametrize("order", ["gauss-seidel", "jacobi", "get-set-get", "scalar-sets", "back-and-forth"])
 def test_at_most_one_solve_per_communication_point_and_set_of_inputs(order, lag_steps):
     """Whatever order a master calls get, set and step in: Gauss-Seidel (set, get, step),
     Jacobi (get, set, step), a host that reads the outputs before and after setting the inputs,
-    libcosim's one value per fmi2SetReal. A solve per distinct set of inputs the outputs are
+    libcosim's one value per fmi2SetReal, a host that goes back to the last step's inputs and
+    forth again before stepping (an iterating master). A solve per distinct set of inputs the outputs are
     read with or a step is taken with, at most: with lag_steps = 0 the outputs read before the
     inputs are set come from the last step's inputs (a second set, a second solve: FMI's direct
     feedthrough, and what a Jacobi master applies); with the lag compensation the outputs are
@@ -198,6 +199,7 @@ def test_at_most_one_solve_per_communication_point_and_set_of_inputs(order, lag_
     for k in range(4):
         values = estimate_reference_preview(k, 0.1 * k)
         vrs, xs = [vr[n] for n in values], list(values.values())
+        previous = slave.get_real(vrs)
         seen = set()
 
         def get():
@@ -210,9 +212,12 @@ def test_at_most_one_solve_per_communication_point_and_set_of_inputs(order, lag_
                     slave.set_real([v], [x])
             else:
                 slave.set_real(vrs, xs)
+
+        def put_back():
+            slave.set_real(vrs, previous)
         before = len(solves)
         steps = {"gauss-seidel": (put, get), "jacobi": (get, put), "get-set-get": (get, put, get),
-                 "scalar-sets": (get, put)}[order]
+                 "scalar-sets": (get, put), "back-and-forth": (get, put, get, put_back, get, put, get)}[order]
         for call in steps:
             call()
         seen.add(tuple(slave._input_block.tolist()))      # the step's inputs
