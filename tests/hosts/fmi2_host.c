@@ -9,7 +9,10 @@
  * exchanges of one communication step as the project's master makes them (phase-1 visits:
  * set some inputs, read some outputs; phase-2 late inputs; the record list). OUT.csv gets one
  * row per communication point t_k = start + k h, k = 0 .. n; INIT.csv (optional) one row of
- * the recorded values read in Initialization Mode.
+ * the recorded values read in Initialization Mode. A wiring file with "peek" lines makes it
+ * a host that reads outputs before it sets the inputs too (OMSimulator reads every output
+ * after each step for its result file, then exchanges): at each communication point those
+ * outputs are read first and their values dropped.
  *
  * Only FMI 2.0 functions are called: per instance dlopen(binaries/linux64/<id>.so),
  * fmi2Instantiate, fmi2SetupExperiment, fmi2EnterInitializationMode, the parameters
@@ -42,6 +45,7 @@
  *     init_visit I N_IN IN_VR... N_OUT OUT_VR...   (optional: the Initialization Mode exchange,
  *     init_late I N IN_VR...                        if it differs from the step's)
  *     record I VR NAME
+ *     peek I N OUT_VR...      (optional: outputs read, and dropped, before phase 1)
  *
  * Build: cc -O2 -I<fmpy>/c-code fmi2_host.c -o fmi2_host -ldl
  * Run:   LD_PRELOAD=<libpython3.x.so> PYTHONPATH=<site-packages with numpy, scipy, casadi>
@@ -105,6 +109,7 @@ typedef struct {                                   /* the exchanges of one step 
     Block *late; int n_late;
 } Exchange;
 static Exchange step_x, init_x;                    /* init_x: empty unless the file has one */
+static Block *peek; static int n_peek;             /* read before phase 1, values dropped */
 static Record *rec; static int n_rec;
 static double *values; static int n_values;
 static double t_start, t_stop, h; static long n_steps;
@@ -233,6 +238,10 @@ static void read_wiring(void) {
             int i = instance_index();
             Block *b = PUSH(x->late, x->n_late);
             read_vrs(b, i);
+        } else if (!strcmp(buf, "peek")) {
+            int i = instance_index();
+            Block *b = PUSH(peek, n_peek);
+            read_vrs(b, i);
         } else if (!strcmp(buf, "record")) {
             Record *r = PUSH(rec, n_rec);
             r->inst = instance_index(); r->vr = (unsigned)integer(); r->name = token();
@@ -358,6 +367,15 @@ static int phase1(Exchange *x, double t) {
     return 0;
 }
 
+/* The outputs of the "peek" lines, read with the inputs the last step left (values dropped). */
+static int peek_outputs(double t) {
+    for (int b = 0; b < n_peek; b++)
+        if (check(peek[b].inst, inst[peek[b].inst].api.getReal(inst[peek[b].inst].c, peek[b].vr,
+                                                               (size_t)peek[b].n, peek[b].buf), "fmi2GetReal", t))
+            return 1;
+    return 0;
+}
+
 static int phase2(Exchange *x, double t) {
     for (int l = 0; l < x->n_late; l++)
         if (set_inputs(&x->late[l], t)) return 1;
@@ -453,7 +471,7 @@ int main(int argc, char **argv) {
     long k = 0;
     for (; !failed; k++) {
         double t = t_start + (double)k * h;     /* t_k from the integer k */
-        if ((failed = phase1(&step_x, t)) || (failed = write_row(out, t))) break;
+        if ((failed = peek_outputs(t)) || (failed = phase1(&step_x, t)) || (failed = write_row(out, t))) break;
         if (k == n_steps) break;
         if ((failed = phase2(&step_x, t))) break;
         for (int i = 0; i < n_inst && !failed; i++)

@@ -89,9 +89,11 @@ def unzip_fmus(system: System, dest) -> Dict[str, Path]:
     return out
 
 
-def wiring_text(system: System, dirs: Dict[str, Path], algorithm: str = "gauss-seidel") -> str:
+def wiring_text(system: System, dirs: Dict[str, Path], algorithm: str = "gauss-seidel", peek: bool = False) -> str:
     """The C host's wiring file (format in ``fmi2_host.c``) for ``system``: the master's
-    schedule for ``algorithm``, the instances in the master's order.
+    schedule for ``algorithm``, the instances in the master's order; with ``peek`` the host
+    also reads every output it exchanges at the start of each communication point, before
+    setting any input (as OMSimulator does), and drops those values.
 
     The one exchange in Initialization Mode always follows the Gauss-Seidel schedule, so that
     every input holds its source's initial value when the FMUs leave Initialization Mode, as
@@ -145,16 +147,21 @@ def wiring_text(system: System, dirs: Dict[str, Path], algorithm: str = "gauss-s
                 lines.append(" ".join([f"init_late {index[name]}", str(len(late))] + [str(v.vr) for v in late]))
     for v in system.record:
         lines.append(f"record {index[v.instance]} {v.vr} {_token(v.full)}")
+    if peek:
+        for name in order:
+            outs = [str(v.vr) for visit in schedule.visits if visit.instance == name for v in visit.outputs]
+            if outs:
+                lines.append(" ".join([f"peek {index[name]}", str(len(outs))] + outs))
     return "\n".join(lines) + "\n"
 
 
-def write_wiring(system: System, dest, algorithm: str = "gauss-seidel") -> Path:
+def write_wiring(system: System, dest, algorithm: str = "gauss-seidel", peek: bool = False) -> Path:
     """``dest/wiring.txt`` (:func:`wiring_text`) and the unzipped FMUs under ``dest/fmus/``."""
     dest = Path(dest)
     dest.mkdir(parents=True, exist_ok=True)
     dirs = unzip_fmus(system, dest / "fmus")
     path = dest / "wiring.txt"
-    path.write_text(wiring_text(system, dirs, algorithm))
+    path.write_text(wiring_text(system, dirs, algorithm, peek))
     return path
 
 
