@@ -26,13 +26,7 @@ EXIT_RUNS = int(os.environ.get("HOSTS_EXIT_RUNS", "3"))
 
 @pytest.fixture(scope="module")
 def host(tmp_path_factory):
-    if w.compiler() is None:
-        pytest.skip("no C compiler: neither $CC nor cc is on PATH")
-    try:
-        w.libpython()
-    except FileNotFoundError as exc:
-        pytest.skip(str(exc))
-    return w.compile_host(tmp_path_factory.mktemp("c_host"))
+    return w.host_or_skip(tmp_path_factory.mktemp("c_host"))
 
 
 @pytest.fixture(scope="module")

@@ -58,13 +58,7 @@ def run_master(algorithm, lag_steps, tmp_path):
 
 @pytest.fixture(scope="module")
 def host(tmp_path_factory):
-    if w.compiler() is None:
-        pytest.skip("no C compiler: neither $CC nor cc is on PATH")
-    try:
-        w.libpython()
-    except FileNotFoundError as exc:
-        pytest.skip(str(exc))
-    return w.compile_host(tmp_path_factory.mktemp("c_host"))
+    return w.host_or_skip(tmp_path_factory.mktemp("c_host"))
 
 
 def test_gauss_seidel_and_jacobi_master(tmp_path):

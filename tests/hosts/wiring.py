@@ -176,6 +176,20 @@ def compiler() -> Optional[str]:
     return shutil.which(os.environ.get("CC", "cc")) or shutil.which("cc")
 
 
+def host_or_skip(dest) -> Path:
+    """The C host compiled into ``dest`` for a test, which is skipped (saying what is missing)
+    without a C compiler or a shared libpython."""
+    import pytest
+
+    if compiler() is None:
+        pytest.skip("no C compiler: neither $CC nor cc is on PATH")
+    try:
+        libpython()
+    except FileNotFoundError as exc:
+        pytest.skip(str(exc))
+    return compile_host(dest)
+
+
 def compile_host(dest, cc: Optional[str] = None) -> Path:
     """Compile ``fmi2_host.c`` into ``dest/fmi2_host``."""
     cc = cc or compiler()
