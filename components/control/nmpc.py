@@ -411,13 +411,14 @@ class NMPC(Component):
         predicted = None
         if self.rti and state["rti"] is not None:
             r = state["rti"]
-            if not isinstance(r, dict) or set(r) != {"ref", "tau_E", "dtau_dnu"} or w is None:
-                raise ValueError(f"state.rti must be None or have the keys 'ref', 'tau_E', 'dtau_dnu' "
-                                 f"(with a warm start w), got {r!r}")
+            if not isinstance(r, dict) or set(r) != {"ref", "tau_E", "dtau_dnu", "nu_hat"} or w is None:
+                raise ValueError(f"state.rti must be None or have the keys 'ref', 'tau_E', 'dtau_dnu', "
+                                 f"'nu_hat' (with a warm start w), got {r!r}")
             predicted = {"ref": checks.finite("state.rti.ref", r["ref"], shape=(c.N, NP)).copy(),
                          "tau_E": checks.finite("state.rti.tau_E", r["tau_E"], shape=(c.N, NP)).copy(),
                          "dtau_dnu": None if r["dtau_dnu"] is None else checks.finite(
-                             "state.rti.dtau_dnu", r["dtau_dnu"], shape=(c.N, 9)).copy()}
+                             "state.rti.dtau_dnu", r["dtau_dnu"], shape=(c.N, 9)).copy(),
+                         "nu_hat": checks.finite("state.rti.nu_hat", r["nu_hat"], shape=(NX - NP,)).copy()}
         self.cpd.set_state(state["cpd"])
         self._held = held
         self._w, self._plan, self._lam_x, self._lam_g = w, plan, lam_x, lam_g
@@ -580,11 +581,16 @@ class NMPC(Component):
         self._generation += 1
         self._decisions.clear()
         if self.rti:
-            self._prepare(self._predict(d.tables) if self._w is not None else None)
+            self._prepare(self._predict(d.tables, x_hat) if self._w is not None else None)
 
-    def _predict(self, tables) -> Dict[str, Optional[np.ndarray]]:
+    def _predict(self, tables, x_hat) -> Dict[str, Optional[np.ndarray]]:
         """The next problem's parameters from this step's input tables, one row later (the
-        last row repeated where the inputs end): the RTI prepares its next QP with them."""
+        last row repeated where the inputs end): the RTI prepares its next QP with them.
+        ``nu_hat``: the velocity the tables' loads were evaluated at (this step's estimate,
+        ``components.dswp``), which their Jacobian ``dtau_dnu`` is relative to: the stage
+        loads tau_E,k + J_k (nu_k - nu_hat) then predict the next step's, whose tables are
+        evaluated at the next estimate (not at the plan's next velocity: that pairs this
+        step's loads with another velocity, off by J times one step's change of nu)."""
         N = self.N
         ref_all, tau_all, jac_all = tables
         rows = np.arange(1, N + 1)
@@ -597,7 +603,7 @@ class NMPC(Component):
             jac = jac if jac.any() else None
         return {"ref": later(ref_all, 1),
                 "tau_E": later(tau_all, 0) if tau_all is not None else np.zeros((N, NP)),
-                "dtau_dnu": jac}
+                "dtau_dnu": jac, "nu_hat": np.array(x_hat[3:], dtype=float)}
 
     def _prepare(self, predicted) -> None:
         """The RTI's preparation of the next QP at the warm start (``nmpc_rti``)."""
@@ -605,7 +611,7 @@ class NMPC(Component):
         self.ocp.prepared = None
         if predicted is not None:
             self.ocp.prepare(self._w, predicted["ref"], predicted["tau_E"], self._mu_prev,
-                             predicted["dtau_dnu"], self._w[self.layout.x[0][3:]],
+                             predicted["dtau_dnu"], predicted["nu_hat"],
                              self._lam_g[NX * (self.N + 1)])
 
     # -- convenience ------------------------------------------------------------------------

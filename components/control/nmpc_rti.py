@@ -31,6 +31,14 @@ feedback, when the new estimate and preview arrive, only forms the gradient and 
 the deviations (x_hat - x_bar_0, the reference's, the load's; first order, exact in the
 reference and the initial state), solves the QP from the last active set and expands the
 plan: a few matrix-vector products and DAQP's warm-started solve with H already factorised.
+The predicted loads are this step's tables relative to this step's estimate's velocity (the
+one the DSWP evaluated them at). The load Jacobian J_k enters the QP's matrices, which the
+feedback does not correct, and a velocity-dependent preview (the consistent physics'
+relative Munk moment and drag) gives a new one with every estimate: a preparation made with
+another J is redone in the feedback on the new inputs (``RtiSolver.prepared_for``), so with
+the load Jacobian the whole step runs after the measurement. Measured (docs/results.md, "The
+real-time NMPC"): linearising with the last step's J lost control in W1 and W2 where the
+RTI linearised with the new one keeps it.
 
 Hessian regularisation. The slacks enter the cost linearly (exact penalties), so the
 condensed Hessian is singular in them; the QP adds ``SLACK_PROXIMAL`` ds^2 (and per slack of
@@ -184,6 +192,7 @@ class Prepared:
     loads: np.ndarray          # (N, 3) the stage loads it used
     ref: np.ndarray            # (N, 3) the reference r_1..r_N it used
     mu_prev: np.ndarray        # (3,)
+    jac: Optional[np.ndarray]  # (N, 9) the load's velocity Jacobian it used (None: held loads)
     G: np.ndarray              # (N + 1, 6, 3 N + 6 + 3 N + 1): dx_k in [du, dx_0, dl, 1]
     YuW: np.ndarray            # (n_u, 3 N): Yu^T W, the pose rows of G's du columns weighted
     g_const: np.ndarray        # (nz,) gradient at zero deviations, less the pose term
@@ -345,7 +354,8 @@ class RtiOcp:
             rows[1:1 + n, self.i_sigma:] = -np.eye(n)
             rows[1 + n:, self.i_sigma:] = -np.eye(n)
         return Prepared(w_bar=np.array(w_bar), loads=loads, ref=np.array(ref), mu_prev=np.array(mu_prev),
-                        G=G, YuW=YuW, g_const=g_const, a_f=d_bar, H=H, A=rows, lb=lb, ub=ub)
+                        jac=None if jac is None else np.array(jac), G=G, YuW=YuW, g_const=g_const, a_f=d_bar,
+                        H=H, A=rows, lb=lb, ub=ub)
 
     def qp_data(self, prep: Prepared, x_hat, ref, loads, mu_prev):
         """The QP's gradient and row bounds at the new inputs, and the affine part of the
@@ -473,6 +483,20 @@ class RtiSolver:
         self._load(self.prepared)
         self.prepare_time = time.perf_counter() - t0
 
+    @staticmethod
+    def prepared_for(prep: Prepared, w0, jac) -> bool:
+        """Whether the feedback on ``prep`` is the RTI step at w0 with the load Jacobian jac
+        (module docstring, "Preparation and feedback"): the same linearisation point and the
+        same Jacobian. The feedback corrects the QP's vectors for the new estimate, reference
+        and loads; the Jacobian enters its matrices (A_k + D_k J_k), and a velocity-dependent
+        preview's changes with the estimate each step (``components.dswp``), so a preparation
+        made with another one is redone on the new inputs."""
+        if not np.array_equal(prep.w_bar, w0):
+            return False
+        if prep.jac is None or jac is None:
+            return prep.jac is None and jac is None
+        return np.array_equal(prep.jac, jac)
+
     def _qp(self, prep: Prepared, x_hat, ref, loads, mu_prev, sense):
         """One QP at the new inputs: (z, lam, exitflag, aff, iterations); a warm start that
         fails is retried cold once."""
@@ -564,7 +588,7 @@ class RtiSolver:
         if c.solver == "rti" and w0 is not None:
             w0 = np.asarray(w0, dtype=float)
             prep, extra = self.prepared, self.prepare_time
-            if prep is None or not np.array_equal(prep.w_bar, w0):      # not prepared for w0
+            if prep is None or not self.prepared_for(prep, w0, jac):
                 prep = self.ocp.prepare(w0, ref, tau_E, mu_prev, jac, x_hat[3:], lam_g[NX * (c.N + 1)])
                 extra = 0.0
             z, aff, lam, status, _ = self._step(prep, x_hat, ref, tau_E, mu_prev, jac, lam_x, lam_g)

@@ -211,6 +211,45 @@ def test_the_split_is_first_order_in_the_prediction_error():
     assert 0.0 < diffs[1] < 1e-3 and diffs[2] / diffs[1] == pytest.approx(2.0, rel=0.25)
 
 
+@pytest.mark.parametrize("load", ["affine", "bilinear"])
+def test_the_feedback_is_the_rti_step_on_a_velocity_dependent_preview(load):
+    """The consistent physics' preview (``components.dswp``): the loads tau_pred at the
+    estimate's velocity nu_hat and their Jacobian dtau_dnu there, with the estimate's
+    velocity swinging from step to step. The RTI's controls against the RTI prepared on the
+    new inputs (an independent path: ``solve`` linearising at the warm start itself).
+    "affine": a load tau0_k + J (nu - nu_0), so the stage loads tau_pred[k] + J (nu_k -
+    nu_hat) do not depend on the estimate: the preparation's prediction (this step's tables
+    one row later, relative to this step's nu_hat) is exact and the feedback on it equal to
+    rounding. "bilinear": a Munk-like moment k (u - u_p)(w - w_p), whose Jacobian moves with
+    the estimate: a preparation made with the last step's Jacobian is redone, equal again."""
+    nu_0 = np.array([0.1, 0.0, 0.0])
+    split, fresh = (NMPC(solver="rti", timing=False) for _ in range(2))
+    rows = np.arange(51)
+    diffs = []
+    for k in range(10):
+        t = 0.1 * k
+        x = X0 + np.array([0.05 * np.cos(0.3 * k), -0.03, 0.04 * (-1) ** k, 0.2 * (-1) ** k, 0.1, 0.6 * (-1) ** k])
+        phase = 0.06 * (k + rows)
+        tau0 = np.column_stack([20 * np.sin(phase), -15 * np.cos(phase), 2.0 * np.sin(phase)])
+        if load == "affine":
+            J = np.array([[-8.0, 0.0, 0.5], [0.0, -12.0, 0.0], [0.4, -3.0, -0.3]])
+            tau, jac = tau0 + J @ (x[3:] - nu_0), np.tile(J.ravel(), 51)
+        else:
+            u_rel, w_rel = x[3] - 0.3 * np.cos(phase), x[4] - 0.3 * np.sin(phase)
+            tau = tau0 + np.column_stack([0 * rows, 0 * rows, 9.0 * u_rel * w_rel])
+            jac = np.column_stack([np.zeros((51, 6)), 9.0 * w_rel, 9.0 * u_rel, 0 * rows]).ravel()
+        given = {"x_hat": x,
+                 "x_ref_horizon": np.column_stack([50 + 0.01 * (k + rows), 8.0 + 0 * rows, 0 * rows]).ravel(),
+                 "tau_pred": tau.ravel(), "dtau_dnu": jac, "preview_valid": np.array([1.0])}
+        fresh.ocp.prepared = None               # solve() prepares on the inputs it is given
+        a, b = split.output(t, given), fresh.output(t, given)
+        assert a["stats"][2] == b["stats"][2] == nmpc_ocp.SOLVED
+        diffs.append(np.abs(a["mu"] - b["mu"]).max())
+        for c in (split, fresh):
+            c.advance(t, 0.1, given)
+    assert max(diffs) < 1e-9
+
+
 @pytest.mark.slow
 def test_rti_follows_ipopt_in_a_closed_loop():
     """The RTI's controls against IPOPT's in the same closed loop (the square mission's first
