@@ -19,7 +19,9 @@ its problems hard: hundreds of fallbacks per run, in-process measurement).
 ``solver="rti"`` is the real-time iteration of ``components.control.nmpc_rti``: one
 Gauss-Newton SQP step per sample on the same problem, the QP condensed to the controls and
 solved by DAQP from the last active set, its preparation in ``advance`` (after the control is
-applied) and only the QP's feedback in ``output``; ``solver="sqp"`` iterates the same step
+applied) and only the QP's feedback in ``output`` (with the load's velocity Jacobian, whose
+next value the preparation cannot know, the whole step in ``output``: ``nmpc_rti``,
+"Preparation and feedback"); ``solver="sqp"`` iterates the same step
 to convergence (its first control equals IPOPT's to 1e-6 relative, ``benchmarks/bench_rti.py``).
 The soft state set X (``pitch_max``, ``pitch_rate_max``, ``soft_weight``; ``nmpc_ocp``) is
 available with every solver; ``ROBUST`` is the configuration beyond the paper that uses it.
