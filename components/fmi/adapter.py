@@ -347,6 +347,9 @@ class ComponentSlave(Fmi2Slave):
             self._register_port(port, Fmi2Causality.output, me)
         self.default_experiment = DefaultExperiment(0.0, self.DEFAULT_STOP, self._default_step())
         _LIVE.add(self)
+        # The model's imports (CasADi) are loaded by now: a host that instantiates and exits
+        # without initialising gets the clean exit path too (components/fmi/teardown.py).
+        teardown.protect_exit()
 
     @staticmethod
     def _blocks(ports):

@@ -190,10 +190,11 @@ def test_a_host_that_exits_without_freeing_the_fmus_exits_cleanly(host, tmp_path
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("how", ["no-free", "no-terminate"])
+@pytest.mark.parametrize("how", ["no-free", "no-terminate", "instantiated-only"])
 def test_an_fmpy_host_that_exits_without_freeing_the_fmus_exits_cleanly(tmp_path, how):
     """The same in a Python host: FMPy instances of the Vehicle and NMPC FMUs stepped and left
-    allocated (and not terminated) when the interpreter exits."""
+    allocated (and not terminated) when the interpreter exits, or only instantiated (a host
+    that looked at an FMU and stopped: the exit path is set up at instantiation too)."""
     import subprocess
     import sys
 
@@ -209,7 +210,11 @@ def test_an_fmpy_host_that_exits_without_freeing_the_fmus_exits_cleanly(tmp_path
         "    md = read_model_description(path)\n"
         "    f = FMU2Slave(guid=md.guid, unzipDirectory=extract(path),\n"
         "                  modelIdentifier=md.coSimulation.modelIdentifier, instanceName='x')\n"
-        "    f.instantiate(); f.setupExperiment(startTime=0.0)\n"
+        "    f.instantiate()\n"
+        "    if sys.argv[1] == 'instantiated-only':\n"
+        "        keep.append(f)\n"
+        "        continue\n"
+        "    f.setupExperiment(startTime=0.0)\n"
         "    f.enterInitializationMode(); f.exitInitializationMode()\n"
         "    for k in range(3):\n"
         "        f.doStep(0.1 * k, 0.1)\n"
