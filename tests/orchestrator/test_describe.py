@@ -86,3 +86,19 @@ def test_describe_all_lists_each_scalar_on_its_own_line(project_fmu_dir, capsys)
     rows = _table(capsys.readouterr().out)
     assert list(rows) == [v.name for v in md.modelVariables]
     assert rows["tau_pred[50].M"][1:4] == ["output", "Real", "N.m"]
+
+
+def test_describe_states_each_bounded_parameters_maximum_as_the_model_description_declares_it(
+        project_fmu_dir, capsys):
+    # FMPy's own reading of the max attribute, not the master's
+    for name in ("NMPC", "DSWP", "WaveField"):
+        path = project_fmu_dir / f"{name}.fmu"
+        bounded = {v.name: v for v in read_model_description(str(path)).modelVariables
+                   if v.causality == "parameter" and v.max is not None}
+        assert bounded, name
+        assert cli.main(["describe", str(path)]) == 0
+        rows = _table(capsys.readouterr().out)
+        for var, v in bounded.items():
+            bound = int(v.max) if v.type == "Integer" else float(v.max)
+            text = " ".join(rows[var][4:])
+            assert f"at most {bound}" in text or f"<= {bound}" in text, (name, var, text)
