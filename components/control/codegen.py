@@ -151,14 +151,15 @@ def _locked(path: Path):
                 fcntl.flock(f.fileno(), fcntl.LOCK_UN)
 
 
-def library(source: str, name: str) -> Path:
-    """The shared library compiled from ``source``: from the cache once verified, or compiled
-    into it (module docstring)."""
+def library(source: str, name: str, flags: Sequence[str] = ()) -> Path:
+    """The shared library compiled from ``source`` with ``FLAGS`` and then ``flags``: from the
+    cache once verified, or compiled into it (module docstring)."""
     import casadi
     cc = compiler()
     if cc is None:
         raise CodegenError("no C compiler found (set CC, or install gcc)")
-    key = hashlib.sha256("\0".join([source, " ".join(cc), " ".join(FLAGS), casadi.__version__,
+    flags = (*FLAGS, *flags)
+    key = hashlib.sha256("\0".join([source, " ".join(cc), " ".join(flags), casadi.__version__,
                                     platform.machine()]).encode()).hexdigest()
     folder = private_cache_dir()
     stem = f"{name}_{key[:24]}"
@@ -175,7 +176,7 @@ def library(source: str, name: str) -> Path:
                 src = Path(tmp) / f"{name}.c"
                 src.write_text(source)
                 out = Path(tmp) / f"{name}.so"
-                cmd = [*cc, *FLAGS, str(src), "-o", str(out), "-lm"]
+                cmd = [*cc, *flags, str(src), "-o", str(out), "-lm"]
                 try:
                     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=COMPILE_TIMEOUT)
                 except subprocess.TimeoutExpired:

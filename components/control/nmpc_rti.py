@@ -23,14 +23,16 @@ and 4 N rows with the soft state set.
 
 Preparation and feedback (the real-time split). What depends only on the linearisation point
 and the parameters known one step ahead is done in the preparation, right after the previous
-control has been applied (the NMPC's ``advance``): the Jacobians (one call of a compiled,
-cached CasADi function, ``codegen``), the condensing (numpy), the condensed Hessian and its
-factorisation inside DAQP. The parameters of the next problem are predicted from this step's
+control has been applied (the NMPC's ``advance``): the Jacobians, the condensing, the
+condensed Hessian (one call of compiled C, ``rti_kernel``, with the generated CasADi
+Jacobians in the same cached library, ``codegen``) and its factorisation inside DAQP. The parameters of the next problem are predicted from this step's
 inputs, one row later (the reference, the preview and its Jacobian at t + (k + 1) dt). The
 feedback, when the new estimate and preview arrive, only forms the gradient and bounds from
 the deviations (x_hat - x_bar_0, the reference's, the load's; first order, exact in the
 reference and the initial state), solves the QP from the last active set and expands the
-plan: a few matrix-vector products and DAQP's warm-started solve with H already factorised.
+plan: a few matrix-vector products (compiled, ``rti_kernel``) and DAQP's warm-started solve
+with H already factorised. Without a compiler both run in numpy, to the same numbers up
+to rounding (tested).
 The predicted loads are this step's tables relative to this step's estimate's velocity (the
 one the DSWP evaluated them at). The load Jacobian J_k enters the QP's matrices, which the
 feedback does not correct, and a velocity-dependent preview (the consistent physics'
@@ -73,7 +75,7 @@ import numpy as np
 
 from .. import caches
 from ..vehicle.compiled import NumericFunction
-from . import codegen
+from . import codegen, rti_kernel
 from .nmpc_ocp import (FAILED, INFEASIBLE, ITERATION_LIMIT, NP, NU, NX, SOLVED, Layout, OcpConfig,
                        Solution, shooting_step)
 
@@ -102,63 +104,25 @@ def _linearisation(c: OcpConfig):
     return stage.map("rti_lin", "serial", c.N, [], [])
 
 
-def _compiled(function, name: str):
-    """``function`` compiled into the disk cache (``codegen``) and loaded; raises CodegenError."""
+def _compiled(function, build):
+    """``function`` loaded from the library ``build()`` compiles into the disk cache
+    (``codegen``; a library that will not load is rebuilt once), with what ``build``
+    returned; raises CodegenError."""
     import casadi
-    source = codegen.generate_source([function], name)
     for attempt in range(2):
-        path = codegen.library(source, name)
+        built = build()
+        path = built.path if hasattr(built, "path") else built
         try:
-            return casadi.external(function.name(), str(path))
+            return casadi.external(function.name(), str(path)), built
         except RuntimeError as e:
-            codegen.discard(path)
+            codegen.discard(path, str(e))
             if attempt:
                 raise codegen.CodegenError(f"cannot load {path}: {e}") from e
 
 
-CONDENSE_C = r"""
-/* Condensing of the linearised shooting steps (components/control/nmpc_rti.py, prepare):
-   dx_{k+1} = A_k dx_k + B_k du_k + D_k dl_k + c_k, dx_0 = [0 I 0 0], over the columns
-   [du (3 N), dx_0 (6), dl (3 N), 1]; at stage k only du_j, dl_j of j < k, dx_0 and 1 are
-   nonzero, and only those are computed (the rest of G stays as given: zero). G: (N + 1) x 6
-   x (6 N + 7), row-major, G[0] set on entry. A: N x 6 x 6, B, D: N x 6 x 3, gaps: N x 6. */
-static void range_update(double *row, const double *A_row, const double *G_prev, int nc, int from, int to)
-{
-    for (int j = from; j < to; ++j)
-        row[j] = 0.0;
-    for (int l = 0; l < 6; ++l) {
-        const double a = A_row[l];
-        const double *src = G_prev + l * nc;
-        for (int j = from; j < to; ++j)
-            row[j] += a * src[j];
-    }
-}
-
-void rti_condense(int N, const double *A, const double *B, const double *D, const double *gaps, double *G)
-{
-    const int nu = 3 * N, nc = 6 * N + 7, x0 = nu, l0 = nu + 6, one = nc - 1;
-    for (int k = 0; k < N; ++k) {
-        const double *Gk = G + (long)k * 6 * nc;
-        double *Gn = G + (long)(k + 1) * 6 * nc;
-        for (int i = 0; i < 6; ++i) {
-            double *row = Gn + i * nc;
-            const double *A_row = A + 36 * k + 6 * i;
-            range_update(row, A_row, Gk, nc, 0, 3 * k);
-            range_update(row, A_row, Gk, nc, x0, x0 + 6 + 3 * k);
-            range_update(row, A_row, Gk, nc, one, one + 1);
-            row[one] += gaps[6 * k + i];
-            for (int j = 0; j < 3; ++j) {
-                row[3 * k + j] = B[18 * k + 3 * i + j];
-                row[l0 + 3 * k + j] = D[18 * k + 3 * i + j];
-            }
-        }
-    }
-}
-"""
-
-
 def condense_numpy(A, B, D, gaps, G) -> np.ndarray:
-    """``CONDENSE_C``'s recursion in numpy (the fallback without a compiler, and its test)."""
+    """The condensing recursion (module docstring) on G with G[0] set: the numpy path's, and
+    the reference of the compiled one (``rti_kernel``)."""
     N = len(A)
     n_u = NU * N
     for k in range(N):
@@ -167,21 +131,6 @@ def condense_numpy(A, B, D, gaps, G) -> np.ndarray:
         G[k + 1, :, n_u + NX + NU * k:n_u + NX + NU * (k + 1)] = D[k]
         G[k + 1, :, -1] += gaps[k]
     return G
-
-
-def _condense_library():
-    """``CONDENSE_C`` compiled into the disk cache (``codegen``) and loaded with ctypes."""
-    import ctypes
-    path = codegen.library(CONDENSE_C, "nmpc_rti_condense")
-    try:
-        lib = ctypes.CDLL(str(path))
-    except OSError as e:
-        codegen.discard(path)
-        raise codegen.CodegenError(f"cannot load {path}: {e}") from e
-    f = lib.rti_condense
-    f.argtypes = [ctypes.c_int] + [ctypes.c_void_p] * 5
-    f.restype = None
-    return f
 
 
 @dataclasses.dataclass
@@ -201,29 +150,24 @@ class Prepared:
     A: np.ndarray              # rows: terminal disc, then the state set's (4 N)
     lb: np.ndarray             # bounds on z (the feedback adds the rows')
     ub: np.ndarray
+    xn: Optional[np.ndarray] = None     # (N, 6) the shooting steps F at w_bar (compiled path)
+    block: Optional[np.ndarray] = None  # the compiled path's memory of all the above
+    address: int = 0                    # and its address
 
 
 class RtiOcp:
     """The QP engine and the RTI / SQP solve for one :class:`OcpConfig` (``solver`` "rti" or
     "sqp"). The compiled linearisation is shared per process (``rti_ocp``); each controller
-    makes its own :class:`RtiSolver` with the DAQP workspace."""
+    makes its own :class:`RtiSolver` with the DAQP workspace.
 
-    def __init__(self, config: OcpConfig):
+    With ``codegen`` the QP's preparation and feedback run compiled (``rti_kernel``: the
+    fast path, ``kernel`` set); ``compiled_step=False``, or no compiler, takes the numpy
+    path, whose arithmetic the compiled one reproduces to rounding."""
+
+    def __init__(self, config: OcpConfig, compiled_step: bool = True):
         import casadi
         self.config = c = config
         self.layout = Layout(c.N, c.n_soft)
-        lin = _linearisation(c)
-        self.compiled, self.codegen_error = False, None
-        function = None
-        if c.codegen:
-            try:
-                function = _compiled(lin, "nmpc_rti")
-                self.compiled = True
-            except codegen.CodegenError as e:
-                self.codegen_error = str(e)
-        if function is None:
-            function = lin.expand() if isinstance(lin, casadi.Function) else lin
-        self.function = function
         N = c.N
         self.n_u = NU * N
         self.soft_terminal = c.terminal == "soft"
@@ -248,36 +192,35 @@ class RtiOcp:
         self.cols_x0 = slice(self.n_u, self.n_u + NX)
         self.cols_l = slice(self.n_u + NX, 2 * self.n_u + NX)
         self.n_cols = 2 * self.n_u + NX + 1
-        self._call = NumericFunction(function)
         # w's index of each z (du, ds, dsigma): the bounds' multipliers in the NLP's layout.
         self._z_of_w = np.concatenate([self.layout.u.ravel(), [self.layout.s] if self.soft_terminal else [],
                                        self.layout.sigma.ravel()]).astype(int)
-        self._condense_c = None
         self._G0 = np.zeros((N + 1, NX, self.n_cols))
         self._G0[0, :, self.cols_x0] = np.eye(NX)
-        # The compiled recursion works in place on these (their addresses passed once made);
-        # it writes only the nonzero part of G, the rest stays zero from here.
-        self._buffers = [np.zeros((N, NX, NX)), np.zeros((N, NX, NU)), np.zeros((N, NX, NP)), np.zeros((N, NX)),
-                         self._G0.copy()]
-        self._pointers = [b.ctypes.data for b in self._buffers]
-        if c.codegen and self.compiled:
+
+        lin = _linearisation(c)
+        self.compiled, self.codegen_error, self.kernel = False, None, None
+        function = None
+        if c.codegen:
+            consts = {"H_const": self.H_const, "R_grad": self.R_grad, "Rd0": self.Rd0, "W": self.W,
+                      "scalars": [c.terminal_weight, c.soft_weight, c.terminal_radius],
+                      "soft_max": self.soft_max}
             try:
-                self._condense_c = _condense_library()
+                source = codegen.generate_source([lin], "nmpc_rti")
+                if compiled_step:
+                    function, self.kernel = _compiled(lin, lambda: rti_kernel.Kernel(
+                        source, N=N, n_sigma=self.n_sigma, soft_terminal=self.soft_terminal, consts=consts))
+                else:
+                    function, _ = _compiled(lin, lambda: codegen.library(source, "nmpc_rti"))
+                self.compiled = True
             except codegen.CodegenError as e:
                 self.codegen_error = str(e)
+        if function is None:
+            function = lin.expand() if isinstance(lin, casadi.Function) else lin
+        self.function = function
+        self._call = NumericFunction(function)
 
     # -- linearisation and condensing --------------------------------------------------------
-    def _condense(self, A, B, D, gaps) -> np.ndarray:
-        """The recursion of ``CONDENSE_C`` (compiled), or its numpy twin without a compiler:
-        G (N + 1, 6, 6 N + 7), dx_k over [du, dx_0, dl, 1] (a fresh array)."""
-        if self._condense_c is not None:
-            bufs = self._buffers
-            for buf, a in zip(bufs[:4], (A, B, D, gaps)):
-                buf[...] = a
-            self._condense_c(self.config.N, *self._pointers)
-            return bufs[4].copy()
-        return condense_numpy(A, B, D, gaps, self._G0.copy())
-
     def linearise(self, w_bar, loads):
         """(X_next (N, 6), A (N, 6, 6), B (N, 6, 3), D (N, 6, 3)) at w_bar with the held
         stage loads (N, 3)."""
@@ -308,8 +251,10 @@ class RtiOcp:
     def prepare(self, w_bar, ref, tau_E, mu_prev, jac=None, nu_hat=None, lam_f: float = 0.0,
                 lin=None) -> Prepared:
         """Linearise at w_bar with these parameters (or take ``lin``, :meth:`linearise`'s
-        result there), condense, assemble H and the constant parts of the gradient and the
-        rows (module docstring)."""
+        result there; the compiled path linearises itself), condense, assemble H and the
+        constant parts of the gradient and the rows (module docstring)."""
+        if self.kernel is not None:
+            return self._prepare_compiled(w_bar, ref, tau_E, mu_prev, jac, nu_hat, lam_f)
         c, lay, N = self.config, self.layout, self.config.N
         loads = self.stage_loads(w_bar, tau_E, jac, nu_hat)
         xn, A, B, D = self.linearise(w_bar, loads) if lin is None else lin
@@ -318,7 +263,7 @@ class RtiOcp:
             A[:, :, 3:] += np.einsum("kil,klj->kij", D, jac.reshape(-1, 3, 3))
         X = lay.states(w_bar)
         gaps = xn - X[1:]
-        G = self._condense(A, B, D, gaps)
+        G = condense_numpy(A, B, D, gaps, self._G0.copy())
         Yu = G[1:, :NP, self.cols_u].reshape(NP * N, self.n_u)
         YuW = (Yu * self.W[:, None]).T
         H = self.H_const.copy()
@@ -357,9 +302,31 @@ class RtiOcp:
                         jac=None if jac is None else np.array(jac), G=G, YuW=YuW, g_const=g_const, a_f=d_bar,
                         H=H, A=rows, lb=lb, ub=ub)
 
+    def _prepare_compiled(self, w_bar, ref, tau_E, mu_prev, jac, nu_hat, lam_f) -> Prepared:
+        """:meth:`prepare` by ``rti_kernel``: the Prepared's arrays are views of one block."""
+        v, flag = self.kernel.prepare(w_bar, tau_E, jac, nu_hat, ref, mu_prev, lam_f)
+        if flag < 0:                # no matrices computed: the QP fails as one not finite
+            v["H"][...] = np.nan
+        return Prepared(w_bar=v["w_bar"], loads=v["loads"], ref=v["ref"], mu_prev=v["mu_prev"],
+                        jac=None if jac is None else np.array(jac), G=v["G"], YuW=None, g_const=v["g_const"],
+                        a_f=v["d_bar"], H=v["H"], A=v["A"], lb=v["lb"], ub=v["ub"], xn=v["xn"],
+                        block=v["block"], address=v["address"])
+
+    def qp_vectors(self, prep: Prepared, x_hat, ref, loads, mu_prev):
+        """DAQP's data at the new inputs: (gradient, upper and lower bounds of [z, rows], the
+        affine part of the predicted states (N + 1, 6))."""
+        if prep.block is not None:
+            return self.kernel.feedback(prep.address, x_hat, loads, ref, mu_prev)
+        g, b_up, aff = self.qp_data(prep, x_hat, ref, loads, mu_prev)
+        return (g, np.concatenate([prep.ub, b_up]), np.concatenate([prep.lb, np.full(self.n_rows, -DAQP_INF)]),
+                aff)
+
     def qp_data(self, prep: Prepared, x_hat, ref, loads, mu_prev):
         """The QP's gradient and row bounds at the new inputs, and the affine part of the
         predicted states (N + 1, 6) (module docstring, "feedback")."""
+        if prep.block is not None:
+            g, b_up, _, aff = self.kernel.feedback(prep.address, x_hat, loads, ref, mu_prev)
+            return g, b_up[self.nz:], aff
         c, lay, N = self.config, self.layout, self.config.N
         X = lay.states(prep.w_bar)
         delta = np.empty(self.n_cols - self.n_u)
@@ -389,6 +356,8 @@ class RtiOcp:
 
     def expand(self, prep: Prepared, z, aff) -> np.ndarray:
         """The new iterate w_bar + dw from the QP's solution z."""
+        if prep.block is not None:
+            return self.kernel.expand(prep.address, z, None, aff)[0]
         lay = self.layout
         dx = aff + (prep.G.reshape(-1, self.n_cols)[:, :self.n_u] @ z[:self.n_u]).reshape(aff.shape)
         w = prep.w_bar.copy()
@@ -399,6 +368,12 @@ class RtiOcp:
         if self.n_sigma:
             w[lay.sigma] = np.maximum(w[lay.sigma] + z[self.i_sigma:].reshape(-1, 2), 0.0)
         return w
+
+    def expand_with_multipliers(self, prep: Prepared, z, lam, aff):
+        """(w, lam_x, lam_g): :meth:`expand` and :meth:`multipliers` together."""
+        if prep.block is not None:
+            return self.kernel.expand(prep.address, z, lam, aff)
+        return (self.expand(prep, z, aff), *self.multipliers(lam))
 
     def merit(self, w, x_next, x_hat, ref, mu_prev) -> float:
         """The L1 exact-penalty merit function of the SQP's line search: the cost plus
@@ -432,6 +407,8 @@ class RtiOcp:
     def active_set(self, lam_x, lam_g) -> np.ndarray:
         """DAQP's initial working set from NLP-layout multipliers (nonzero: active; negative:
         at its lower bound)."""
+        if self.kernel is not None:
+            return self.kernel.active_set(lam_x, lam_g)
         lam = np.concatenate([lam_x[self._z_of_w], lam_g[NX * (self.config.N + 1):]])
         return ((lam != 0.0) * DAQP_ACTIVE | (lam < 0.0) * DAQP_LOWER).astype(np.int32)
 
@@ -500,10 +477,7 @@ class RtiSolver:
     def _qp(self, prep: Prepared, x_hat, ref, loads, mu_prev, sense):
         """One QP at the new inputs: (z, lam, exitflag, aff, iterations); a warm start that
         fails is retried cold once."""
-        ocp = self.ocp
-        g, b_up, aff = ocp.qp_data(prep, x_hat, ref, loads, mu_prev)
-        ub = np.concatenate([prep.ub, b_up])
-        lb = np.concatenate([prep.lb, np.full(ocp.n_rows, -DAQP_INF)])
+        g, ub, lb, aff = self.ocp.qp_vectors(prep, x_hat, ref, loads, mu_prev)
         iterations = 0
         for start in (sense, None):
             if start is None:
@@ -546,17 +520,29 @@ class RtiSolver:
         backtracking until the merit function decreases: (w, lam_x, lam_g, status, steps)."""
         ocp, c = self.ocp, self.config
         nu_hat = x_hat[3:]
-        lin = ocp.linearise(w, ocp.stage_loads(w, tau_E, jac, nu_hat))
-        phi = ocp.merit(w, lin[0], x_hat, ref, mu_prev)
+        i_f = NX * (c.N + 1)            # the terminal row's multiplier in lam_g
+
+        def at(w, lam_f):
+            """x_next at w and what the QP there needs: the compiled path prepares the whole
+            QP (its linearisation gives x_next; an accepted step's is the next QP's), the
+            numpy path linearises."""
+            if ocp.kernel is not None:
+                prep = ocp.prepare(w, ref, tau_E, mu_prev, jac, nu_hat, lam_f)
+                return prep.xn, prep
+            lin = ocp.linearise(w, ocp.stage_loads(w, tau_E, jac, nu_hat))
+            return lin[0], lin
+        x_next, here = at(w, lam_g[i_f])
+        phi = ocp.merit(w, x_next, x_hat, ref, mu_prev)
         dz = np.inf
         for steps in range(max_iter + 1):
-            gap = max(float(np.max(np.abs(lin[0] - self.layout.states(w)[1:]))),
+            gap = max(float(np.max(np.abs(x_next - self.layout.states(w)[1:]))),
                       float(np.max(np.abs(self.layout.states(w)[0] - x_hat))))
             if dz <= c.tol_du and gap <= c.tol:
                 return w, lam_x, lam_g, SOLVED, steps
             if steps == max_iter:
                 break
-            prep = ocp.prepare(w, ref, tau_E, mu_prev, jac, nu_hat, lam_g[NX * (c.N + 1)], lin=lin)
+            prep = here if isinstance(here, Prepared) else ocp.prepare(w, ref, tau_E, mu_prev, jac, nu_hat,
+                                                                       lam_g[i_f], lin=here)
             z, aff, lam, status, _ = self._step(prep, x_hat, ref, tau_E, mu_prev, jac, lam_x, lam_g)
             if status != SOLVED:
                 return w, lam_x, lam_g, status, steps + 1
@@ -565,12 +551,12 @@ class RtiSolver:
             t = 1.0
             for _ in range(LINE_SEARCH_STEPS):
                 w_try = ocp.expand(prep, t * z, t * aff)
-                lin_try = ocp.linearise(w_try, ocp.stage_loads(w_try, tau_E, jac, nu_hat))
-                phi_try = ocp.merit(w_try, lin_try[0], x_hat, ref, mu_prev)
+                x_try, here = at(w_try, lam_g[i_f])
+                phi_try = ocp.merit(w_try, x_try, x_hat, ref, mu_prev)
                 if phi_try < phi:
                     break
                 t *= 0.5
-            w, lin, phi = w_try, lin_try, phi_try
+            w, x_next, phi = w_try, x_try, phi_try
         return w, lam_x, lam_g, ITERATION_LIMIT, max_iter
 
     def solve(self, x_hat, ref, tau_E, mu_prev, w0, lam_x0, lam_g0, dtau_dnu=None) -> Solution:
@@ -593,8 +579,7 @@ class RtiSolver:
                 extra = 0.0
             z, aff, lam, status, _ = self._step(prep, x_hat, ref, tau_E, mu_prev, jac, lam_x, lam_g)
             if status == SOLVED:
-                w = self.ocp.expand(prep, z, aff)
-                lam_x, lam_g = self.ocp.multipliers(lam)
+                w, lam_x, lam_g = self.ocp.expand_with_multipliers(prep, z, lam, aff)
             else:
                 w = w0
             steps, total = 1, time.perf_counter() - t0 + extra

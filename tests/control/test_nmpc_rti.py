@@ -87,18 +87,81 @@ def test_the_condensed_qp_is_the_cost_over_the_linearised_model():
     assert errors[0] < 1e-5 and errors[1] / errors[0] == pytest.approx(4.0, rel=0.1)
 
 
-def test_the_compiled_condensing_is_its_numpy_twin():
-    c = rti_config()
-    eng = nmpc_rti.RtiOcp(c)
-    if eng._condense_c is None:
-        pytest.skip(f"no compiled condensing on this machine: {eng.codegen_error}")
-    rng = np.random.default_rng(2)
-    A = np.eye(6) + rng.normal(0, 0.1, (N, 6, 6))
-    B, D, gaps = rng.normal(0, 1, (N, 6, 3)), rng.normal(0, 1, (N, 6, 3)), rng.normal(0, 1, (N, 6))
-    for _ in range(2):                 # the second call on the library's reused buffer
-        np.testing.assert_allclose(eng._condense(A, B, D, gaps),
-                                   nmpc_rti.condense_numpy(A, B, D, gaps, eng._G0.copy()), rtol=1e-12, atol=1e-12)
-        A, B = A[::-1].copy(), -B
+def compiled_and_numpy(c):
+    """The engine of c on the compiled path (``rti_kernel``) and on the numpy path."""
+    fast, slow = nmpc_rti.RtiOcp(c), nmpc_rti.RtiOcp(c, compiled_step=False)
+    if fast.kernel is None:
+        pytest.skip(f"no compiled step on this machine: {fast.codegen_error}")
+    assert slow.kernel is None
+    return fast, slow
+
+
+@pytest.mark.parametrize("variant", ["paper", "state set", "load jacobian", "hard terminal"])
+def test_the_compiled_step_is_the_numpy_path_to_rounding(variant):
+    """A second implementation: the compiled preparation (G, H, the rows, gradient and
+    bounds), feedback (gradient, bounds, predicted states), working set and expansion against
+    the numpy path's, at a point off the problem (gaps, an estimate off x_bar_0, slacks) and
+    inputs off the prepared ones."""
+    kw, jac = {}, None
+    if variant == "state set":
+        kw = {"pitch_max": 0.05, "pitch_rate_max": 0.3, "soft_weight": 100.0}
+    elif variant == "load jacobian":
+        kw, jac = {"load_velocity": True}, np.tile([0, 0, 3.0, 0, 0, 0, 6.0, -4.0, 0], (N, 1))
+    elif variant == "hard terminal":
+        kw = {"terminal": "hard", "terminal_radius": 0.3}
+    fast, slow = compiled_and_numpy(rti_config(**kw))
+    x_hat, ref, tau, mu_prev = problem(pitch=0.15)
+    rng = np.random.default_rng(1)
+    lay = slow.layout
+    w = slow.rollout(x_hat + [0.01, 0, 0, 0, 0, 0], tau, None)
+    w[lay.u] = rng.uniform(-0.3, 0.3, (N, 3))
+    w[lay.x[1:]] += rng.normal(0.0, 1e-3, (N, 6))          # shooting gaps
+    w[lay.s] = 0.2
+    w[lay.sigma] = rng.uniform(0.0, 0.1, lay.sigma.shape)
+    nu_hat = x_hat[3:] + 0.01
+    preps = [e.prepare(w, ref, tau, mu_prev, jac, nu_hat, 3.0) for e in (fast, slow)]
+    for name in ("loads", "G", "H", "A", "g_const", "a_f", "lb", "ub"):
+        a, b = (getattr(p, name) for p in preps)
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-14 * np.abs(b).max(), err_msg=name)
+    x1, ref1, tau1, mu1 = x_hat + 0.003, ref + 0.01, 1.1 * tau, mu_prev + 0.05
+    loads = slow.stage_loads(w, tau1, jac, x1[3:])
+    data = [e.qp_vectors(p, x1, ref1, loads, mu1) for e, p in zip((fast, slow), preps)]
+    for name, a, b in zip(("g", "bupper", "blower", "aff"), *data):
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-14 * np.abs(b).max(), err_msg=name)
+    z = rng.normal(0.0, 0.1, slow.nz)
+    lam = rng.normal(0.0, 1.0, slow.nz + slow.n_rows) * (rng.uniform(size=slow.nz + slow.n_rows) < 0.5)
+    new = [e.expand_with_multipliers(p, z, lam, d[3]) for e, p, d in zip((fast, slow), preps, data)]
+    np.testing.assert_allclose(new[0][0], new[1][0], rtol=0, atol=1e-14 * np.abs(new[1][0]).max())
+    for a, b in zip(new[0][1:], new[1][1:]):
+        assert np.array_equal(a, b)
+    assert np.array_equal(fast.active_set(*new[0][1:]), slow.active_set(*new[1][1:]))
+
+
+@pytest.mark.parametrize("solver", ["rti", "sqp"])
+def test_the_compiled_step_gives_the_numpy_paths_controls_on_recorded_problems(solver):
+    """The W1 loop's recorded inputs (``nmpc_loop.w1_top_leg``, paper weights) replayed to
+    an NMPC on each path: the same controls at every step, to rounding."""
+    from components.control import nmpc_loop
+    recorder = NMPC(solver="rti", timing=False)
+    inputs = []
+    output = recorder.output
+
+    def recording(t, given):
+        inputs.append((t, {k: np.array(v, copy=True) for k, v in given.items()}))
+        return output(t, given)
+    recorder.output = recording
+    nmpc_loop.w1_top_leg(recorder, 25)
+    controllers = [NMPC(solver=solver, timing=False) for _ in range(2)]
+    fast, slow = compiled_and_numpy(controllers[0].config)
+    controllers[0].ocp, controllers[1].ocp = nmpc_rti.RtiSolver(fast), nmpc_rti.RtiSolver(slow)
+    mu = [[], []]
+    for t, given in inputs[:-1]:
+        for c, m in zip(controllers, mu):
+            out = c.output(t, given)
+            assert out["stats"][2] == nmpc_ocp.SOLVED
+            m.append(out["mu"])
+            c.advance(t, 0.1, given)
+    assert np.abs(np.array(mu[0]) - np.array(mu[1])).max() < 1e-9
 
 
 def ipopt_first_control(config, x_hat, ref, tau, mu_prev, jac=None):
