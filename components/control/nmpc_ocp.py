@@ -259,6 +259,7 @@ class Layout:
         self.u = np.array([[stride * k + NX + i for i in range(NU)] for k in range(N)])
         self.s = stride * N + NX
         self.sigma = self.s + 1 + np.arange(n_soft).reshape(-1, 2)
+        self._shift_index = {}
 
     def states(self, w: np.ndarray) -> np.ndarray:
         """(N + 1, 6) predicted states."""
@@ -279,16 +280,20 @@ class Layout:
 
     def shift(self, w: np.ndarray, steps: int = 1) -> np.ndarray:
         """The plan (or its bound multipliers) ``steps`` steps later: drop the first stages,
-        repeat the last; the terminal slack (or its multiplier) is kept."""
-        X, U = self.states(w), self.controls(w)
+        repeat the last; the terminal slack (or its multiplier) is kept. One gather by an
+        index map made once per ``steps`` (called twice per NMPC step)."""
         n = min(steps, self.N)
-        X = np.concatenate([X[n:], np.repeat(X[-1:], n, axis=0)])
-        U = np.concatenate([U[n:], np.repeat(U[-1:], n, axis=0)])
-        sigma = None
-        if self.sigma.size:
-            S = w[self.sigma]
-            sigma = np.concatenate([S[n:], np.repeat(S[-1:], n, axis=0)])
-        return self.pack(X, U, w[self.s], sigma)
+        index = self._shift_index.get(n)
+        if index is None:
+            def later(rows):
+                return rows[np.minimum(np.arange(len(rows)) + n, len(rows) - 1)]
+            index = np.arange(self.s + 1 + self.sigma.size)
+            index[self.x] = later(self.x)
+            index[self.u] = later(self.u)
+            if self.sigma.size:
+                index[self.sigma] = later(self.sigma)
+            self._shift_index[n] = index
+        return np.asarray(w, dtype=float)[index]
 
 
 def shooting_step(config: OcpConfig):

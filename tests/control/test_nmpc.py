@@ -408,3 +408,13 @@ def test_layout_shift_drops_the_first_stage_and_keeps_the_slack():
     assert shifted[lay.s] == 7.0
     # The mapping is the decision vector's interleaving: x_0, mu_0, x_1, ...
     np.testing.assert_array_equal(w[:9], np.concatenate([X[0], U[0]]))
+    # Two stages later, and past the horizon's end; with the state set's slacks.
+    soft = Layout(3, 6)
+    S = 100.0 + np.arange(6.0).reshape(3, 2)
+    w = soft.pack(X, U, 7.0, S)
+    for steps, rows in ((2, [2, 3, 3, 3]), (5, [3, 3, 3, 3])):
+        shifted = soft.shift(w, steps)
+        np.testing.assert_array_equal(soft.states(shifted), X[rows])
+        np.testing.assert_array_equal(soft.controls(shifted), U[np.minimum(rows[:3], 2)])
+        np.testing.assert_array_equal(shifted[soft.sigma], S[np.minimum(rows[:3], 2)])
+        assert shifted[soft.s] == 7.0
