@@ -151,16 +151,19 @@ def _locked(path: Path):
                 fcntl.flock(f.fileno(), fcntl.LOCK_UN)
 
 
-def library(source: str, name: str, flags: Sequence[str] = ()) -> Path:
-    """The shared library compiled from ``source`` with ``FLAGS`` and then ``flags``: from the
-    cache once verified, or compiled into it (module docstring)."""
+def library(source: str, name: str, flags: Sequence[str] = (), libs: Sequence[str] = ()) -> Path:
+    """The shared library compiled from ``source`` with ``FLAGS`` and then ``flags``, linked
+    with ``libs`` (after the source): from the cache once verified, or compiled into it
+    (module docstring)."""
     import casadi
     cc = compiler()
     if cc is None:
         raise CodegenError("no C compiler found (set CC, or install gcc)")
     flags = (*FLAGS, *flags)
-    key = hashlib.sha256("\0".join([source, " ".join(cc), " ".join(flags), casadi.__version__,
-                                    platform.machine()]).encode()).hexdigest()
+    words = [source, " ".join(cc), " ".join(flags), casadi.__version__, platform.machine()]
+    if libs:
+        words.append(" ".join(libs))
+    key = hashlib.sha256("\0".join(words).encode()).hexdigest()
     folder = private_cache_dir()
     stem = f"{name}_{key[:24]}"
     target = folder / f"{stem}.so"
@@ -176,7 +179,7 @@ def library(source: str, name: str, flags: Sequence[str] = ()) -> Path:
                 src = Path(tmp) / f"{name}.c"
                 src.write_text(source)
                 out = Path(tmp) / f"{name}.so"
-                cmd = [*cc, *flags, str(src), "-o", str(out), "-lm"]
+                cmd = [*cc, *flags, str(src), "-o", str(out), *libs, "-lm"]
                 try:
                     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=COMPILE_TIMEOUT)
                 except subprocess.TimeoutExpired:

@@ -69,7 +69,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from typing import Dict, Optional
+from typing import Dict, NamedTuple, Optional
 
 import numpy as np
 
@@ -87,7 +87,7 @@ LINE_SEARCH_STEPS = 8           # step halvings of the SQP's line search at most
 MERIT_PENALTY = 1.0e3           # weight of the constraint violation in the merit function
 SOFT_ROWS = (2, 5)              # the state set's components: theta, q (``OcpConfig.pitch_max``)
 _DAQP_STATUS = {-1: INFEASIBLE, -4: ITERATION_LIMIT}
-DAQP_NOT_FINITE = -100          # our flag: the QP's H or A not finite (never given to DAQP)
+DAQP_NOT_FINITE = rti_kernel.NOT_FINITE    # our flag: the QP's H or A not finite (never given to DAQP)
 
 
 def _linearisation(c: OcpConfig):
@@ -153,6 +153,7 @@ class Prepared:
     xn: Optional[np.ndarray] = None     # (N, 6) the shooting steps F at w_bar (compiled path)
     block: Optional[np.ndarray] = None  # the compiled path's memory of all the above
     address: int = 0                    # and its address
+    offsets: tuple = ()                 # H's and A's in it (doubles)
 
 
 class RtiOcp:
@@ -310,7 +311,7 @@ class RtiOcp:
         return Prepared(w_bar=v["w_bar"], loads=v["loads"], ref=v["ref"], mu_prev=v["mu_prev"],
                         jac=None if jac is None else np.array(jac), G=v["G"], YuW=None, g_const=v["g_const"],
                         a_f=v["d_bar"], H=v["H"], A=v["A"], lb=v["lb"], ub=v["ub"], xn=v["xn"],
-                        block=v["block"], address=v["address"])
+                        block=v["block"], address=v["address"], offsets=v["offsets"])
 
     def qp_vectors(self, prep: Prepared, x_hat, ref, loads, mu_prev):
         """DAQP's data at the new inputs: (gradient, upper and lower bounds of [z, rows], the
@@ -413,43 +414,94 @@ class RtiOcp:
         return ((lam != 0.0) * DAQP_ACTIVE | (lam < 0.0) * DAQP_LOWER).astype(np.int32)
 
 
+class Step(NamedTuple):
+    """One QP step (``RtiSolver._step``): its status and, when solved, the QP's solution z
+    and multipliers lam, the affine part of the predicted states, the new iterate w and its
+    multipliers in the NLP's layout."""
+
+    status: int
+    z: Optional[np.ndarray] = None
+    lam: Optional[np.ndarray] = None
+    aff: Optional[np.ndarray] = None
+    w: Optional[np.ndarray] = None
+    lam_x: Optional[np.ndarray] = None
+    lam_g: Optional[np.ndarray] = None
+    iterations: int = 0
+
+
+class DaqpModel:
+    """DAQP through the daqp package (the engine without ``rti_kernel.Qp``), in ``Qp``'s
+    terms: ``load(H, A)`` (set up on the first), ``solve(f, bupper, blower, sense)``."""
+
+    def __init__(self, nz: int, n_rows: int):
+        import daqp
+        self._model = daqp.Model()
+        self._ready = False
+        self.nz, self.n_rows = nz, n_rows
+
+    def load(self, prep: "Prepared") -> int:
+        H, A = prep.H, prep.A
+        if not (np.all(np.isfinite(H)) and np.all(np.isfinite(A))):
+            return DAQP_NOT_FINITE
+        if not self._ready:
+            b = np.full(self.nz + self.n_rows, DAQP_INF)
+            flag = self._model.setup(H, np.zeros(self.nz), A, b, -b, np.zeros(b.size, dtype=np.int32))[0]
+            if flag < 0:
+                return int(flag)
+            self._ready = True
+        flag = self._model.update(H=H, A=A)
+        return 1 if flag is None or flag >= 0 else int(flag)
+
+    def solve(self, f, bupper, blower, sense):
+        self._model.update(f=f, bupper=bupper, blower=blower, sense=np.array(sense, dtype=np.int32))
+        z, _, exitflag, info = self._model.solve()
+        z, lam = np.asarray(z, dtype=float), np.asarray(info["lam"], dtype=float)
+        if exitflag == 1 and not (np.all(np.isfinite(z)) and np.all(np.isfinite(lam))):
+            exitflag = DAQP_NOT_FINITE
+        return z, lam, int(exitflag), int(info["iterations"])
+
+    def iter_limit(self, n: int) -> None:
+        settings = self._model.settings
+        settings["iter_limit"] = n
+        self._model.settings = settings
+
+    def close(self) -> None:
+        pass
+
+
 class RtiSolver:
     """One controller's RTI / SQP solver: the shared :class:`RtiOcp`, its own DAQP workspace
-    and the prepared QP (module docstring). ``solve`` has ``TrackingOcp.solve``'s contract."""
+    (in C through ``rti_kernel.Qp`` on the compiled path, else the daqp package's) and the
+    prepared QP (module docstring). ``solve`` has ``TrackingOcp.solve``'s contract."""
 
     def __init__(self, ocp: RtiOcp):
-        import daqp
         self.ocp = ocp
         self.config = ocp.config
         self.layout = ocp.layout
         self.compiled, self.codegen_error = ocp.compiled, ocp.codegen_error
-        self._daqp = daqp.Model()
-        self._daqp_ready = False
+        self._qp_in_c = ocp.kernel is not None and ocp.kernel.qp_in_c
+        self._engine = None
         self.prepared: Optional[Prepared] = None
         self._prepared_H = None     # the Prepared whose H and A DAQP holds
         self.prepare_time = 0.0
 
+    def engine(self):
+        """The DAQP workspace (made when first needed, and after :meth:`_discard`)."""
+        if self._engine is None:
+            ocp = self.ocp
+            self._engine = (rti_kernel.Qp(ocp.kernel) if self._qp_in_c else DaqpModel(ocp.nz, ocp.n_rows))
+        return self._engine
+
     def _load(self, prep: Prepared) -> int:
         """H and A into DAQP (its factorisation: the preparation's part of the QP); DAQP's
-        exit flag of it (negative: H not positive definite or DAQP refusing the data, and the
-        workspace is replaced)."""
+        exit flag of it (negative: H not positive definite or DAQP refusing the data, or not
+        finite, and the workspace is replaced)."""
         if self._prepared_H is prep:
             return 1
-        if not (np.all(np.isfinite(prep.H)) and np.all(np.isfinite(prep.A))):
+        flag = self.engine().load(prep)
+        if flag < 0:
             self._discard()
-            return DAQP_NOT_FINITE
-        if not self._daqp_ready:
-            b = np.full(self.ocp.nz + self.ocp.n_rows, DAQP_INF)
-            flag = self._daqp.setup(prep.H, np.zeros(self.ocp.nz), prep.A, b, -b,
-                                    np.zeros(b.size, dtype=np.int32))[0]
-            if flag < 0:
-                self._discard()
-                return int(flag)
-            self._daqp_ready = True
-        flag = self._daqp.update(H=prep.H, A=prep.A)
-        if flag is not None and flag < 0:
-            self._discard()
-            return int(flag)
+            return flag
         self._prepared_H = prep
         return 1
 
@@ -476,8 +528,12 @@ class RtiSolver:
 
     def _qp(self, prep: Prepared, x_hat, ref, loads, mu_prev, sense):
         """One QP at the new inputs: (z, lam, exitflag, aff, iterations); a warm start that
-        fails is retried cold once."""
-        g, ub, lb, aff = self.ocp.qp_vectors(prep, x_hat, ref, loads, mu_prev)
+        fails is retried cold once (from a fresh workspace). The compiled path forms the
+        QP's data and solves it in one call (``rti_kernel.Qp.feedback``)."""
+        fused = self._qp_in_c and prep.block is not None
+        aff = None
+        if not fused:
+            g, ub, lb, aff = self.ocp.qp_vectors(prep, x_hat, ref, loads, mu_prev)
         iterations = 0
         for start in (sense, None):
             if start is None:
@@ -487,12 +543,12 @@ class RtiSolver:
             exitflag = self._load(prep)
             if exitflag < 0:               # the QP's data itself is refused: no retry helps
                 return None, None, exitflag, aff, iterations
-            self._daqp.update(f=g, bupper=ub, blower=lb, sense=start.copy())
-            z, _, exitflag, info = self._daqp.solve()
-            iterations += int(info["iterations"])
-            z = np.asarray(z, dtype=float)
-            lam = np.asarray(info["lam"], dtype=float)
-            if exitflag == 1 and np.all(np.isfinite(z)) and np.all(np.isfinite(lam)):
+            if fused:
+                z, lam, exitflag, aff, n = self._engine.feedback(prep, x_hat, loads, ref, mu_prev, start)
+            else:
+                z, lam, exitflag, n = self._engine.solve(g, ub, lb, start)
+            iterations += n
+            if exitflag == 1:
                 break
             self._discard()
         return z, lam, exitflag, aff, iterations
@@ -500,20 +556,28 @@ class RtiSolver:
     def _discard(self) -> None:
         """A fresh DAQP workspace: one that ended a solve without an optimum is not reused
         (its factorisations are not those of the next QP's data)."""
-        import daqp
-        self._daqp = daqp.Model()
-        self._daqp_ready = False
+        if self._engine is not None:
+            self._engine.close()
+        self._engine = None
         self._prepared_H = None
 
-    def _step(self, prep: Prepared, x_hat, ref, tau_E, mu_prev, jac, lam_x, lam_g):
-        """One QP at prep's point and the new inputs: (z, aff, lam, status, QP iterations)."""
+    def _step(self, prep: Prepared, x_hat, ref, tau_E, mu_prev, jac, lam_x, lam_g) -> "Step":
+        """One QP at prep's point and the new inputs, and the iterate it gives. With DAQP in C
+        the whole feedback is one compiled call (``rti_kernel.Qp.step``: the same numbers as
+        the separate calls); a QP it fails is solved again by them (the retry from a cold
+        start, a fresh workspace)."""
         ocp = self.ocp
         loads = ocp.stage_loads(prep.w_bar, tau_E, jac, x_hat[3:])
+        if self._qp_in_c and prep.block is not None and self._load(prep) == 1:
+            done = self._engine.step(prep, x_hat, loads, ref, mu_prev, lam_x, lam_g)
+            if done is not None:
+                return Step(SOLVED, *done)
+            self._discard()
         z, lam, exitflag, aff, iterations = self._qp(prep, x_hat, ref, loads, mu_prev,
                                                      ocp.active_set(lam_x, lam_g))
-        if exitflag != 1 or not np.all(np.isfinite(z)):
-            return None, None, None, _DAQP_STATUS.get(int(exitflag), FAILED), iterations
-        return z, aff, lam, SOLVED, iterations
+        if exitflag != 1:
+            return Step(_DAQP_STATUS.get(int(exitflag), FAILED), iterations=iterations)
+        return Step(SOLVED, z, lam, aff, *ocp.expand_with_multipliers(prep, z, lam, aff), iterations)
 
     def _sqp(self, w, x_hat, ref, tau_E, mu_prev, jac, lam_x, lam_g, max_iter):
         """SQP steps from w to convergence (module docstring, "SQP"), each step shortened by
@@ -543,14 +607,14 @@ class RtiSolver:
                 break
             prep = here if isinstance(here, Prepared) else ocp.prepare(w, ref, tau_E, mu_prev, jac, nu_hat,
                                                                        lam_g[i_f], lin=here)
-            z, aff, lam, status, _ = self._step(prep, x_hat, ref, tau_E, mu_prev, jac, lam_x, lam_g)
-            if status != SOLVED:
-                return w, lam_x, lam_g, status, steps + 1
-            lam_x, lam_g = ocp.multipliers(lam)
+            step = self._step(prep, x_hat, ref, tau_E, mu_prev, jac, lam_x, lam_g)
+            if step.status != SOLVED:
+                return w, lam_x, lam_g, step.status, steps + 1
+            z, aff, lam_x, lam_g = step.z, step.aff, step.lam_x, step.lam_g
             dz = max(float(np.max(np.abs(z))), float(np.max(np.abs(aff[0]))))
             t = 1.0
             for _ in range(LINE_SEARCH_STEPS):
-                w_try = ocp.expand(prep, t * z, t * aff)
+                w_try = step.w if t == 1.0 else ocp.expand(prep, t * z, t * aff)
                 x_try, here = at(w_try, lam_g[i_f])
                 phi_try = ocp.merit(w_try, x_try, x_hat, ref, mu_prev)
                 if phi_try < phi:
@@ -577,9 +641,10 @@ class RtiSolver:
             if prep is None or not self.prepared_for(prep, w0, jac):
                 prep = self.ocp.prepare(w0, ref, tau_E, mu_prev, jac, x_hat[3:], lam_g[NX * (c.N + 1)])
                 extra = 0.0
-            z, aff, lam, status, _ = self._step(prep, x_hat, ref, tau_E, mu_prev, jac, lam_x, lam_g)
+            step = self._step(prep, x_hat, ref, tau_E, mu_prev, jac, lam_x, lam_g)
+            status = step.status
             if status == SOLVED:
-                w, lam_x, lam_g = self.ocp.expand_with_multipliers(prep, z, lam, aff)
+                w, lam_x, lam_g = step.w, step.lam_x, step.lam_g
             else:
                 w = w0
             steps, total = 1, time.perf_counter() - t0 + extra

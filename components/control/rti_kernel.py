@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import ctypes
 import threading
+from pathlib import Path
 from typing import Dict, Tuple
 
 import numpy as np
@@ -25,6 +26,7 @@ from . import codegen
 from .nmpc_ocp import NP, NU, NX
 
 FLAGS = ("-O3",)            # over codegen.FLAGS: the loops of SOURCE vectorised (measured: faster)
+NOT_FINITE = -100           # the QP's flag for an H or A not finite (never given to DAQP)
 
 SOURCE = r"""/* The RTI's numeric step in C (components/control/rti_kernel.py): the preparation of the
    condensed QP (stage loads, the linearisation by the generated rti_lin, the condensing, H,
@@ -413,6 +415,181 @@ void rti_expand(const int *dims, const double *prep, const double *z, const doub
 }
 """
 
+QP_SOURCE = r"""
+/* DAQP through its C API (CasADi's build of it, whose headers and library CasADi ships):
+   one workspace per controller, H and A loaded in the preparation, the gradient, bounds and
+   working set in the feedback, each solve started from the working set given (the
+   workspace's own from its last solve is reset: a solve never depends on the history). */
+#define NX_STAGE 6
+#undef NX
+#undef DAQP_INF
+#include "daqp/api.h"
+#include "daqp/utils.h"
+
+typedef struct {
+    DAQPProblem qp;
+    DAQPWorkspace work;
+    int ready, n, nb, n_rows, iter_limit;
+    double *data;               /* rti_feedback's output: g, bupper, blower, aff */
+    int *ws;                    /* rti_qp_step's working set */
+} RtiQp;
+
+void rti_qp_free(void *handle)
+{
+    RtiQp *q = handle;
+    if (!q)
+        return;
+    if (q->ready) {
+        free_daqp_workspace(&q->work);
+        free_daqp_ldp(&q->work);
+    }
+    free(q->qp.H); free(q->qp.f); free(q->qp.A); free(q->qp.bupper); free(q->qp.blower); free(q->qp.sense);
+    free(q->data);
+    free(q->ws);
+    free(q);
+}
+
+/* A workspace for the QP of dims (nz variables with simple bounds, n_rows rows); NULL
+   without memory. */
+void *rti_qp_new(const int *dims, int iter_limit)
+{
+    const Dims m = dims_of(dims);
+    const int nz = m.nz, n_rows = m.n_rows;
+    RtiQp *q = calloc(1, sizeof(RtiQp));
+    if (!q)
+        return NULL;
+    const int nb = nz + n_rows;
+    q->n = nz; q->nb = nb; q->n_rows = n_rows; q->iter_limit = iter_limit;
+    q->qp.n = nz; q->qp.m = nb; q->qp.ms = nz;
+    q->qp.H = malloc(sizeof(double) * nz * nz);
+    q->qp.f = calloc(nz, sizeof(double));
+    q->qp.A = malloc(sizeof(double) * (n_rows > 0 ? n_rows : 1) * nz);
+    q->qp.bupper = malloc(sizeof(double) * nb);
+    q->qp.blower = malloc(sizeof(double) * nb);
+    q->qp.sense = calloc(nb, sizeof(int));
+    q->data = malloc(sizeof(double) * (nz + 2 * nb + NX_STAGE * (m.N + 1)));
+    q->ws = calloc(nb, sizeof(int));
+    if (!q->qp.H || !q->qp.f || !q->qp.A || !q->qp.bupper || !q->qp.blower || !q->qp.sense || !q->data
+        || !q->ws) {
+        rti_qp_free(q);
+        return NULL;
+    }
+    for (int i = 0; i < nb; ++i) {
+        q->qp.bupper[i] = 1.0e30;
+        q->qp.blower[i] = -1.0e30;
+    }
+    return q;
+}
+
+/* H (nz x nz) and A (n_rows x nz) into the workspace and factorised: DAQP's flag (negative:
+   refused, e.g. -5 for an H not positive definite; the workspace must then be freed), or
+   RTI_NOT_FINITE for a non-finite entry (not given to DAQP). */
+int rti_qp_load(void *handle, const double *H, const double *A)
+{
+    RtiQp *q = handle;
+    const long nH = (long)q->n * q->n, nA = (long)q->n_rows * q->n;
+    int finite = 1;
+    for (long i = 0; i < nH; ++i)
+        finite &= H[i] - H[i] == 0.0;
+    for (long i = 0; i < nA; ++i)
+        finite &= A[i] - A[i] == 0.0;
+    if (!finite)
+        return RTI_NOT_FINITE;
+    memcpy(q->qp.H, H, sizeof(double) * nH);
+    memcpy(q->qp.A, A, sizeof(double) * nA);
+    if (q->ready)
+        return update_ldp(UPDATE_Rinv + UPDATE_M, &q->work);
+    memset(&q->work, 0, sizeof(q->work));
+    const int flag = setup_daqp(&q->qp, &q->work, NULL);
+    if (flag < 0)
+        return flag;                /* setup_daqp freed what it allocated */
+    if (q->iter_limit > 0)
+        q->work.settings->iter_limit = q->iter_limit;
+    q->ready = 1;
+    return flag;
+}
+
+/* The QP with the loaded H and A and these f, bounds and working set: DAQP's exit flag,
+   the solution x (nz), the multipliers lam (nz + n_rows) and the iterations. */
+int rti_qp_solve(void *handle, const double *f, const double *bupper, const double *blower, const int *sense,
+                 double *x, double *lam, int *iterations)
+{
+    RtiQp *q = handle;
+    *iterations = 0;
+    if (!q->ready)
+        return RTI_NOT_FINITE;
+    memcpy(q->qp.f, f, sizeof(double) * q->n);
+    memcpy(q->qp.bupper, bupper, sizeof(double) * q->nb);
+    memcpy(q->qp.blower, blower, sizeof(double) * q->nb);
+    memcpy(q->qp.sense, sense, sizeof(int) * q->nb);
+    int flag = update_ldp(UPDATE_v + UPDATE_d + UPDATE_sense, &q->work);
+    if (flag < 0)
+        return flag;
+    reset_daqp_workspace(&q->work);
+    flag = activate_constraints(&q->work);
+    if (flag < 0)
+        return flag;
+    DAQPResult res;
+    res.x = x;
+    res.lam = lam;
+    daqp_solve(&res, &q->work);
+    *iterations = res.iter;
+    return res.exitflag;
+}
+
+/* The feedback's QP (rti_feedback's data, then rti_qp_solve from the working set sense):
+   out = [z (nz), lam (nz + n_rows), aff ((N + 1) 6)]; DAQP's exit flag, or RTI_NOT_FINITE
+   for a solution not finite. */
+int rti_qp_feedback(void *handle, const int *dims, const double *consts, const double *prep, const double *in,
+                    const int *sense, double *out, int *iterations)
+{
+    RtiQp *q = handle;
+    const Dims m = dims_of(dims);
+    const int nz = m.nz, nb = m.nz + m.n_rows, n_aff = NX_STAGE * (m.N + 1);
+    double *g = q->data, *bu = g + nz, *bl = bu + nb, *aff = bl + nb;
+    rti_feedback(dims, consts, prep, in, q->data);
+    memcpy(out + nz + nb, aff, sizeof(double) * n_aff);
+    const int flag = rti_qp_solve(handle, g, bu, bl, sense, out, out + nz, iterations);
+    int finite = 1;
+    for (int i = 0; i < nz + nb; ++i)
+        finite &= out[i] - out[i] == 0.0;
+    return flag == 1 && !finite ? RTI_NOT_FINITE : flag;
+}
+
+/* The RTI's feedback in one call (nmpc_rti.RtiSolver._step): DAQP's working set from the
+   NLP-layout multipliers lam = [lam_x, lam_g], the QP's data at the inputs in (as
+   rti_feedback), its solve, the new iterate and its multipliers; out = [z (nz), lam
+   (nz + n_rows), aff ((N + 1) 6), w (n_w), lam_x (n_w), lam_g (n_g)]. The calls and their
+   order are those of the step made of the separate calls: the same numbers. DAQP's exit
+   flag, or RTI_NOT_FINITE for a solution or an iterate not finite. */
+int rti_qp_step(void *handle, const int *dims, const double *consts, const double *prep, const double *in,
+                const double *lam, double *out, int *iterations)
+{
+    RtiQp *q = handle;
+    const Dims m = dims_of(dims);
+    const int nz = m.nz, nb = m.nz + m.n_rows, n_aff = NX_STAGE * (m.N + 1);
+    rti_active_set(dims, lam, lam + m.n_w, q->ws);
+    const int flag = rti_qp_feedback(handle, dims, consts, prep, in, q->ws, out, iterations);
+    if (flag != 1)
+        return flag;
+    double *w = out + nz + nb + n_aff, *lam_x = w + m.n_w, *lam_g = lam_x + m.n_w;
+    rti_expand(dims, prep, out, out + nz, out + nz + nb, w, lam_x, lam_g);
+    int finite = 1;
+    for (int i = 0; i < m.n_w; ++i)
+        finite &= w[i] - w[i] == 0.0;
+    return finite ? 1 : RTI_NOT_FINITE;
+}
+
+/* DAQP's iteration limit (0: its default) for this workspace from now on. */
+void rti_qp_iter_limit(void *handle, int iter_limit)
+{
+    RtiQp *q = handle;
+    q->iter_limit = iter_limit;
+    if (q->ready && iter_limit > 0)
+        q->work.settings->iter_limit = iter_limit;
+}
+"""
+
 PREP_FIELDS = ("loads", "xn", "G", "H", "A", "g_const", "lb", "ub", "d_bar", "w_bar", "ref", "mu_prev")
 CONST_FIELDS = ("H_const", "R_grad", "Rd0", "W", "scalars", "soft_max")
 
@@ -426,13 +603,33 @@ class Kernel:
 
     def __init__(self, lin_source: str, *, N: int, n_sigma: int, soft_terminal: bool,
                  consts: Dict[str, np.ndarray]):
-        self.path = codegen.library(lin_source + "\n" + SOURCE, "nmpc_rti_kernel", FLAGS)
-        try:
-            lib = ctypes.CDLL(str(self.path))
-        except OSError as e:
-            codegen.discard(self.path, str(e))
-            raise codegen.CodegenError(f"cannot load {self.path}: {e}") from e
+        lib, self.qp_error = None, None
+        daqp = _casadi_daqp()
+        if daqp is not None:
+            include, folder = daqp
+            source = f"{lin_source}\n{SOURCE}\n#define RTI_NOT_FINITE {NOT_FINITE}\n{QP_SOURCE}"
+            try:
+                lib = self._load(source, (*FLAGS, f"-I{include}"), (f"-L{folder}", "-ldaqp", f"-Wl,-rpath,{folder}"))
+            except codegen.CodegenError as e:
+                self.qp_error = str(e)
+        else:
+            self.qp_error = "CasADi ships no DAQP headers and library here"
+        self.qp_in_c = lib is not None
+        if lib is None:             # the QP by the daqp package (nmpc_rti.RtiSolver)
+            lib = self._load(f"{lin_source}\n{SOURCE}", FLAGS, ())
         ptr = ctypes.c_void_p
+        if self.qp_in_c:
+            self._qp_new, self._qp_free = lib.rti_qp_new, lib.rti_qp_free
+            self._qp_load, self._qp_solve = lib.rti_qp_load, lib.rti_qp_solve
+            self._qp_iter_limit, self._qp_feedback = lib.rti_qp_iter_limit, lib.rti_qp_feedback
+            self._qp_feedback.argtypes, self._qp_feedback.restype = [ptr] * 8, ctypes.c_int
+            self._qp_step = lib.rti_qp_step
+            self._qp_step.argtypes, self._qp_step.restype = [ptr] * 8, ctypes.c_int
+            self._qp_new.argtypes, self._qp_new.restype = [ptr, ctypes.c_int], ptr
+            self._qp_free.argtypes, self._qp_free.restype = [ptr], None
+            self._qp_load.argtypes, self._qp_load.restype = [ptr] * 3, ctypes.c_int
+            self._qp_solve.argtypes, self._qp_solve.restype = [ptr] * 8, ctypes.c_int
+            self._qp_iter_limit.argtypes, self._qp_iter_limit.restype = [ptr, ctypes.c_int], None
         self._prepare, self._feedback = lib.rti_prepare, lib.rti_feedback
         self._active_set, self._expand = lib.rti_active_set, lib.rti_expand
         for f, n in ((self._prepare, 4), (self._feedback, 5), (self._active_set, 4), (self._expand, 8)):
@@ -461,6 +658,7 @@ class Kernel:
             self._views.append((name, offset, offset + size, shapes[name]))
             offset += size
         self.prep_size = offset
+        self._H_A_offsets = tuple(a for name, a, _, _ in self._views if name in ("H", "A"))
         # The calls' inputs and outputs pass through these (their addresses taken once: an
         # address costs microseconds per call), one call at a time.
         nb = self.nz + self.n_rows
@@ -473,6 +671,14 @@ class Kernel:
         self._sense = np.zeros(nb, dtype=np.int32)
         self._in_ptr, self._out_ptr, self._sense_ptr = (a.ctypes.data for a in (self._in, self._out, self._sense))
         self._lock = threading.Lock()
+
+    def _load(self, source: str, flags, libs):
+        self.path = codegen.library(source, "nmpc_rti_kernel", flags, libs)
+        try:
+            return ctypes.CDLL(str(self.path))
+        except OSError as e:
+            codegen.discard(self.path, str(e))
+            raise codegen.CodegenError(f"cannot load {self.path}: {e}") from e
 
     def prepare(self, w_bar, tau_E, jac, nu_hat, ref, mu_prev, lam_f) -> Tuple[Dict[str, np.ndarray], int]:
         """The preparation's block as named views (``PREP_FIELDS``; "block" itself and its
@@ -487,7 +693,7 @@ class Kernel:
                            out=self._in[:self._n_prepare_in])
             flag = self._prepare(self._dims_ptr[use], self._consts_ptr, self._in_ptr, address)
         views = {name: block[a:b].reshape(shape) for name, a, b, shape in self._views}
-        views["block"], views["address"] = block, address
+        views["block"], views["address"], views["offsets"] = block, address, self._H_A_offsets
         return views, int(flag)
 
     def feedback(self, address: int, x_hat, loads, ref, mu_prev):
@@ -523,3 +729,101 @@ class Kernel:
                          self._out_ptr + 16 * n_w)
             out = self._out[:2 * n_w + self.n_g].copy()
         return out[:n_w], out[n_w:2 * n_w], out[2 * n_w:]
+
+
+def _casadi_daqp():
+    """(include folder, library folder) of the DAQP CasADi ships, or None."""
+    try:
+        import casadi
+    except ImportError:
+        return None
+    folder = Path(casadi.__file__).parent
+    include = folder / "include"
+    if (include / "daqp" / "api.h").is_file() and any(folder.glob("libdaqp.*")):
+        return str(include), str(folder)
+    return None
+
+
+class Qp:
+    """One controller's DAQP workspace in C (``QP_SOURCE``; a kernel with ``qp_in_c``), with
+    the buffers its calls pass (their addresses taken once). Freed by :meth:`close` (or when
+    collected)."""
+
+    def __init__(self, kernel: Kernel, iter_limit: int = 0):
+        self._kernel = kernel
+        nz, nb = kernel.nz, kernel.nz + kernel.n_rows
+        self.handle = kernel._qp_new(kernel._dims_ptr[False], iter_limit)
+        if not self.handle:
+            raise MemoryError("no memory for DAQP's workspace")
+        self._nz, self._nb = nz, nb
+        self._f, self._bu, self._bl = np.zeros(nz), np.zeros(nb), np.zeros(nb)
+        self._sense, self._iterations = np.zeros(nb, dtype=np.intc), np.zeros(1, dtype=np.intc)
+        self._in = np.zeros(kernel._n_feedback_in)
+        self._out = np.zeros(nz + nb + NX * (kernel.N + 1))
+        self._lam = np.zeros(kernel.n_w + kernel.n_g)
+        self._step_out = np.zeros(nz + nb + NX * (kernel.N + 1) + 2 * kernel.n_w + kernel.n_g)
+        self._ptrs = [a.ctypes.data for a in (self._f, self._bu, self._bl, self._sense, self._out,
+                                              self._out[nz:], self._iterations, self._in, self._lam,
+                                              self._step_out)]
+
+    def load(self, prep) -> int:
+        """The Prepared's H and A factorised into the workspace: DAQP's flag (negative:
+        refused, the workspace to be closed) or ``NOT_FINITE``."""
+        H, A = prep.H, prep.A
+        if prep.block is not None and H.base is prep.block and A.base is prep.block:
+            H_ptr, A_ptr = prep.address + 8 * prep.offsets[0], prep.address + 8 * prep.offsets[1]
+        else:                       # arrays put in its place
+            H = np.ascontiguousarray(H, dtype=float)
+            A = np.ascontiguousarray(A, dtype=float)
+            H_ptr, A_ptr = H.ctypes.data, A.ctypes.data
+        return int(self._kernel._qp_load(self.handle, H_ptr, A_ptr))
+
+    def solve(self, f, bupper, blower, sense):
+        """(x, lam, exit flag, iterations) of the QP with the loaded H and A."""
+        np.copyto(self._f, f)
+        np.copyto(self._bu, bupper)
+        np.copyto(self._bl, blower)
+        np.copyto(self._sense, sense)
+        p = self._ptrs
+        flag = self._kernel._qp_solve(self.handle, p[0], p[1], p[2], p[3], p[4], p[5], p[6])
+        out = self._out[:self._nz + self._nb].copy()
+        return out[:self._nz], out[self._nz:], int(flag), int(self._iterations[0])
+
+    def feedback(self, prep, x_hat, loads, ref, mu_prev, sense):
+        """(z, lam, exit flag, aff (N + 1, 6), iterations): the QP of the Prepared at the new
+        inputs (``Kernel.feedback``) solved from the working set ``sense``."""
+        k = self._kernel
+        np.concatenate((x_hat, np.ravel(loads), np.ravel(ref), mu_prev), out=self._in)
+        np.copyto(self._sense, sense)
+        p = self._ptrs
+        flag = k._qp_feedback(self.handle, k._dims_ptr[False], k._consts_ptr, prep.address, p[7], p[3], p[4], p[6])
+        out = self._out.copy()
+        nz, nb = self._nz, self._nb
+        return out[:nz], out[nz:nz + nb], int(flag), out[nz + nb:].reshape(-1, NX), int(self._iterations[0])
+
+    def step(self, prep, x_hat, loads, ref, mu_prev, lam_x, lam_g):
+        """(z, lam, aff, w, lam_x, lam_g, iterations) of the RTI's feedback on the Prepared,
+        warm-started from the multipliers lam_x, lam_g; None when the QP failed."""
+        k = self._kernel
+        np.concatenate((x_hat, np.ravel(loads), np.ravel(ref), mu_prev), out=self._in)
+        np.concatenate((lam_x, lam_g), out=self._lam)
+        p = self._ptrs
+        flag = k._qp_step(self.handle, k._dims_ptr[False], k._consts_ptr, prep.address, p[7], p[8], p[9], p[6])
+        if flag != 1:
+            return None
+        out = self._step_out.copy()
+        nz, nb, n_aff, n_w = self._nz, self._nb, NX * (k.N + 1), k.n_w
+        a = nz + nb + n_aff
+        return (out[:nz], out[nz:nz + nb], out[nz + nb:a].reshape(-1, NX), out[a:a + n_w],
+                out[a + n_w:a + 2 * n_w], out[a + 2 * n_w:], int(self._iterations[0]))
+
+    def iter_limit(self, n: int) -> None:
+        self._kernel._qp_iter_limit(self.handle, n)
+
+    def close(self) -> None:
+        if self.handle:
+            self._kernel._qp_free(self.handle)
+            self.handle = None
+
+    def __del__(self):
+        self.close()

@@ -333,18 +333,16 @@ def test_a_failed_qp_falls_back_and_is_counted(monkeypatch):
     the shifted plan is applied and the fallback counted; the next QP that solves takes over."""
     c = NMPC(solver="rti", timing=False)
     steps(c, 0, 3)
-    real = nmpc_rti.RtiSolver._qp
-    calls = []
+    real = nmpc_rti.RtiSolver._step
 
     def failing(self, *args):
-        z, lam, _, aff, it = real(self, *args)
-        calls.append(1)
-        return z, lam, -1, aff, it
-    monkeypatch.setattr(nmpc_rti.RtiSolver, "_qp", failing)
+        real(self, *args)
+        return nmpc_rti.Step(nmpc_rti._DAQP_STATUS[-1])
+    monkeypatch.setattr(nmpc_rti.RtiSolver, "_step", failing)
     out = steps(c, 3, 2)
     assert list(out[:, 9]) == [nmpc_ocp.INFEASIBLE] * 2           # stats.status
     assert list(out[:, 10]) == [1, 1] and list(out[:, 11]) == [1, 2]  # fallback, fallbacks
-    monkeypatch.setattr(nmpc_rti.RtiSolver, "_qp", real)
+    monkeypatch.setattr(nmpc_rti.RtiSolver, "_step", real)
     out = steps(c, 5, 1)
     assert out[0, 9] == nmpc_ocp.SOLVED and out[0, 10] == 0 and out[0, 11] == 2
 
@@ -397,9 +395,7 @@ def test_a_workspace_that_failed_is_not_reused():
     x_hat, ref, tau, mu_prev = inputs
     prep = eng.prepare(w0, ref, tau, mu_prev)
     a._load(prep)
-    settings = a._daqp.settings
-    settings["iter_limit"] = 1
-    a._daqp.settings = settings
+    a.engine().iter_limit(1)
     z, lam, flag, _, _ = a._qp(prep, x_hat, ref, tau, mu_prev, np.zeros(eng.nz + eng.n_rows, dtype=np.int32))
     assert flag == -4
     assert_solved_as_by_the_fresh_twin(a, b, inputs, w0, lam_x, first.lam_g)
@@ -418,3 +414,22 @@ def test_a_qp_daqp_refuses_is_a_failed_solve_not_an_error():
         z, _, flag, _, _ = a._qp(bad, x_hat, ref, tau, mu_prev, sense)
         assert z is None and flag in (-5, nmpc_rti.DAQP_NOT_FINITE)
     assert_solved_as_by_the_fresh_twin(a, b, inputs, w0, lam_x, first.lam_g)
+
+
+def test_the_fused_feedback_is_the_separate_calls_bit_for_bit():
+    """With DAQP in C the RTI's feedback is one compiled call (``rti_kernel.Qp.step``); the
+    separate calls (working set, QP, expansion), which a failed QP falls back to, give the
+    same bits."""
+    inputs, eng, a, b, first, w0, lam_x = solved_once_and_a_fresh_twin()
+    if eng.kernel is None or not eng.kernel.qp_in_c:
+        pytest.skip(f"no DAQP in C here: {eng.codegen_error or eng.kernel.qp_error}")
+    x_hat, ref, tau, mu_prev = inputs
+    x1 = x_hat + [0.002, -0.001, 0.001, 0.0, 0.01, 0.0]
+    fused = a._step(eng.prepare(w0, ref, tau, mu_prev), x1, ref, tau, mu_prev, None, lam_x, first.lam_g)
+    prep = eng.prepare(w0, ref, tau, mu_prev)
+    g, bupper, blower, aff = eng.qp_vectors(prep, x1, ref, eng.stage_loads(w0, tau, None, x1[3:]), mu_prev)
+    assert b._load(prep) == 1
+    z, lam, flag, _ = b.engine().solve(g, bupper, blower, eng.active_set(lam_x, first.lam_g))
+    assert fused.status == nmpc_ocp.SOLVED and flag == 1
+    for got, want in zip(fused[1:7], (z, lam, aff, *eng.expand_with_multipliers(prep, z, lam, aff))):
+        assert np.array_equal(got, want)
