@@ -14,9 +14,11 @@ true state, the W1 sea's own load as preview, paper weights) from the top leg's 
    ``conic`` with its OCP structure (N, nx, nu, ng). Median and p99 CPU time per QP
    and the largest difference from DAQP's solution.
 2. **Per step**, the recorded inputs replayed to fresh controllers, interleaved step by step
-   (RTI, SQP, IPOPT: the same minutes): the thread CPU time and wall time of ``output`` and
-   ``advance`` together (the RTI's preparation runs in ``advance``, its feedback in
-   ``output``), median and p99, and the RTI's feedback alone.
+   (RTI and SQP on the compiled path and on the numpy path, IPOPT: the same minutes): the
+   thread CPU time and wall time of ``output`` and ``advance`` together (the RTI's
+   preparation runs in ``advance``, its feedback in ``output``), median and p99; the RTI
+   solver's step (its preparation and feedback) per phase, median and p99; the controls of
+   the two paths against each other.
 3. **SQP against IPOPT** on the same problems (each solver warm-started from its own
    previous solution): the first control's difference relative to IPOPT's largest component,
    with IPOPT's default tolerance (1e-6) and tight (1e-10).
@@ -48,26 +50,27 @@ def closed_loop_inputs(steps: int, solver: str = "rti"):
 
     controller = NMPC(solver=solver, timing=False)
     inputs, qps, problems = [], [], []
-    output, qp, solve = controller.output, nmpc_rti.RtiSolver._qp, nmpc_rti.RtiSolver.solve
+    output, step, solve = controller.output, nmpc_rti.RtiSolver._step, nmpc_rti.RtiSolver.solve
 
     def recording_output(t, given):
         inputs.append((t, {k: np.array(v, copy=True) for k, v in given.items()}))
         return output(t, given)
 
-    def recording_qp(self, prep, x_hat, ref, loads, mu_prev, sense):
-        qps.append((prep, x_hat.copy(), ref.copy(), loads.copy(), mu_prev.copy(), sense.copy()))
-        return qp(self, prep, x_hat, ref, loads, mu_prev, sense)
+    def recording_step(self, prep, x_hat, ref, tau_E, mu_prev, jac, lam_x, lam_g):
+        loads = self.ocp.stage_loads(prep.w_bar, tau_E, jac, x_hat[3:])
+        qps.append((prep, x_hat.copy(), ref.copy(), loads, mu_prev.copy(), self.ocp.active_set(lam_x, lam_g)))
+        return step(self, prep, x_hat, ref, tau_E, mu_prev, jac, lam_x, lam_g)
 
     def recording_solve(self, x_hat, ref, tau_E, mu_prev, w0, lam_x0, lam_g0, dtau_dnu=None):
         problems.append((np.array(x_hat), np.array(ref), np.array(tau_E), np.array(mu_prev)))
         return solve(self, x_hat, ref, tau_E, mu_prev, w0, lam_x0, lam_g0, dtau_dnu)
 
     controller.output = recording_output
-    nmpc_rti.RtiSolver._qp, nmpc_rti.RtiSolver.solve = recording_qp, recording_solve
+    nmpc_rti.RtiSolver._step, nmpc_rti.RtiSolver.solve = recording_step, recording_solve
     try:
         loop.w1_top_leg(controller, steps)
     finally:
-        nmpc_rti.RtiSolver._qp, nmpc_rti.RtiSolver.solve = qp, solve
+        nmpc_rti.RtiSolver._step, nmpc_rti.RtiSolver.solve = step, solve
     # The loop reads each output once and steps; one problem per step.
     return controller, inputs, qps[1:], problems
 
@@ -257,50 +260,104 @@ def hpipm_part(ocp, qps, ref_x, check=None) -> None:
           f"{err:.1e}; failures {fails}")
 
 
-def _timed(obj, name: str, log: list) -> None:
-    """Record the thread CPU time of each call of obj.name in log."""
-    inner = getattr(obj, name)
+class Phases:
+    """Thread CPU time per step of wrapped methods, summed by label (``step`` set by the
+    caller: step k's solver work is the preparation in advance(k - 1) and the feedback in
+    output(k))."""
 
-    def timed(*args, **kw):
-        t0 = time.thread_time()
-        try:
-            return inner(*args, **kw)
-        finally:
-            log.append(time.thread_time() - t0)
-    setattr(obj, name, timed)
+    def __init__(self):
+        self.step = 0
+        self.times = {}
+
+    def wrap(self, obj, name: str, label: str) -> None:
+        inner = getattr(obj, name)
+        log = self.times.setdefault(label, {})
+
+        def timed(*args, **kw):
+            t0 = time.thread_time()
+            try:
+                return inner(*args, **kw)
+            finally:
+                log[self.step] = log.get(self.step, 0.0) + time.thread_time() - t0
+        setattr(obj, name, timed)
+
+    def per_step(self, label: str, steps) -> np.ndarray:
+        log = self.times.get(label, {})
+        return np.array([log.get(k, 0.0) for k in steps])
+
+
+def rti_phases(controller, phases: Phases) -> None:
+    """Wrap the RTI / SQP solver of an NMPC (its own instances: each controller apart)."""
+    solver, ocp = controller.ocp, controller.ocp.ocp
+    for obj, name, label in ((solver, "prepare", "preparation"), (solver, "solve", "solve"),
+                             (solver, "_load", "H into DAQP"), (solver, "_step", "QP"),
+                             (ocp, "prepare", "linearisation, condensing, H")):
+        phases.wrap(obj, name, label)
 
 
 def step_part(inputs) -> None:
+    """Per step, interleaved: the RTI and the converged SQP on the compiled path and on the
+    numpy path (``nmpc_rti.RtiOcp(compiled_step=False)``, the fallback without a compiler),
+    and IPOPT; per phase for the RTI."""
+    from components.control import nmpc_rti
     from components.control.nmpc import NMPC
-    controllers = {s: NMPC(solver=s, timing=False) for s in ("rti", "sqp", "ipopt")}
+    names = ("rti", "rti numpy", "sqp", "sqp numpy", "ipopt")
+    controllers = {s: NMPC(solver=s.split()[0], timing=False) for s in names}
+    for s in ("rti numpy", "sqp numpy"):
+        c = controllers[s]
+        c.ocp = nmpc_rti.RtiSolver(nmpc_rti.RtiOcp(c.config, compiled_step=False))
+    phases = {s: Phases() for s in names if s != "ipopt"}
+    for s, p in phases.items():
+        rti_phases(controllers[s], p)
     cpu = {s: [] for s in controllers}
     wall = {s: [] for s in controllers}
-    feedback = []
-    prepare_log, solve_log = [], []         # the RTI solver's own work (the NMPC's input handling aside)
-    _timed(controllers["rti"].ocp, "prepare", prepare_log)
-    _timed(controllers["rti"].ocp, "solve", solve_log)
-    for t, given in inputs[:-1]:
+    mu = {s: [] for s in controllers}
+    feedback = {s: [] for s in controllers}
+    for k, (t, given) in enumerate(inputs[:-1]):
         for s, c in controllers.items():
+            if s in phases:
+                phases[s].step = k
             w0, c0 = time.perf_counter(), time.thread_time()
-            c.output(t, given)
+            mu[s].append(c.output(t, given)["mu"])
             c1 = time.thread_time()
+            if s in phases:
+                phases[s].step = k + 1
             c.advance(t, 0.1, given)
             cpu[s].append(time.thread_time() - c0)
             wall[s].append(time.perf_counter() - w0)
-            if s == "rti":
-                feedback.append(c1 - c0)
-    print(f"\nPer step ({len(inputs) - 1} steps of the W1 loop's inputs replayed, interleaved; output + advance):")
+            feedback[s].append(c1 - c0)
+    n = len(inputs) - 1
+    steps = range(1, n)                      # the first solve (a converged SQP) aside
+    print(f"\nPer step ({n - 1} steps of the W1 loop's inputs replayed, interleaved; thread CPU time):")
     for s in controllers:
-        print(f"  {s:5s} CPU  {_stats(cpu[s][1:])}")
-        print(f"        wall {_stats(wall[s][1:])}")
-    print(f"  RTI feedback alone (output) CPU {_stats(feedback[1:])}")
-    n = min(len(prepare_log), len(solve_log)) - 1
-    solver = np.add(prepare_log[:n], solve_log[1:n + 1])         # step k's preparation, then its feedback
-    print(f"  RTI solver step (linearisation + condensing + H in DAQP, then gradient + QP + expansion) CPU "
-          f"{_stats(solver)}")
-    print(f"    preparation {_stats(prepare_log[:n])}; feedback {_stats(solve_log[1:n + 1])}")
-    print(f"  IPOPT / RTI median CPU {np.median(cpu['ipopt'][1:]) / np.median(cpu['rti'][1:]):.1f}x; "
-          f"IPOPT / SQP {np.median(cpu['ipopt'][1:]) / np.median(cpu['sqp'][1:]):.1f}x")
+        print(f"  {s:9s} NMPC output + advance  {_stats(np.array(cpu[s])[1:])}; wall median "
+              f"{np.median(wall[s][1:]) * 1e3:.3f} ms")
+    for s in ("rti numpy", "sqp numpy"):
+        d = np.abs(np.array(mu[s]) - np.array(mu[s.split()[0]])).max()
+        print(f"  {s}: largest difference of mu from the compiled path's {d:.1e}")
+    for s in ("rti", "rti numpy"):
+        p = phases[s]
+        solver = p.per_step("preparation", steps) + p.per_step("solve", steps)
+        print(f"\n  {s}: solver step (preparation in advance + feedback in output)  {_stats(solver)}")
+        prep = p.per_step("linearisation, condensing, H", steps)
+        load = p.per_step("H into DAQP", steps)
+        qp = p.per_step("QP", steps)
+        rows = (("linearisation, condensing, H", prep), ("H into DAQP (its factorisation)", load),
+                ("feedback QP: working set, gradient, bounds, DAQP's warm-started solve, expansion", qp),
+                ("the rest (Python around them)", solver - prep - load - qp))
+        for label, x in rows:
+            print(f"    {label}: {_stats(x)}")
+        print(f"    NMPC feedback (output) {_stats(np.array(feedback[s])[1:])}")
+    for s in ("sqp", "sqp numpy"):
+        p = phases[s]
+        print(f"  {s}: solver step {_stats(p.per_step('solve', steps))}")
+    med = {s: np.median(cpu[s][1:]) for s in controllers}
+    solver_med = {s: np.median(phases[s].per_step("preparation", steps) + phases[s].per_step("solve", steps))
+                  for s in ("rti", "rti numpy")}
+    print(f"\n  NMPC step median CPU: IPOPT / RTI {med['ipopt'] / med['rti']:.1f}x, IPOPT / SQP "
+          f"{med['ipopt'] / med['sqp']:.1f}x; numpy path / compiled: RTI solver step "
+          f"{solver_med['rti numpy'] / solver_med['rti']:.2f}x, NMPC step {med['rti numpy'] / med['rti']:.2f}x, "
+          f"SQP {med['sqp numpy'] / med['sqp']:.2f}x")
     print(f"  targets: RTI median <= {TARGET_STEP_MS} ms, p99 <= {TARGET_P99_MS} ms; SQP median <= {TARGET_SQP_MS} ms")
 
 
