@@ -153,7 +153,26 @@ class Prepared:
     xn: Optional[np.ndarray] = None     # (N, 6) the shooting steps F at w_bar (compiled path)
     block: Optional[np.ndarray] = None  # the compiled path's memory of all the above
     address: int = 0                    # and its address
-    offsets: tuple = ()                 # H's and A's in it (doubles)
+
+
+class CompiledPrepared(Prepared):
+    """A :class:`Prepared` of the compiled path: its arrays are views of the block
+    (``rti_kernel.Kernel.view``), each made when first read (the feedback reads one or two;
+    making all costs more than the rest of a step's Python)."""
+
+    FIELDS = {"w_bar": "w_bar", "loads": "loads", "ref": "ref", "mu_prev": "mu_prev", "G": "G",
+              "g_const": "g_const", "a_f": "d_bar", "H": "H", "A": "A", "lb": "lb", "ub": "ub"}
+
+    def __init__(self, kernel, block: np.ndarray, address: int, jac: Optional[np.ndarray]):
+        self._kernel, self.block, self.address, self.jac, self.YuW = kernel, block, address, jac, None
+        self.xn = kernel.view(block, "xn")      # a field with a default: not read through __getattr__
+
+    def __getattr__(self, name):        # a field not read yet
+        if name not in CompiledPrepared.FIELDS:
+            raise AttributeError(name)
+        value = self._kernel.view(self.block, CompiledPrepared.FIELDS[name])
+        setattr(self, name, value)
+        return value
 
 
 class RtiOcp:
@@ -305,13 +324,11 @@ class RtiOcp:
 
     def _prepare_compiled(self, w_bar, ref, tau_E, mu_prev, jac, nu_hat, lam_f) -> Prepared:
         """:meth:`prepare` by ``rti_kernel``: the Prepared's arrays are views of one block."""
-        v, flag = self.kernel.prepare(w_bar, tau_E, jac, nu_hat, ref, mu_prev, lam_f)
+        block, address, flag = self.kernel.prepare(w_bar, tau_E, jac, nu_hat, ref, mu_prev, lam_f)
+        prep = CompiledPrepared(self.kernel, block, address, None if jac is None else np.array(jac))
         if flag < 0:                # no matrices computed: the QP fails as one not finite
-            v["H"][...] = np.nan
-        return Prepared(w_bar=v["w_bar"], loads=v["loads"], ref=v["ref"], mu_prev=v["mu_prev"],
-                        jac=None if jac is None else np.array(jac), G=v["G"], YuW=None, g_const=v["g_const"],
-                        a_f=v["d_bar"], H=v["H"], A=v["A"], lb=v["lb"], ub=v["ub"], xn=v["xn"],
-                        block=v["block"], address=v["address"], offsets=v["offsets"])
+            prep.H[...] = np.nan
+        return prep
 
     def qp_vectors(self, prep: Prepared, x_hat, ref, loads, mu_prev):
         """DAQP's data at the new inputs: (gradient, upper and lower bounds of [z, rows], the

@@ -2,16 +2,24 @@
 
 From Python the condensed QP's preparation and feedback are some sixty numpy operations a
 step, each costing a few microseconds of call overhead on arrays of tens of entries: most of
-an RTI step. Here they are one C function each, compiled together with the generated
-linearisation ``rti_lin`` into one library of the disk cache (``codegen``), working on memory
-the caller owns: the preparation (stage loads, Jacobians, condensing, H, the gradient's
-constant part, bounds and rows) and the feedback (gradient and row bounds at the new inputs,
+an RTI step. Here they are C functions compiled together with the generated linearisation
+``rti_lin`` into one library of the disk cache (``codegen``), working on memory the caller
+owns: the preparation (stage loads, Jacobians, condensing, H, the gradient's constant part,
+bounds and rows; ``SOURCE``) and the feedback (gradient and row bounds at the new inputs,
 DAQP's working set, the expansion of the QP's solution). The arithmetic is the numpy path's
 (``nmpc_rti.RtiOcp``), summed in another order: the two agree to rounding (tested).
 
-Each :class:`Prepared`'s numbers live in one float block (``PREP_FIELDS`` in order, the C
-code's ``prep_of``) that the preparation fills whole, so a controller's prepared QP never
-shares memory with another's.
+DAQP through its C API (``QP_SOURCE``, :class:`Qp`): CasADi ships DAQP's headers and library
+(the version its ``conic`` plugin uses), and the library links to them, so that H's
+factorisation is one call in the preparation and the whole feedback (working set, QP data,
+DAQP's warm-started solve, expansion, multipliers) one call after the measurement. Where
+CasADi has no DAQP the library is built without it and the QP goes through the daqp package
+(``nmpc_rti.DaqpModel``).
+
+Each preparation's numbers live in one float block (``PREP_FIELDS`` in order, the C code's
+``prep_of``) that the preparation fills whole, so a controller's prepared QP never shares
+memory with another's; the calls' other inputs and outputs pass through buffers whose
+addresses are taken once (an address costs microseconds per call).
 """
 from __future__ import annotations
 
@@ -651,14 +659,14 @@ class Kernel:
         shapes = {"loads": (N, NP), "xn": (N, NX), "G": (N + 1, NX, self.nc), "H": (self.nz, self.nz),
                   "A": (self.n_rows, self.nz), "g_const": (self.nz,), "lb": (self.nz,), "ub": (self.nz,),
                   "d_bar": (2,), "w_bar": (self.n_w,), "ref": (N, NP), "mu_prev": (NU,)}
-        self._views = []
+        self._views = {}
         offset = 0
         for name in PREP_FIELDS:
             size = int(np.prod(shapes[name]))
-            self._views.append((name, offset, offset + size, shapes[name]))
+            self._views[name] = (offset, offset + size, shapes[name])
             offset += size
         self.prep_size = offset
-        self._H_A_offsets = tuple(a for name, a, _, _ in self._views if name in ("H", "A"))
+        self.H_A_offsets = (self._views["H"][0], self._views["A"][0])
         # The calls' inputs and outputs pass through these (their addresses taken once: an
         # address costs microseconds per call), one call at a time.
         nb = self.nz + self.n_rows
@@ -680,10 +688,10 @@ class Kernel:
             codegen.discard(self.path, str(e))
             raise codegen.CodegenError(f"cannot load {self.path}: {e}") from e
 
-    def prepare(self, w_bar, tau_E, jac, nu_hat, ref, mu_prev, lam_f) -> Tuple[Dict[str, np.ndarray], int]:
-        """The preparation's block as named views (``PREP_FIELDS``; "block" itself and its
-        "address") and its flag (1: H and A finite; 0: not; -1: no memory, or the
-        linearisation failed). ``jac`` None: held loads."""
+    def prepare(self, w_bar, tau_E, jac, nu_hat, ref, mu_prev, lam_f) -> Tuple[np.ndarray, int, int]:
+        """(block, its address, flag) of the preparation (``PREP_FIELDS``, read by
+        :meth:`view`); flag 1: H and A finite; 0: not; -1: no memory, or the linearisation
+        failed. ``jac`` None: held loads."""
         use = jac is not None
         block = np.empty(self.prep_size)
         address = block.ctypes.data
@@ -692,9 +700,12 @@ class Kernel:
                             nu_hat if use else self._no_nu, np.ravel(ref), mu_prev, (lam_f,)),
                            out=self._in[:self._n_prepare_in])
             flag = self._prepare(self._dims_ptr[use], self._consts_ptr, self._in_ptr, address)
-        views = {name: block[a:b].reshape(shape) for name, a, b, shape in self._views}
-        views["block"], views["address"], views["offsets"] = block, address, self._H_A_offsets
-        return views, int(flag)
+        return block, address, int(flag)
+
+    def view(self, block: np.ndarray, name: str) -> np.ndarray:
+        """The field ``name`` (``PREP_FIELDS``) of a preparation's block, in its shape."""
+        a, b, shape = self._views[name]
+        return block[a:b].reshape(shape)
 
     def feedback(self, address: int, x_hat, loads, ref, mu_prev):
         """(g, bupper, blower, aff (N + 1, 6)) of the QP prepared in the block at ``address``
@@ -769,12 +780,12 @@ class Qp:
     def load(self, prep) -> int:
         """The Prepared's H and A factorised into the workspace: DAQP's flag (negative:
         refused, the workspace to be closed) or ``NOT_FINITE``."""
-        H, A = prep.H, prep.A
-        if prep.block is not None and H.base is prep.block and A.base is prep.block:
-            H_ptr, A_ptr = prep.address + 8 * prep.offsets[0], prep.address + 8 * prep.offsets[1]
+        own = prep.__dict__         # the views read so far (``nmpc_rti.CompiledPrepared``)
+        if prep.block is not None and all(k not in own or own[k].base is prep.block for k in ("H", "A")):
+            H_ptr, A_ptr = (prep.address + 8 * a for a in self._kernel.H_A_offsets)
         else:                       # arrays put in its place
-            H = np.ascontiguousarray(H, dtype=float)
-            A = np.ascontiguousarray(A, dtype=float)
+            H = np.ascontiguousarray(prep.H, dtype=float)
+            A = np.ascontiguousarray(prep.A, dtype=float)
             H_ptr, A_ptr = H.ctypes.data, A.ctypes.data
         return int(self._kernel._qp_load(self.handle, H_ptr, A_ptr))
 

@@ -433,3 +433,27 @@ def test_the_fused_feedback_is_the_separate_calls_bit_for_bit():
     assert fused.status == nmpc_ocp.SOLVED and flag == 1
     for got, want in zip(fused[1:7], (z, lam, aff, *eng.expand_with_multipliers(prep, z, lam, aff))):
         assert np.array_equal(got, want)
+
+
+def test_without_casadis_daqp_the_compiled_step_uses_the_daqp_package(monkeypatch):
+    """A CasADi without DAQP's headers and library: the library is built without the QP in
+    C and the QP goes through the daqp package, to the same controls to rounding."""
+    x_hat, ref, tau, mu_prev = problem()
+    solvers = [nmpc_rti.RtiSolver(nmpc_rti.RtiOcp(rti_config(solver="rti", max_iter=1)))]
+    monkeypatch.setattr(nmpc_rti.rti_kernel, "_casadi_daqp", lambda: None)
+    solvers.append(nmpc_rti.RtiSolver(nmpc_rti.RtiOcp(rti_config(solver="rti", max_iter=1))))
+    if solvers[0].ocp.kernel is None or not solvers[0].ocp.kernel.qp_in_c:
+        pytest.skip("no compiled step with DAQP in C on this machine")
+    assert solvers[1].ocp.kernel is not None and not solvers[1].ocp.kernel.qp_in_c
+    assert isinstance(solvers[1].engine(), nmpc_rti.DaqpModel)
+    c = solvers[0].config
+    controls = []
+    for s in solvers:
+        first = s.solve(x_hat, ref, tau, mu_prev, None, np.zeros(c.n_w), np.zeros(c.n_g))
+        w0 = s.layout.shift(first.w)
+        x1 = s.layout.states(w0)[0] + [0.002, -0.001, 0.001, 0.0, 0.01, 0.0]
+        s.prepare(w0, ref, tau, mu_prev)
+        sol = s.solve(x1, ref, tau, mu_prev, w0, s.layout.shift(first.lam_x), first.lam_g)
+        assert sol.status == nmpc_ocp.SOLVED
+        controls.append(s.layout.controls(sol.w))
+    np.testing.assert_allclose(controls[0], controls[1], rtol=0, atol=1e-10)
