@@ -38,8 +38,8 @@ GUIDE = "docs/guide/own-controller.md"
 def expected(system: System, algorithm: str) -> Dict[str, List[Tuple[Variable, Tuple[Variable, ...]]]]:
     """Per instance, the outputs connected to another FMU that the schedule of ``algorithm``
     reads after setting, in the same communication point, inputs they depend on (declared,
-    or all inputs when undeclared), each with those inputs. Empty under Jacobi: it reads every
-    output before it sets any input."""
+    or all inputs when undeclared), each with those inputs; Real outputs and inputs only.
+    Empty under Jacobi: it reads every output before it sets any input."""
     out: Dict[str, List[Tuple[Variable, Tuple[Variable, ...]]]] = {}
     if algorithm != "gauss-seidel":
         return out
@@ -49,9 +49,11 @@ def expected(system: System, algorithm: str) -> Dict[str, List[Tuple[Variable, T
         set_now = already.setdefault(visit.instance, [])
         set_now.extend(visit.inputs)
         for o in visit.outputs:
-            if o.full not in feeding:
+            # Reals only: an Integer or Boolean cannot be moved by a small amount
+            if o.full not in feeding or o.type != "Real":
                 continue
-            deps = tuple(v for v in set_now if o.depends_on is None or v.name in o.depends_on)
+            deps = tuple(v for v in set_now
+                         if v.type == "Real" and (o.depends_on is None or v.name in o.depends_on))
             if deps:
                 out.setdefault(visit.instance, []).append((o, deps))
     return out

@@ -33,10 +33,13 @@ being computed from the inputs' start values. This is what libcosim's fixed-step
 does in its initialisation (as many exchange rounds as there are FMUs), so the two masters
 step the same system from the same values.
 
-Values are exchanged with one ``fmi2GetReal``/``fmi2SetReal`` call per FMU per phase, through
+Values are exchanged with one ``fmi2GetReal``/``fmi2SetReal`` call per FMU per phase (and one
+``fmi2GetInteger``/``fmi2SetInteger`` or ``fmi2GetBoolean``/``fmi2SetBoolean`` per FMU and
+phase that has Integer or Boolean variables to exchange: a flag, a solver status), through
 FMPy's ctypes functions on preallocated buffers: all outputs anybody reads land in one numpy
-vector (the observers see it), and each FMU's input buffer is gathered from it with one
-``numpy.take``.
+vector of floats (the observers see it; a Boolean's true is 1.0, so the recorder writes it
+as 1, as it wrote a flag held in a Real), and each FMU's input buffer is gathered from it
+with one ``numpy.take``.
 
 Errors (docs/architecture.md, "Errors"): a call returning Discard, Error or Fatal stops the run with a
 message naming the instance, the FMU, the function, the simulated time and the instance's
@@ -93,7 +96,7 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFr
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 
 from . import archives, signals
-from .system import Instance, Schedule, System, Variable
+from .system import EXCHANGED, Instance, Schedule, System, Variable, start_number
 
 STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
 _WARNING = 1
@@ -188,7 +191,9 @@ class Layout:
         pos = 0
         for visit in schedule.visits:
             self.offsets.append(pos)
-            for v in visit.outputs:
+            # A visit's Reals first, then its Integers, then its Booleans: each type's block is
+            # contiguous, so that one fmi2Get<Type> call fills it (_by_type).
+            for v in (v for vs in _by_type(visit.outputs).values() for v in vs):
                 self.index[v.full] = pos
                 pos += 1
         sources = system.source_of()
@@ -199,13 +204,21 @@ class Layout:
         for v in wanted:
             if v.full not in self.index:
                 self.index[v.full] = pos + len(constants)
-                constants.append(float(v.start))
+                constants.append(start_number(v))
         self.size = pos + len(constants)
         self.constants = np.array(constants)
         self.constant_start = pos
 
     def indices(self, variables: Sequence[Variable]) -> np.ndarray:
         return np.array([self.index[v.full] for v in variables], dtype=np.intp)
+
+
+def _by_type(variables: Sequence[Variable]) -> Dict[str, List[Variable]]:
+    """The variables by FMI type (Real, Integer, Boolean; those present), in order within each."""
+    out: Dict[str, List[Variable]] = {t: [] for t in EXCHANGED}
+    for v in variables:
+        out[v.type].append(v)
+    return {t: vs for t, vs in out.items() if vs}
 
 
 class Observer:
@@ -364,6 +377,9 @@ class _Slave:
         dll = self.fmu.dll
         self.get_real = dll.fmi2GetReal
         self.set_real = dll.fmi2SetReal
+        # fmi2Get/Set<Type> of the Integer and Boolean exchanges (fmi2Boolean is an int too)
+        self.getters = {"Integer": dll.fmi2GetInteger, "Boolean": dll.fmi2GetBoolean}
+        self.setters = {"Integer": dll.fmi2SetInteger, "Boolean": dll.fmi2SetBoolean}
         self.do_step = dll.fmi2DoStep
         self.component = self.fmu.component
 
@@ -446,6 +462,20 @@ class _Slave:
 deferred_signals = signals.deferred
 
 
+class _Typed:
+    """An Integer or Boolean block of one FMU's inputs or outputs: an int buffer (fmi2Integer
+    and fmi2Boolean are C ints) and the slots of the value vector it is gathered from (inputs)
+    or written to (outputs); the value vector holds floats (true: 1.0)."""
+
+    def __init__(self, kind: str, vrs: Sequence[int], slots: np.ndarray):
+        self.kind = kind
+        self.n = len(vrs)
+        self.vr = (ctypes.c_uint * self.n)(*vrs)
+        self.slots = slots
+        self.buffer = np.zeros(self.n, dtype=np.intc)
+        self.ptr = self.buffer.ctypes.data_as(ctypes.POINTER(ctypes.c_int))
+
+
 class _Exchange:
     """Preallocated buffers and value references of one FMU's input or output block."""
 
@@ -460,6 +490,35 @@ class _Exchange:
         else:                # an output block: written straight into the value vector
             self.buffer = values
             self.ptr = ctypes.cast(values.ctypes.data + 8 * offset, ctypes.POINTER(ctypes.c_double))
+
+
+def _set_typed(blocks, values: np.ndarray, comp, slave: "_Slave", t: float) -> float:
+    """fmi2SetInteger / fmi2SetBoolean of a visit's Integer and Boolean inputs from the value
+    vector; the seconds spent in the calls. Raises the FMU's error on a failing status."""
+    spent = 0.0
+    for setter, b in blocks:
+        b.buffer[:] = values[b.slots]
+        c0 = time.perf_counter()
+        s = setter(comp, b.vr, b.n, b.ptr)
+        spent += time.perf_counter() - c0
+        if s > _WARNING:
+            raise slave.error(f"fmi2Set{b.kind}", s, t)
+    return spent
+
+
+def _get_typed(blocks, values: np.ndarray, comp, slave: "_Slave", t: float) -> float:
+    """fmi2GetInteger / fmi2GetBoolean of a visit's Integer and Boolean outputs into the value
+    vector (as floats: true is 1.0, as a flag held in a Real was); the seconds spent."""
+    spent = 0.0
+    for getter, b in blocks:
+        c0 = time.perf_counter()
+        s = getter(comp, b.vr, b.n, b.ptr)
+        spent += time.perf_counter() - c0
+        if s > _WARNING:
+            raise slave.error(f"fmi2Get{b.kind}", s, t)
+        # fmi2Boolean: any non-zero value is true
+        values[b.slots] = b.buffer if b.kind == "Integer" else b.buffer != 0
+    return spent
 
 
 class _Live:
@@ -658,22 +717,35 @@ class Master:
         order = [slaves[n] for n in self.order]
         index = {n: i for i, n in enumerate(self.order)}
 
-        def inputs(variables):
-            return _Exchange([v.vr for v in variables],
-                             np.array([layout.index[sources[v.full].full] for v in variables], dtype=np.intp))
+        def slots(variables, of_source):
+            return np.array([layout.index[(sources[v.full] if of_source else v).full] for v in variables],
+                            dtype=np.intp)
+
+        def inputs(sl, variables):
+            """The Real block and the (setter, Integer or Boolean block) pairs of some inputs."""
+            by = _by_type(variables)
+            reals = by.pop("Real", [])
+            return (_Exchange([v.vr for v in reals], slots(reals, True)),
+                    tuple((sl.setters[t], _Typed(t, [v.vr for v in vs], slots(vs, True))) for t, vs in by.items()))
 
         # Flat tuples: the loop below does no attribute look-ups.
         phase1 = []
         for visit, off in zip(self.schedule.visits, layout.offsets):
-            sl, i, o = slaves[visit.instance], inputs(visit.inputs), _Exchange(
-                [v.vr for v in visit.outputs], values=values, offset=off)
+            sl = slaves[visit.instance]
+            i, i_typed = inputs(sl, visit.inputs)
+            by = _by_type(visit.outputs)
+            reals = by.pop("Real", [])
+            o = _Exchange([v.vr for v in reals], values=values, offset=off)
+            o_typed = tuple((sl.getters[t], _Typed(t, [v.vr for v in vs], slots(vs, False))) for t, vs in by.items())
             phase1.append((index[visit.instance], sl.set_real, sl.get_real, sl.component,
-                           i.vr, i.n, i.ptr, i.buffer, i.sources, o.vr, o.n, o.ptr))
+                           i.vr, i.n, i.ptr, i.buffer, i.sources, o.vr, o.n, o.ptr, i_typed, o_typed))
         phase2 = []
         for name, late in self.schedule.late.items():
             if late:
-                sl, i = slaves[name], inputs(late)
-                phase2.append((index[name], sl.set_real, sl.component, i.vr, i.n, i.ptr, i.buffer, i.sources))
+                sl = slaves[name]
+                i, i_typed = inputs(sl, late)
+                phase2.append((index[name], sl.set_real, sl.component, i.vr, i.n, i.ptr, i.buffer, i.sources,
+                               i_typed))
         phase3 = [(index[n], slaves[n].do_step, slaves[n].component) for n in self.order]
         # Seconds inside each FMU's calls, one list per FMI function (benchmarks/profile.py).
         spent_set, spent_get, spent_step = ([0.0] * len(order) for _ in range(3))
@@ -691,7 +763,8 @@ class Master:
             for k in range(n + 1):
                 t = start + k * h
                 # Phase 1: each visit's inputs (sources already read), then its outputs.
-                for j, set_real, get_real, comp, ivr, i_n, iptr, ibuf, isrc, ovr, o_n, optr in phase1:
+                for (j, set_real, get_real, comp, ivr, i_n, iptr, ibuf, isrc, ovr, o_n, optr,
+                     i_typed, o_typed) in phase1:
                     if i_n:
                         take(values, isrc, out=ibuf)
                         c0 = clock()
@@ -699,12 +772,16 @@ class Master:
                         spent_set[j] += clock() - c0
                         if s > _WARNING:
                             raise order[j].error("fmi2SetReal", s, t)
+                    if i_typed:
+                        spent_set[j] += _set_typed(i_typed, values, comp, order[j], t)
                     if o_n:
                         c0 = clock()
                         s = get_real(comp, ovr, o_n, optr)
                         spent_get[j] += clock() - c0
                         if s > _WARNING:
                             raise order[j].error("fmi2GetReal", s, t)
+                    if o_typed:
+                        spent_get[j] += _get_typed(o_typed, values, comp, order[j], t)
                     if len(order[j].messages) != order[j].seen:
                         order[j].check_log(t)
                 result.samples = k + 1
@@ -714,13 +791,16 @@ class Master:
                 if k == n or stop_flag[0] is not None:
                     break
                 # Phase 2: the remaining inputs, now that every source holds its t_k value.
-                for j, set_real, comp, ivr, i_n, iptr, ibuf, isrc in phase2:
-                    take(values, isrc, out=ibuf)
-                    c0 = clock()
-                    s = set_real(comp, ivr, i_n, iptr)
-                    spent_set[j] += clock() - c0
-                    if s > _WARNING:
-                        raise order[j].error("fmi2SetReal", s, t)
+                for j, set_real, comp, ivr, i_n, iptr, ibuf, isrc, i_typed in phase2:
+                    if i_n:
+                        take(values, isrc, out=ibuf)
+                        c0 = clock()
+                        s = set_real(comp, ivr, i_n, iptr)
+                        spent_set[j] += clock() - c0
+                        if s > _WARNING:
+                            raise order[j].error("fmi2SetReal", s, t)
+                    if i_typed:
+                        spent_set[j] += _set_typed(i_typed, values, comp, order[j], t)
                     if len(order[j].messages) != order[j].seen:
                         order[j].check_log(t)
                 # Phase 3: every FMU steps over [t_k, t_k + h].
@@ -749,21 +829,28 @@ class Master:
         inputs' start values (module docstring)."""
         clock = time.perf_counter
         for _ in range(len(order)):
-            for j, set_real, get_real, comp, ivr, i_n, iptr, ibuf, isrc, ovr, o_n, optr in phase1:
+            for (j, set_real, get_real, comp, ivr, i_n, iptr, ibuf, isrc, ovr, o_n, optr,
+                 i_typed, o_typed) in phase1:
                 if o_n:
                     c0 = clock()
                     s = get_real(comp, ovr, o_n, optr)
                     spent_get[j] += clock() - c0
                     if s > _WARNING:
                         raise order[j].error("fmi2GetReal", s, t)
+                if o_typed:
+                    spent_get[j] += _get_typed(o_typed, values, comp, order[j], t)
+                if o_n or o_typed:
                     if len(order[j].messages) != order[j].seen:
                         order[j].check_log(t)
-            for j, set_real, comp, ivr, i_n, iptr, ibuf, isrc in phase2:
-                take(values, isrc, out=ibuf)
-                c0 = clock()
-                s = set_real(comp, ivr, i_n, iptr)
-                spent_set[j] += clock() - c0
-                if s > _WARNING:
-                    raise order[j].error("fmi2SetReal", s, t)
+            for j, set_real, comp, ivr, i_n, iptr, ibuf, isrc, i_typed in phase2:
+                if i_n:
+                    take(values, isrc, out=ibuf)
+                    c0 = clock()
+                    s = set_real(comp, ivr, i_n, iptr)
+                    spent_set[j] += clock() - c0
+                    if s > _WARNING:
+                        raise order[j].error("fmi2SetReal", s, t)
+                if i_typed:
+                    spent_set[j] += _set_typed(i_typed, values, comp, order[j], t)
                 if len(order[j].messages) != order[j].seen:
                     order[j].check_log(t)

@@ -25,8 +25,10 @@ and raised as a :class:`SystemError_` (a ``ValueError``) naming the culprit:
   outputs are state outputs (``dependencies=""``) breaks the cycle. The message lists the
   variables on the cycle.
 
-Only Real variables are exchanged and recorded (every FMU of this project uses Real ports);
-a connection of other types is refused with a message.
+Real, Integer and Boolean variables are exchanged and recorded (a flag such as the DSWP's
+``preview_valid`` is a Boolean, a solver's status an Integer; the recorder writes true as 1);
+a connection joins two variables of one of these types, the same on both ends; Strings and
+Enumerations are not connected.
 
 Gauss-Seidel order (:func:`gauss_seidel_schedule`): FMU A precedes FMU B when a connection
 from A feeds an input of B that one of B's outputs depends on (direct feedthrough); the
@@ -45,6 +47,17 @@ from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 from fmpy import read_model_description
 
 from .scenario import Scenario, ScenarioError, check_start_pose, resolve_parameters, split_reference
+
+
+# The FMI types the master exchanges and records (fmi2Get/SetReal, Integer, Boolean).
+EXCHANGED = ("Real", "Integer", "Boolean")
+
+
+def start_number(v: "Variable") -> float:
+    """A variable's start value as the float the master records (a Boolean's true: 1.0)."""
+    if v.type == "Boolean":
+        return 1.0 if str(v.start).strip().lower() in ("true", "1") else 0.0
+    return float(v.start)
 
 
 class SystemError_(ScenarioError):
@@ -374,9 +387,11 @@ def _links(scenario: Scenario, instances: Dict[str, Instance]) -> List[Link]:
             if d.causality != "input":
                 raise SystemError_(f"{where}: 'to' must be an input, {d.full} is {d.causality}")
             if s.type != d.type:
-                raise SystemError_(f"{where}: type mismatch, {s.full} is {s.type} and {d.full} is {d.type}")
-            if s.type != "Real":
-                raise SystemError_(f"{where}: only Real variables can be connected, {s.full} is {s.type}")
+                raise SystemError_(f"{where}: type mismatch, {s.full} is {s.type} and {d.full} is {d.type} "
+                                   f"(a connection joins variables of one type)")
+            if s.type not in EXCHANGED:
+                raise SystemError_(f"{where}: only {', '.join(EXCHANGED)} variables can be connected, "
+                                   f"{s.full} is {s.type}")
             if s.unit and d.unit and s.unit != d.unit:
                 raise SystemError_(f"{where}: unit mismatch, {s.full} is in {s.unit!r} and {d.full} "
                                    f"in {d.unit!r}")
@@ -523,14 +538,14 @@ def jacobi_schedule(instances: Dict[str, Instance], links: Sequence[Link],
 
 def _record(scenario: Scenario, instances: Dict[str, Instance]) -> Tuple[Variable, ...]:
     if scenario.record is None:
-        return tuple(v for inst in instances.values() for v in inst.outputs() if v.type == "Real")
+        return tuple(v for inst in instances.values() for v in inst.outputs() if v.type in EXCHANGED)
     out: List[Variable] = []
     seen = set()
     for i, ref in enumerate(scenario.record):
         for v in _expand(instances, ref, f"output.record[{i}] ({ref})"):
-            if v.causality not in ("output", "input") or v.type != "Real":
+            if v.causality not in ("output", "input") or v.type not in EXCHANGED:
                 raise SystemError_(f"output.record[{i}] ({ref}): {v.full} is a {v.type} {v.causality}; "
-                                   f"only Real outputs and inputs can be recorded")
+                                   f"only {', '.join(EXCHANGED)} outputs and inputs can be recorded")
             if v.full not in seen:
                 seen.add(v.full)
                 out.append(v)
@@ -550,8 +565,8 @@ def _roles(scenario: Scenario, instances: Dict[str, Instance]):
                 continue
         found = _expand(instances, ref, where)
         if role == "solver":
-            if any(v.type != "Real" or v.causality != "output" for v in found):
-                raise SystemError_(f"{where}: solver statistics must be Real outputs, got "
+            if any(v.type not in ("Real", "Integer") or v.causality != "output" for v in found):
+                raise SystemError_(f"{where}: solver statistics must be Real or Integer outputs, got "
                                    f"{[v.full for v in found]}")
             roles[role] = tuple(found)
             continue

@@ -77,6 +77,19 @@ SHORT_STEP = 1e-9
 OUTPUTS_KEPT = 8
 
 
+def _to_integer(x: float) -> int:
+    # -1: an Integer output that cannot be computed (its Real neighbours read NaN)
+    return int(x) if math.isfinite(x) else -1
+
+
+def _to_boolean(x: float) -> bool:
+    return bool(x >= 0.5)     # NaN (cannot be computed) reads false
+
+
+# FMI type of a port's element -> (pythonfmu variable class, the model's float to the FMI value)
+_FMI_CLASS = {"Real": (Real, float), "Integer": (Integer, _to_integer), "Boolean": (Boolean, _to_boolean)}
+
+
 def _all_finite(x: np.ndarray) -> bool:
     return bool(np.logical_and.reduce(np.isfinite(x), axis=None))
 
@@ -200,13 +213,23 @@ class Param:
         return [self.start]
 
 
+# The FMI types a port's element can have. The model sees every element as a float (a flag
+# 1.0 or 0.0, a code 3.0), so its arithmetic does not depend on the type; the adapter converts
+# at the FMI boundary.
+PORT_TYPES = ("Real", "Integer", "Boolean")
+
+
 @dataclass(frozen=True)
 class Port:
     """A model port (1-D float array) and the FMI scalars its elements map to.
 
     ``names`` are the FMI variable names of the elements (default ``port.label``); ``units``
     is one unit for all elements or one per element; ``depends_on`` (outputs only) lists the
-    input ports the output reads at the same instant (direct feedthrough).
+    input ports the output reads at the same instant (direct feedthrough); ``types`` is one
+    FMI type (:data:`PORT_TYPES`) for all elements or one per element: a flag is a
+    ``"Boolean"`` (the model sees 1.0 or 0.0), a count or code an ``"Integer"``, so that a
+    master carries them as what they are. An Integer or Boolean output that cannot be
+    computed (a Real one reads NaN) reads -1 or false.
     """
 
     name: str
@@ -216,6 +239,21 @@ class Port:
     start: Any = 0.0
     depends_on: Sequence[str] = ()
     names: Optional[Sequence[str]] = None
+    types: Any = "Real"
+
+    def __post_init__(self):
+        types = self.type_list()
+        bad = [t for t in types if t not in PORT_TYPES]
+        if bad or len(types) != self.size():
+            raise ValueError(f"port {self.name}: types must be one or {self.size()} of {PORT_TYPES}, "
+                             f"got {self.types!r}")
+        for t, x in zip(types, self.start_list()):
+            if t == "Boolean" and x not in (0.0, 1.0) or t == "Integer" and x != int(x):
+                raise ValueError(f"port {self.name}: start {x!r} is not a {t}")
+
+    def type_list(self) -> List[str]:
+        n = self.size()
+        return [self.types] * n if isinstance(self.types, str) else list(self.types)
 
     def fmi_names(self) -> List[str]:
         if self.names is not None:
@@ -395,34 +433,84 @@ class ComponentSlave(Fmi2Slave):
 
     def _register_port(self, port: Port, causality: Fmi2Causality, me) -> None:
         units = port.unit_list()
-        for i, name in enumerate(port.fmi_names()):
+        for i, (name, kind) in enumerate(zip(port.fmi_names(), port.type_list())):
+            cls, to_fmi = _FMI_CLASS[kind]
+            # FMI 2.0: an Integer or Boolean cannot be continuous (pythonfmu's default)
+            variability = {} if kind == "Real" else {"variability": Fmi2Variability.discrete}
             if causality == Fmi2Causality.input:
                 arr = self._inputs[port.name]
                 entry = (self._input_block, self._offsets[port.name] + i, "input", name)
 
-                def getter(a=arr, i=i):
-                    return a[i]
+                def getter(a=arr, i=i, to_fmi=to_fmi):
+                    return to_fmi(a[i])
 
-                def setter(x, entry=entry):
-                    me()._set_input(entry, x)
-                var = Real(name, causality=causality, description=port.description,
-                           getter=getter, setter=setter)
-                var.start = arr[i]
+                if kind == "Real":
+                    def setter(x, entry=entry):
+                        me()._set_input(entry, x)
+                else:   # stored as the float the model reads (true: 1.0)
+                    def setter(x, entry=entry, kind={"Integer": int, "Boolean": bool}[kind]):
+                        me()._set_input(entry, float(kind(x)))
+                var = cls(name, causality=causality, description=port.description,
+                          getter=getter, setter=setter, **variability)
+                var.start = to_fmi(arr[i])
                 deps = None
             else:
-                def getter(port_name=port.name, i=i):
-                    return me()._output_value(port_name, i)
-                var = Real(name, causality=causality, description=port.description,
-                           initial=Fmi2Initial.calculated, getter=getter)
+                def getter(port_name=port.name, i=i, to_fmi=to_fmi):
+                    return to_fmi(me()._output_value(port_name, i))
+                var = cls(name, causality=causality, description=port.description,
+                          initial=Fmi2Initial.calculated, getter=getter, **variability)
                 deps = tuple(port.depends_on)
             self.register_variable(var, nested=False)
             var.setter = None if causality == Fmi2Causality.output else var.setter
-            self._meta[name] = (units[i], deps)
+            # Integer and Boolean variables carry no unit (FMI 2.0 has none for them)
+            self._meta[name] = (units[i] if kind == "Real" else None, deps)
+            if kind != "Real":
+                continue
             if causality == Fmi2Causality.input:
                 self._reals[var.value_reference] = entry
             else:
                 self._reals[var.value_reference] = (self._output_block, self._offsets[port.name] + i,
                                                     "output", name)
+
+    # fmi2Get/SetInteger and fmi2Get/SetBoolean: pythonfmu's, which raise (fmi2Fatal) on a
+    # value reference of another type or a getter that fails; here the error is logged and
+    # the call answers (zeros), as fmi2GetReal does.
+    def get_integer(self, vrs):
+        return self._get_typed(vrs, Integer, int, 0)
+
+    def get_boolean(self, vrs):
+        return self._get_typed(vrs, Boolean, bool, False)
+
+    def set_integer(self, vrs, values):
+        self._set_typed(vrs, values, Integer)
+
+    def set_boolean(self, vrs, values):
+        self._set_typed(vrs, values, Boolean)
+
+    def _get_typed(self, vrs, cls, kind, default):
+        try:
+            out = []
+            for vr in vrs:
+                var = self.vars.get(vr)
+                if not isinstance(var, cls):
+                    raise LookupError(f"no {cls.__name__} variable has value reference {vr}")
+                out.append(kind(var.getter()))
+            return out
+        except Exception as exc:
+            self._error(f"fmi2Get{cls.__name__} failed: {_describe(exc)}")
+            return [default] * len(vrs)
+
+    def _set_typed(self, vrs, values, cls):
+        for vr, x in zip(vrs, values):
+            var = self.vars.get(vr)
+            if not isinstance(var, cls) or var.setter is None:
+                self._error(f"fmi2Set{cls.__name__}: value reference {vr} is not a settable {cls.__name__} "
+                            f"(value ignored)")
+                continue
+            try:
+                var.setter(x)
+            except Exception as exc:
+                self._error(f"fmi2Set{cls.__name__} of {var.name} failed: {_describe(exc)}")
 
     # ------------------------------------------------------------------ the model
     @classmethod

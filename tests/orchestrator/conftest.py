@@ -1,5 +1,5 @@
-"""Test FMUs for the master, built once per session: the toy accumulator of tests/support and
-the probe of this folder."""
+"""Test FMUs for the master, built once per session: the toy accumulator of tests/support, the
+probe of this folder and (on its own, for the tests that need it) the flags FMU."""
 from pathlib import Path
 
 import pytest
@@ -18,3 +18,10 @@ def toy_fmus(tmp_path_factory):
     """name -> path of the built test FMUs (Toy, Probe)."""
     dest = tmp_path_factory.mktemp("toy_fmus")
     return {name: build.build(name, dest, SOURCES) for name in SOURCES}
+
+
+@pytest.fixture(scope="session")
+def flags_fmu(tmp_path_factory):
+    """The path of the built test FMU with Boolean and Integer ports (flags_fmu.py)."""
+    source = {"Flags": build.FmuSource("Flags", HERE / "flags_fmu.py")}
+    return build.build("Flags", tmp_path_factory.mktemp("flags_fmu"), source)

@@ -4,8 +4,8 @@
 
 Uses nothing of this project: libcosim reads the archive, instantiates the FMUs and steps
 them with the fixed-step algorithm and the step the archive's OSP annotation gives. The CSV
-has the columns step, time (s) and the variables (``vehicle.eta.x``: instance ``vehicle``,
-variable ``eta.x``), rows for the steps 0 .. N_STEPS.
+has the columns step, time (s) and the variables, Reals or Integers (``vehicle.eta.x``:
+instance ``vehicle``, variable ``eta.x``), rows for the steps 0 .. N_STEPS.
 """
 import sys
 
@@ -25,17 +25,23 @@ def main(argv):
     for full in names:
         instance, _, variable = full.partition(".")
         index = execution.slave_index_from_instance_name(instance)
-        refs = {v.name.decode(): v.reference for v in execution.slave_variables(index)}
+        refs = {v.name.decode(): (v.reference, CosimVariableType(v.type)) for v in execution.slave_variables(index)}
         if variable not in refs:
             raise SystemExit(f"{instance} has no variable {variable!r}")
-        where[full] = (index, refs[variable])
-        observer.start_time_series(index, refs[variable], CosimVariableType.REAL)
+        ref, kind = refs[variable]
+        if kind not in (CosimVariableType.REAL, CosimVariableType.INTEGER):
+            raise SystemExit(f"{full} is a {kind.name}: libcosimpy observes time series of Reals and Integers only")
+        where[full] = (index, ref, kind)
+        observer.start_time_series(index, ref, kind)
     # One step more than wanted: libcosimpy 0.0.6 drops the last sample it is asked for.
     if not execution.step(n + 1):
         raise SystemExit(f"libcosim failed: {execution.status()}")
     columns, times = [], None
     for full in names:
-        t, steps, values = observer.time_series_real_samples(*where[full], 0, n + 2)
+        index, ref, kind = where[full]
+        samples = (observer.time_series_real_samples if kind == CosimVariableType.REAL
+                   else observer.time_series_integer_samples)
+        t, steps, values = samples(index, ref, 0, n + 2)
         rows = {k: (tk, v) for tk, k, v in zip(t, steps, values) if k <= n}
         if sorted(rows) != list(range(n + 1)):
             raise SystemExit(f"libcosim returned the steps {sorted(rows)} for {full}")

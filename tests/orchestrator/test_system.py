@@ -141,7 +141,7 @@ def test_an_input_without_feedthrough_does_not_order(tmp_path, probe):
 
 @pytest.mark.parametrize("extra, culprit", [
     ('[output]\nrecord = ["a.nothing"]', r"output.record\[0\] \(a.nothing\): instance a \(FMU Probe\) has no"),
-    ('[output]\nrecord = ["a.gain"]', r"a.gain is a Real parameter; only Real outputs and inputs"),
+    ('[output]\nrecord = ["a.gain"]', r"a.gain is a Real parameter; only Real, Integer, Boolean outputs and inputs"),
     ('[metrics]\npose = "a.eta"', r"metrics.pose \(a.eta\): instance a \(FMU Probe\) has no variable"),
     ('[metrics]\ncontrol = "a.y"', r"metrics.control \(a.y\): a metrics role needs 3 Real"),
 ])
