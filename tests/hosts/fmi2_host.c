@@ -20,9 +20,9 @@
  * init_visit/init_late, by default the step's visits and late inputs: with Gauss-Seidel visits
  * every input then holds its source's initial value), fmi2ExitInitializationMode; per
  * communication point phase 1 (visits
- * in order: fmi2SetReal of the inputs whose sources were read, fmi2GetReal of the outputs),
- * the record, phase 2 (fmi2SetReal of the remaining inputs), phase 3 (fmi2DoStep of every
- * instance); then fmi2Terminate and fmi2FreeInstance (FMI2_HOST_EXIT=no-free skips the
+ * in order: fmi2SetReal/Integer/Boolean of the inputs whose sources were read,
+ * fmi2GetReal/Integer/Boolean of the outputs), the record, phase 2 (fmi2Set... of the remaining
+ * inputs), phase 3 (fmi2DoStep of every instance); then fmi2Terminate and fmi2FreeInstance (FMI2_HOST_EXIT=no-free skips the
  * latter, =no-terminate both), and main returns. Nothing specific to one FMU generator is
  * called and no library is unloaded.
  *
@@ -47,6 +47,10 @@
  *     record I VR NAME
  *     peek I N OUT_VR...      (optional: outputs read, and dropped, before phase 1)
  *
+ * A VR of a connection, visit, late, init_*, record or peek line is the value reference of
+ * a Real, or of an Integer prefixed "i" or a Boolean prefixed "b" (i12, b40): FMI 2.0 value
+ * references are unique per type only. Values are held as doubles (a Boolean's true: 1).
+ *
  * Build: cc -O2 -I<fmpy>/c-code fmi2_host.c -o fmi2_host -ldl
  * Run:   LD_PRELOAD=<libpython3.x.so> PYTHONPATH=<site-packages with numpy, scipy, casadi>
  *        ./fmi2_host wiring.txt out.csv
@@ -70,7 +74,9 @@ typedef struct {
     fmi2SetRealTYPE *setReal;
     fmi2GetRealTYPE *getReal;
     fmi2SetIntegerTYPE *setInteger;
+    fmi2GetIntegerTYPE *getInteger;
     fmi2SetBooleanTYPE *setBoolean;
+    fmi2GetBooleanTYPE *getBoolean;
     fmi2SetStringTYPE *setString;
     fmi2DoStepTYPE *doStep;
     fmi2TerminateTYPE *terminate;
@@ -87,7 +93,7 @@ typedef struct {
 } Instance;
 
 typedef struct { int inst; char type; unsigned vr; double real; int integer; char *string; } Parameter;
-typedef struct { int src, src_vr, dst, dst_vr; } Connection;
+typedef struct { int src, src_vr, dst, dst_vr; char src_type, dst_type; } Connection;
 
 /* One block of one instance: inputs to set (value references and the slots of their
  * sources) or outputs to read (value references and the slots they are stored in). */
@@ -95,11 +101,15 @@ typedef struct {
     int inst;
     int n;
     fmi2ValueReference *vr;
+    char *type;       /* per element: 'r' Real, 'i' Integer, 'b' Boolean */
     int *slot;        /* inputs: the source's slot per input; outputs: the slot per output */
     double *buf;
+    fmi2ValueReference *tvr;   /* the value references and values of one type's elements */
+    double *rbuf;
+    int *ibuf;
 } Block;
 
-typedef struct { int inst; unsigned vr; char *name; int slot; } Record;
+typedef struct { int inst; unsigned vr; char type; char *name; int slot; } Record;
 
 static Instance *inst; static int n_inst;
 static Parameter *par; static int n_par;
@@ -181,6 +191,17 @@ static double real(void) {
     return v;
 }
 
+/* A VR token: a Real's value reference, or an Integer's prefixed "i", a Boolean's "b". */
+static unsigned typed_vr(char *type) {
+    char *s = token(), *p = s, *end;
+    *type = 'r';
+    if (*p == 'i' || *p == 'b') *type = *p++;
+    long v = strtol(p, &end, 10);
+    if (*end || end == p || v < 0) bad_wiring("expected a value reference (VR, iVR or bVR)");
+    free(s);
+    return (unsigned)v;
+}
+
 static int instance_index(void) {
     long i = integer();
     if (i < 0 || i >= n_inst) bad_wiring("instance index out of range");
@@ -192,9 +213,13 @@ static void read_vrs(Block *b, int inst_index) {
     b->n = (int)integer();
     if (b->n < 0) bad_wiring("negative count");
     b->vr = xrealloc(NULL, sizeof *b->vr * (size_t)b->n);
+    b->type = xrealloc(NULL, (size_t)b->n + 1);
     b->slot = xrealloc(NULL, sizeof *b->slot * (size_t)(b->n + 1));
     b->buf = xrealloc(NULL, sizeof *b->buf * (size_t)b->n);
-    for (int k = 0; k < b->n; k++) b->vr[k] = (fmi2ValueReference)integer();
+    b->tvr = xrealloc(NULL, sizeof *b->tvr * (size_t)b->n);
+    b->rbuf = xrealloc(NULL, sizeof *b->rbuf * (size_t)b->n);
+    b->ibuf = xrealloc(NULL, sizeof *b->ibuf * (size_t)b->n);
+    for (int k = 0; k < b->n; k++) b->vr[k] = (fmi2ValueReference)typed_vr(&b->type[k]);
 }
 
 static void read_wiring(void) {
@@ -223,8 +248,8 @@ static void read_wiring(void) {
             free(type);
         } else if (!strcmp(buf, "connection")) {
             Connection *c = PUSH(con, n_con);
-            c->src = instance_index(); c->src_vr = (int)integer();
-            c->dst = instance_index(); c->dst_vr = (int)integer();
+            c->src = instance_index(); c->src_vr = (int)typed_vr(&c->src_type);
+            c->dst = instance_index(); c->dst_vr = (int)typed_vr(&c->dst_type);
         } else if (!strcmp(buf, "visit") || !strcmp(buf, "init_visit")) {
             Exchange *x = buf[0] == 'i' ? &init_x : &step_x;
             int i = instance_index();
@@ -244,7 +269,7 @@ static void read_wiring(void) {
             read_vrs(b, i);
         } else if (!strcmp(buf, "record")) {
             Record *r = PUSH(rec, n_rec);
-            r->inst = instance_index(); r->vr = (unsigned)integer(); r->name = token();
+            r->inst = instance_index(); r->vr = typed_vr(&r->type); r->name = token();
         } else {
             bad_wiring(buf);
         }
@@ -252,20 +277,20 @@ static void read_wiring(void) {
     if (n_inst == 0 || h <= 0.0 || n_steps < 0) bad_wiring("no instances or no experiment");
 }
 
-/* The slot of instance i's output vr among the outputs the step's visits read, or -1. */
-static int output_slot(int i, unsigned vr) {
+/* The slot of instance i's output (type, vr) among the outputs the step's visits read, or -1. */
+static int output_slot(int i, char type, unsigned vr) {
     for (int v = 0; v < step_x.n_visit; v++)
         if (step_x.vout[v].inst == i)
             for (int k = 0; k < step_x.vout[v].n; k++)
-                if (step_x.vout[v].vr[k] == vr) return step_x.vout[v].slot[k];
+                if (step_x.vout[v].vr[k] == vr && step_x.vout[v].type[k] == type) return step_x.vout[v].slot[k];
     return -1;
 }
 
-/* The slot holding the source of instance i's input vr. */
-static int source_slot(int i, unsigned vr) {
+/* The slot holding the source of instance i's input (type, vr). */
+static int source_slot(int i, char type, unsigned vr) {
     for (int c = 0; c < n_con; c++)
-        if (con[c].dst == i && (unsigned)con[c].dst_vr == vr) {
-            int s = output_slot(con[c].src, (unsigned)con[c].src_vr);
+        if (con[c].dst == i && (unsigned)con[c].dst_vr == vr && con[c].dst_type == type) {
+            int s = output_slot(con[c].src, con[c].src_type, (unsigned)con[c].src_vr);
             if (s < 0) bad_wiring("a connection's source is not read by any visit");
             return s;
         }
@@ -275,9 +300,11 @@ static int source_slot(int i, unsigned vr) {
 
 static void resolve_inputs(Exchange *x) {
     for (int v = 0; v < x->n_visit; v++)
-        for (int k = 0; k < x->vin[v].n; k++) x->vin[v].slot[k] = source_slot(x->vin[v].inst, x->vin[v].vr[k]);
+        for (int k = 0; k < x->vin[v].n; k++)
+            x->vin[v].slot[k] = source_slot(x->vin[v].inst, x->vin[v].type[k], x->vin[v].vr[k]);
     for (int l = 0; l < x->n_late; l++)
-        for (int k = 0; k < x->late[l].n; k++) x->late[l].slot[k] = source_slot(x->late[l].inst, x->late[l].vr[k]);
+        for (int k = 0; k < x->late[l].n; k++)
+            x->late[l].slot[k] = source_slot(x->late[l].inst, x->late[l].type[k], x->late[l].vr[k]);
 }
 
 static void resolve(void) {
@@ -285,17 +312,17 @@ static void resolve(void) {
         for (int k = 0; k < step_x.vout[v].n; k++) step_x.vout[v].slot[k] = n_values++;
     for (int v = 0; v < init_x.n_visit; v++)       /* the same outputs, grouped otherwise */
         for (int k = 0; k < init_x.vout[v].n; k++) {
-            init_x.vout[v].slot[k] = output_slot(init_x.vout[v].inst, init_x.vout[v].vr[k]);
+            init_x.vout[v].slot[k] = output_slot(init_x.vout[v].inst, init_x.vout[v].type[k], init_x.vout[v].vr[k]);
             if (init_x.vout[v].slot[k] < 0) bad_wiring("an init_visit reads an output no visit reads");
         }
     resolve_inputs(&step_x);
     resolve_inputs(&init_x);
     for (int r = 0; r < n_rec; r++) {
-        rec[r].slot = output_slot(rec[r].inst, rec[r].vr);
+        rec[r].slot = output_slot(rec[r].inst, rec[r].type, rec[r].vr);
         if (rec[r].slot < 0) {      /* a recorded input: its source's value, if connected */
             for (int c = 0; c < n_con; c++)
-                if (con[c].dst == rec[r].inst && (unsigned)con[c].dst_vr == rec[r].vr)
-                    rec[r].slot = source_slot(rec[r].inst, rec[r].vr);
+                if (con[c].dst == rec[r].inst && (unsigned)con[c].dst_vr == rec[r].vr && con[c].dst_type == rec[r].type)
+                    rec[r].slot = source_slot(rec[r].inst, rec[r].type, rec[r].vr);
         }
     }
     values = xrealloc(NULL, sizeof *values * (size_t)(n_values + 1));
@@ -326,7 +353,9 @@ static void load(Instance *x) {
     x->api.setReal = (fmi2SetRealTYPE *)symbol(x, "fmi2SetReal");
     x->api.getReal = (fmi2GetRealTYPE *)symbol(x, "fmi2GetReal");
     x->api.setInteger = (fmi2SetIntegerTYPE *)symbol(x, "fmi2SetInteger");
+    x->api.getInteger = (fmi2GetIntegerTYPE *)symbol(x, "fmi2GetInteger");
     x->api.setBoolean = (fmi2SetBooleanTYPE *)symbol(x, "fmi2SetBoolean");
+    x->api.getBoolean = (fmi2GetBooleanTYPE *)symbol(x, "fmi2GetBoolean");
     x->api.setString = (fmi2SetStringTYPE *)symbol(x, "fmi2SetString");
     x->api.doStep = (fmi2DoStepTYPE *)symbol(x, "fmi2DoStep");
     x->api.terminate = (fmi2TerminateTYPE *)symbol(x, "fmi2Terminate");
@@ -345,17 +374,52 @@ static int check(int i, fmi2Status s, const char *function, double t) {
     return 1;
 }
 
+/* One call per type present in the block (Real, Integer, Boolean): the values of that type
+ * gathered from (set) or scattered to (get) b->buf, which holds every element as a double. */
+static int typed_call(Block *b, double t, int set) {
+    Instance *x = &inst[b->inst];
+    for (const char *kind = "rib"; *kind; kind++) {
+        int m = 0;
+        for (int k = 0; k < b->n; k++)
+            if (b->type[k] == *kind) {
+                b->tvr[m] = b->vr[k];
+                if (set) { b->rbuf[m] = b->buf[k]; b->ibuf[m] = (int)b->buf[k]; }
+                m++;
+            }
+        if (m == 0) continue;
+        fmi2Status s;
+        const char *fn;
+        size_t n = (size_t)m;
+        if (*kind == 'r') {
+            s = set ? x->api.setReal(x->c, b->tvr, n, b->rbuf) : x->api.getReal(x->c, b->tvr, n, b->rbuf);
+            fn = set ? "fmi2SetReal" : "fmi2GetReal";
+        } else if (*kind == 'i') {
+            s = set ? x->api.setInteger(x->c, b->tvr, n, b->ibuf) : x->api.getInteger(x->c, b->tvr, n, b->ibuf);
+            fn = set ? "fmi2SetInteger" : "fmi2GetInteger";
+        } else {
+            s = set ? x->api.setBoolean(x->c, b->tvr, n, b->ibuf) : x->api.getBoolean(x->c, b->tvr, n, b->ibuf);
+            fn = set ? "fmi2SetBoolean" : "fmi2GetBoolean";
+        }
+        if (check(b->inst, s, fn, t)) return 1;
+        if (!set)
+            for (int k = 0, j = 0; k < b->n; k++)
+                if (b->type[k] == *kind) {
+                    b->buf[k] = *kind == 'r' ? b->rbuf[j] : *kind == 'i' ? (double)b->ibuf[j] : (b->ibuf[j] != 0);
+                    j++;
+                }
+    }
+    return 0;
+}
+
 static int set_inputs(Block *b, double t) {
     if (b->n == 0) return 0;
     for (int k = 0; k < b->n; k++) b->buf[k] = values[b->slot[k]];
-    return check(b->inst, inst[b->inst].api.setReal(inst[b->inst].c, b->vr, (size_t)b->n, b->buf),
-                 "fmi2SetReal", t);
+    return typed_call(b, t, 1);
 }
 
 static int get_outputs(Block *b, double t) {
     if (b->n == 0) return 0;
-    if (check(b->inst, inst[b->inst].api.getReal(inst[b->inst].c, b->vr, (size_t)b->n, b->buf), "fmi2GetReal", t))
-        return 1;
+    if (typed_call(b, t, 0)) return 1;
     for (int k = 0; k < b->n; k++) values[b->slot[k]] = b->buf[k];
     return 0;
 }
@@ -370,9 +434,7 @@ static int phase1(Exchange *x, double t) {
 /* The outputs of the "peek" lines, read with the inputs the last step left (values dropped). */
 static int peek_outputs(double t) {
     for (int b = 0; b < n_peek; b++)
-        if (check(peek[b].inst, inst[peek[b].inst].api.getReal(inst[peek[b].inst].c, peek[b].vr,
-                                                               (size_t)peek[b].n, peek[b].buf), "fmi2GetReal", t))
-            return 1;
+        if (peek[b].n && typed_call(&peek[b], t, 0)) return 1;
     return 0;
 }
 
@@ -389,9 +451,12 @@ static int write_row(FILE *f, double t) {
         if (rec[r].slot >= 0) {
             v = values[rec[r].slot];
         } else {                   /* an unconnected input: the FMU's own value */
-            Instance *x = &inst[rec[r].inst];
-            fmi2ValueReference vr = rec[r].vr;
-            if (check(rec[r].inst, x->api.getReal(x->c, &vr, 1, &v), "fmi2GetReal", t)) return 1;
+            fmi2ValueReference vr = rec[r].vr, tvr;
+            double got, scratch;
+            int ibuf;
+            Block one = {rec[r].inst, 1, &vr, &rec[r].type, NULL, &got, &tvr, &scratch, &ibuf};
+            if (typed_call(&one, t, 0)) return 1;
+            v = got;
         }
         fprintf(f, ",%.17g", v);
     }

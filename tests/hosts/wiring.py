@@ -76,6 +76,12 @@ def _token(value) -> str:
     return quote(str(value), safe="") or "%00"
 
 
+def _vr(v) -> str:
+    """A value reference as the wiring file gives it: a Real's plain, an Integer's prefixed i,
+    a Boolean's b (fmi2_host.c)."""
+    return {"Integer": "i", "Boolean": "b"}.get(v.type, "") + str(v.vr)
+
+
 def unzip_fmus(system: System, dest) -> Dict[str, Path]:
     """Each instance's FMU extracted into ``dest/<instance>`` (one library copy per instance)."""
     from fmpy import extract
@@ -125,31 +131,31 @@ def wiring_text(system: System, dirs: Dict[str, Path], algorithm: str = "gauss-s
                 text = _token(value)
             lines.append(f"parameter {index[name]} {kind} {var.vr} {text}")
     for link in system.links:
-        lines.append(f"connection {index[link.source.instance]} {link.source.vr} "
-                     f"{index[link.target.instance]} {link.target.vr}")
+        lines.append(f"connection {index[link.source.instance]} {_vr(link.source)} "
+                     f"{index[link.target.instance]} {_vr(link.target)}")
     for visit in schedule.visits:
-        ins = [str(v.vr) for v in visit.inputs]
-        outs = [str(v.vr) for v in visit.outputs]
+        ins = [_vr(v) for v in visit.inputs]
+        outs = [_vr(v) for v in visit.outputs]
         lines.append(" ".join([f"visit {index[visit.instance]}", str(len(ins))] + ins + [str(len(outs))] + outs))
     for name in order:
         late = schedule.late.get(name, ())
         if late:
-            lines.append(" ".join([f"late {index[name]}", str(len(late))] + [str(v.vr) for v in late]))
+            lines.append(" ".join([f"late {index[name]}", str(len(late))] + [_vr(v) for v in late]))
     if init_schedule is not None:
         for visit in init_schedule.visits:
-            ins = [str(v.vr) for v in visit.inputs]
-            outs = [str(v.vr) for v in visit.outputs]
+            ins = [_vr(v) for v in visit.inputs]
+            outs = [_vr(v) for v in visit.outputs]
             lines.append(" ".join([f"init_visit {index[visit.instance]}", str(len(ins))] + ins
                                   + [str(len(outs))] + outs))
         for name in order:
             late = init_schedule.late.get(name, ())
             if late:
-                lines.append(" ".join([f"init_late {index[name]}", str(len(late))] + [str(v.vr) for v in late]))
+                lines.append(" ".join([f"init_late {index[name]}", str(len(late))] + [_vr(v) for v in late]))
     for v in system.record:
-        lines.append(f"record {index[v.instance]} {v.vr} {_token(v.full)}")
+        lines.append(f"record {index[v.instance]} {_vr(v)} {_token(v.full)}")
     if peek:
         for name in order:
-            outs = [str(v.vr) for visit in schedule.visits if visit.instance == name for v in visit.outputs]
+            outs = [_vr(v) for visit in schedule.visits if visit.instance == name for v in visit.outputs]
             if outs:
                 lines.append(" ".join([f"peek {index[name]}", str(len(outs))] + outs))
     return "\n".join(lines) + "\n"

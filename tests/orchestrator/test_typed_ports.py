@@ -115,3 +115,21 @@ def test_libcosim_carries_the_boolean_and_integer_connections_of_the_archive(fla
     want = expected(lag=1)     # libcosim steps Jacobi style
     for name in ("a.k", "b.level_seen", "b.x"):
         np.testing.assert_array_equal(lc[name], want[name], err_msg=name)
+
+
+@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
+def test_the_c_host_exchanges_booleans_and_integers_as_the_master(flags_fmu, tmp_path, algorithm):
+    from tests.hosts import wiring as w
+
+    host = w.host_or_skip(tmp_path)
+    system = w.system_of(flags_scenario(tmp_path, flags_fmu))
+    times, want, result = w.master_series(system, algorithm)
+    assert result.status == "ok", result.message
+    # peek: it also reads every output before setting the inputs, with fmi2GetBoolean/Integer
+    proc = w.run_host(host, w.write_wiring(system, tmp_path / "wiring", algorithm, peek=True), tmp_path / "out.csv")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    header, data = w.read_csv(tmp_path / "out.csv")
+    assert header == ["time"] + [v.full for v in system.record]
+    np.testing.assert_array_equal(data[:, 1:], want)
+    lag = 1 if algorithm == "jacobi" else 0
+    np.testing.assert_array_equal(data[:, header.index("b.x")], expected(lag)["b.x"])
