@@ -82,6 +82,9 @@ class Context:
         self.outputs = [v for v in self.md.modelVariables if v.causality == "output"
                         and v.type in ("Real", "Integer", "Boolean", "Enumeration")]
         self.real_inputs = [v for v in self.md.modelVariables if v.causality == "input" and v.type == "Real"]
+        # inputs the dependencies check moves: a Real nudged, an Integer stepped, a Boolean flipped
+        self.inputs = [v for v in self.md.modelVariables if v.causality == "input"
+                       and v.type in ("Real", "Integer", "Boolean", "Enumeration")]
         self._experiment()
         self._runs: Dict[str, Child] = {}
         self._noisy: Optional[List[str]] = None
@@ -736,14 +739,14 @@ def check_nan_input(ctx: Context) -> Result:
 
 
 def check_dependencies(ctx: Context) -> Result:
-    if not ctx.real_inputs:
-        return Result("dependencies", SKIP, "no Real input")
+    if not ctx.inputs:
+        return Result("dependencies", SKIP, "no Real, Integer or Boolean input")
     declared = {u.variable.name: {d.name for d in u.dependencies}
                 for u in ctx.md.outputs if u.dependencies is not None}
     if not declared:
         return Result("dependencies", SKIP, "no output declares its dependencies (each may depend on every input)")
     n = min(2, ctx.n_short)
-    child = ctx.probe("dependencies", n=n, inputs=[v.name for v in ctx.real_inputs])
+    child = ctx.probe("dependencies", n=n, inputs=[v.name for v in ctx.inputs])
     a = child.answer
     t = _fmt(ctx.t0 + n * ctx.h)
     if a is None:

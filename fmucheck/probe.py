@@ -459,8 +459,9 @@ def probe_nan_input(req, md):
 
 
 def probe_dependencies(req, md):
-    """At one communication point, perturbs each Real input in turn (from its current value)
-    and lists the outputs that move (bitwise), then restores it."""
+    """At one communication point, perturbs each input in turn from its current value (a Real
+    by 1 %, an Integer by one, a Boolean flipped) and lists the outputs that move (bitwise),
+    then restores it."""
     res: Dict[str, Any] = {"moved": {}, "unsteady": []}
     h = req["h"]
     try:
@@ -472,8 +473,10 @@ def probe_dependencies(req, md):
         res["unsteady"] = [n for n, a, b in zip(names, y0, again) if not _same(a, b)]
         for name in req["inputs"]:
             st, got = inst.get_status([name])
-            base = got[0] if got else float(inst.vars[name].start or 0.0)
-            value = nudge(inst.vars[name], base, req.get("frac", 0.01))
+            v = inst.vars[name]
+            base = got[0] if got else float(v.start in ("true", "1") if v.type == "Boolean" else v.start or 0.0)
+            value = (not base if v.type == "Boolean" else
+                     nudge(v, base, req.get("frac", 0.01)) if v.type == "Real" else step_integer(v, base))
             progress(f"perturb {name}")
             inst.set(name, value, t)
             y1 = inst.read_outputs(t)
@@ -499,6 +502,12 @@ def nudge(v, base: float, frac: float) -> float:
         if (lo is None or cand >= lo) and (hi is None or cand <= hi) and cand != base:
             return cand
     return base
+
+
+def step_integer(v, base: float) -> int:
+    """An Integer (or Enumeration) input one up from ``base``, or one down at its max."""
+    hi = None if v.max is None else float(v.max)
+    return int(base) + 1 if hi is None or base + 1 <= hi else int(base) - 1
 
 
 def _kind(v) -> str:

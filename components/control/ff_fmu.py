@@ -18,7 +18,8 @@ class FF(ComponentSlave):
         ESTIMATE,
         REFERENCE,
         Port("tau_pred", LOAD_LABELS, LOAD_UNITS, "predicted wave load at t_k (the DSWP's row 0)"),
-        Port("preview_valid", ("value",), "1", "1 when the preview is valid, else 0", names=("preview_valid",)),
+        Port("preview_valid", ("value",), "1", "true when the preview is valid", names=("preview_valid",),
+             types="Boolean"),
     )
     OUTPUTS = (
         Port("mu", DOF_LABELS, "1", "generalised control in [-1, 1]", depends_on=INPUT_NAMES),

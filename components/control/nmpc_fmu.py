@@ -64,19 +64,20 @@ class NMPC(ComponentSlave):
                      "predicted wave load at t_k + j dt (row j)"),
         horizon_port("dtau_dnu", "dtau_dnu", HORIZON_MAX, LOAD_JACOBIAN_LABELS, LOAD_JACOBIAN_UNITS,
                      "d tau_pred / d nu at t_k + j dt (row j), the load's change with the vehicle's velocity"),
-        Port("preview_valid", ("value",), "1", "1 when tau_pred is valid over the horizon, else 0",
-             names=("preview_valid",)),
+        Port("preview_valid", ("value",), "1", "true when tau_pred is valid over the horizon",
+             names=("preview_valid",), types="Boolean"),
     )
     OUTPUTS = (
         Port("mu", DOF_LABELS, "1", "generalised control in [-1, 1]", depends_on=INPUT_NAMES),
         Port("eta_end", POSE_LABELS, POSE_UNITS, "predicted pose at the horizon's end", (50.0, 8.0, 0.0),
              depends_on=INPUT_NAMES),
-        Port("preview_used", ("value",), "1", "1 when the solve used the preview", names=("preview_used",),
-             depends_on=INPUT_NAMES),
+        Port("preview_used", ("value",), "1", "true when the solve used the preview", names=("preview_used",),
+             depends_on=INPUT_NAMES, types="Boolean"),
+        # the solve time a Real, the counts and codes Integers
         Port("stats", nmpc.STATS_LABELS, ("s", "1", "1", "1", "1", "1"),
              "solver statistics: solve wall time, iterations, status (0 solved, 1 iteration limit, 2 infeasible, "
              "3 failure, 4 time limit), fallback (0 none, 1 shifted plan, 2 C-PD), fallback and overrun counts",
-             depends_on=INPUT_NAMES),
+             depends_on=INPUT_NAMES, types=("Real",) + ("Integer",) * (len(nmpc.STATS_LABELS) - 1)),
     )
 
     @staticmethod

@@ -65,8 +65,8 @@ class DSWP(ComponentSlave):
              depends_on=FEEDTHROUGH, names=("window_start",)),
         Port("window_end", ("value",), "s", "end of the predictable window, relative to t_k",
              depends_on=FEEDTHROUGH, names=("window_end",)),
-        Port("preview_valid", ("value",), "1", "1 when the record is full and [0, N dt] lies in the window, else 0",
-             depends_on=FEEDTHROUGH, names=("preview_valid",)),
+        Port("preview_valid", ("value",), "1", "true when the record is full and [0, N dt] lies in the window",
+             depends_on=FEEDTHROUGH, names=("preview_valid",), types="Boolean"),
         Port("record_fill", ("value",), "1", "fraction of the buoy record filled", names=("record_fill",)),
     )
 

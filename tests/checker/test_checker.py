@@ -215,3 +215,28 @@ def test_the_checker_and_the_build_do_not_import_each_other():
             for mod in ("fmucheck", "fmucheck.cli", "components.fmi.build")}
     assert seen == {"fmucheck": "['fmucheck']", "fmucheck.cli": "['fmucheck']",
                     "components.fmi.build": "['components']"}
+
+
+@pytest.mark.parametrize("declared, status", [('("enable", "level")', "PASS"), ('("level",)', "FAIL")])
+def test_dependencies_moves_boolean_and_integer_inputs_too(tmp_path, declared, status):
+    """The flags FMU (tests/orchestrator/flags_fmu.py): x = level + enable, its Boolean and
+    Integer inputs flipped and stepped; with enable left out of x's dependencies, the check
+    finds it."""
+    from components.fmi import build
+
+    from .conftest import ROOT
+
+    src = (ROOT / "tests" / "orchestrator" / "flags_fmu.py").read_text()
+    whole = 'depends_on=("enable", "level")'
+    assert src.count(whole) == 1
+    script = tmp_path / "flags_fmu.py"
+    script.write_text(src.replace(whole, f"depends_on={declared}"))
+    fmu = build.build("Flags", tmp_path, {"Flags": build.FmuSource("Flags", script)})
+    out = tmp_path / "deps.json"
+    run_check(fmu, "--checks", "dependencies", "--json", out)
+    result = json.loads(out.read_text())["results"][0]
+    assert result["status"] == status, result
+    if status == "PASS":
+        assert "2 inputs perturbed in turn: each of the 3 outputs that moved declares it" in result["evidence"]
+    else:
+        assert "x moved when enable was perturbed but does not declare it" in result["evidence"]

@@ -62,6 +62,12 @@ def slave_class(case: "FmuCase"):
     return getattr(mod, case.name)
 
 
+def real_outputs(slave) -> List[int]:
+    """The value references of an in-process slave's Real outputs (what its get_real reads)."""
+    vr = {v.name: v.value_reference for v in slave.vars.values()}
+    return [vr[n] for p in slave.OUTPUTS for n, t in zip(p.fmi_names(), p.type_list()) if t == "Real"]
+
+
 class Instance:
     """One FMPy instance of an FMU, with its log."""
 
@@ -93,6 +99,11 @@ class Instance:
             self.set(pname, value)
         self.outputs = [v.name for v in self.md.modelVariables if v.causality == "output"]
         self._out_vr = [self.vars[n].valueReference for n in self.outputs]
+        # Per type: the getter, the value references and where their values go in a row
+        getters = {"Real": self.fmu.getReal, "Integer": self.fmu.getInteger, "Boolean": self.fmu.getBoolean}
+        types = [self.vars[n].type for n in self.outputs]
+        self._out_groups = [(getters[t], [vr for vr, u in zip(self._out_vr, types) if u == t],
+                             [i for i, u in enumerate(types) if u == t]) for t in getters if t in types]
         if initialise:   # else the caller is still in Initialization Mode
             self.fmu.exitInitializationMode()
 
@@ -111,7 +122,11 @@ class Instance:
             self.fmu.setString([v.valueReference], [str(value)])
 
     def get_outputs(self) -> np.ndarray:
-        return np.array(self.fmu.getReal(self._out_vr))
+        """Every output as a float (a Boolean's true: 1.0), read with its type's getter."""
+        row = np.zeros(len(self._out_vr))
+        for getter, vrs, where in self._out_groups:
+            row[where] = getter(vrs)
+        return row
 
     def step(self, case: FmuCase, k: int) -> np.ndarray:
         """Set the inputs of step k, read the outputs at t_k, then do the step."""
@@ -189,14 +204,17 @@ def run_isolated(path: Path, case: FmuCase, n_steps: int, tmp: Path) -> dict:
             elif v.type == "Boolean": fmu.setBoolean([v.valueReference], [bool(val)])
             else: fmu.setString([v.valueReference], [str(val)])
         fmu.exitInitializationMode()
-        outs = [v.valueReference for v in md.modelVariables if v.causality == "output"]
+        outs = [v for v in md.modelVariables if v.causality == "output"]
+        get = {{"Real": fmu.getReal, "Integer": fmu.getInteger, "Boolean": fmu.getBoolean}}
+        put = {{"Real": (fmu.setReal, float), "Integer": (fmu.setInteger, int), "Boolean": (fmu.setBoolean, bool)}}
         inputs = json.loads({json.dumps(json.dumps({str(k): v for k, v in inputs.items()}))})
         rows = []
         for k in range({n_steps}):
             t = {case.t0} + k * {case.h}
             for n, val in inputs[str(k)].items():
-                fmu.setReal([vars[n].valueReference], [float(val)])
-            rows.append(fmu.getReal(outs))
+                setter, kind = put[vars[n].type]
+                setter([vars[n].valueReference], [kind(val)])
+            rows.append([float(get[v.type]([v.valueReference])[0]) for v in outs])
             fmu.doStep(t, {case.h})
         fmu.terminate()
         fmu.freeInstance()

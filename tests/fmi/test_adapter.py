@@ -199,3 +199,65 @@ def test_an_instance_is_released_when_the_host_frees_it():
         assert ref() is None and model() is None
     finally:
         gc.enable()
+
+
+def test_boolean_and_integer_ports_reach_the_model_as_floats_and_never_go_fatal():
+    """Port types (tests/orchestrator/flags_fmu.py, in-process): a Boolean or Integer input
+    is the float the model reads (true: 1.0); the outputs convert back; a call on a variable
+    of another type is logged and answered instead of raising (pythonfmu's raise is
+    fmi2Fatal); outputs that cannot be computed read -1 (Integer) and false (Boolean)."""
+    from tests.orchestrator.flags_fmu import Flags
+
+    slave = Flags(instance_name="flags")
+    vr = {v.name: v.value_reference for v in slave.vars.values()}
+    slave.setup_experiment(0.0)
+    slave.enter_initialization_mode()
+    slave.exit_initialization_mode()
+    slave.set_boolean([vr["enable"]], [True])
+    slave.set_integer([vr["level"]], [4])
+    assert slave._inputs["enable"].tolist() == [1.0] and slave._inputs["level"].tolist() == [4.0]
+    assert slave.get_boolean([vr["seen"], vr["late"]]) == [True, False]
+    assert slave.get_integer([vr["level_seen"], vr["k"]]) == [4, 0]
+    assert slave.get_real([vr["x"]]) == [5.0]
+    assert slave.do_step(0.0, 0.1) and slave.get_integer([vr["k"]]) == [1]
+    n_log = len(slave.log_queue)
+    assert slave.get_integer([vr["seen"]]) == [0] and slave.get_boolean([vr["x"]]) == [False]
+    slave.set_boolean([vr["level"]], [True])           # not a Boolean: ignored
+    slave.set_integer([vr["k"]], [3])                  # an output: not settable
+    errors = [m.msg for m in slave.log_queue[n_log:] if m.status.name == "error" and m.category != "logAll"]
+    assert len(errors) == 4 and "no Integer variable has value reference" in errors[0], errors
+    assert slave._inputs["level"].tolist() == [4.0]
+
+    def fails(t, inputs):
+        raise RuntimeError("no output")
+    slave.model.output = fails
+    slave._stale()
+    assert slave.get_integer([vr["k"], vr["level_seen"]]) == [-1, -1]
+    assert slave.get_boolean([vr["late"], vr["seen"]]) == [False, False]
+    assert np.isnan(slave.get_real([vr["x"]])[0])
+
+
+def test_the_flags_and_codes_of_our_fmus_are_booleans_and_integers():
+    """What FMPy reads from the built FMUs: the preview flag of the DSWP, the FF and the NMPC,
+    the NMPC's preview_used a Boolean and its solver statistics Integers but the solve time,
+    discrete and without a unit; every other port variable a Real."""
+    from fmpy import read_model_description
+
+    from components.fmi import build as fmi_build
+
+    paths = fmi_build.ensure_built(["DSWP", "FF", "NMPC"], log=None)
+    want = {("DSWP", "preview_valid"): "Boolean", ("FF", "preview_valid"): "Boolean",
+            ("NMPC", "preview_valid"): "Boolean", ("NMPC", "preview_used"): "Boolean",
+            ("NMPC", "stats.solve_time"): "Real"}
+    want.update({("NMPC", f"stats.{s}"): "Integer" for s in ("iterations", "status", "fallback", "fallbacks",
+                                                             "overruns")})
+    for name, path in paths.items():
+        md = read_model_description(str(path))      # validated
+        for v in md.modelVariables:
+            if v.causality not in ("input", "output"):
+                continue
+            kind = want.pop((name, v.name), "Real")
+            assert v.type == kind, f"{name}.{v.name} is {v.type}, not {kind}"
+            if kind != "Real":
+                assert v.variability == "discrete" and v.unit is None, f"{name}.{v.name}"
+    assert want == {}, f"not found: {sorted(want)}"

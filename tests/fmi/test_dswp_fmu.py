@@ -34,7 +34,7 @@ def test_one_prediction_per_communication_point_and_set_of_inputs():
     Gauss-Seidel or Jacobi master makes one per step, a host that reads before and after
     setting the inputs two (two sets), and so does one that goes back to the last step's
     inputs and forth again before stepping; re-reading costs none."""
-    from .harness import slave_class
+    from .harness import real_outputs, slave_class
 
     case = TestDswpFmu.case
     slave = slave_class(case)(instance_name="count")
@@ -43,7 +43,7 @@ def test_one_prediction_per_communication_point_and_set_of_inputs():
         (slave.set_integer if name == "N" else slave.set_real)([vr[name]], [value])
     slave.setup_experiment(0.0)
     slave.enter_initialization_mode()
-    outputs = [vr[n] for p in slave.OUTPUTS for n in p.fmi_names()]
+    outputs = real_outputs(slave)
     values = buoy_and_estimate(0, 0.0)
     slave.set_real([vr[n] for n in values], list(values.values()))
     slave.get_real(outputs)

@@ -10,7 +10,7 @@ from fmpy import read_model_description
 from components.fmi.adapter import HORIZON_MAX
 
 from .contract import FmuContract
-from .harness import FmuCase, Instance, built, run_fmu, run_model, slave_class
+from .harness import FmuCase, Instance, built, real_outputs, run_fmu, run_model, slave_class
 
 ROWS = range(HORIZON_MAX + 1)
 
@@ -152,8 +152,9 @@ def test_re_sent_inputs_keep_the_outputs_and_a_changed_one_recomputes():
     output = slave.model.output
     slave.model.output = lambda t, inputs: calls.append(t) or output(t, inputs)
     vr = {v.name: v.value_reference for v in slave.vars.values()}
-    outputs = [vr[n] for p in slave.OUTPUTS for n in p.fmi_names()]
+    outputs = real_outputs(slave)
     values = estimate_reference_preview(12, 1.2)
+    slave.set_boolean([vr["preview_valid"]], [values.pop("preview_valid") == 1.0])   # a Boolean
     vrs = [vr[n] for n in values]
     slave.set_real(vrs, list(values.values()))
     first = slave.get_real(outputs)
@@ -194,10 +195,11 @@ def test_at_most_one_solve_per_communication_point_and_set_of_inputs(order, lag_
     slave.enter_initialization_mode()
     slave.exit_initialization_mode()
     solves = _count_solves(slave)
-    outputs = [vr[n] for p in slave.OUTPUTS for n in p.fmi_names()]
+    outputs = real_outputs(slave)
     per_step, sets = [], []
     for k in range(4):
         values = estimate_reference_preview(k, 0.1 * k)
+        assert values.pop("preview_valid") == 0.0     # the Boolean keeps its start, false
         vrs, xs = [vr[n] for n in values], list(values.values())
         previous = slave.get_real(vrs)
         seen = set()

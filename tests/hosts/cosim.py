@@ -1,7 +1,7 @@
 """A checked :class:`~orchestrator.system.System` run in libcosim through libcosimpy's API
 (not SSP): each FMU added as a slave, the scenario's parameter values set as initial values,
-every scalar connection made, the recorded variables observed, fixed steps of the scenario's
-step.
+every scalar connection made (Real, Integer or Boolean), the recorded variables observed,
+fixed steps of the scenario's step.
 
 libcosim steps Jacobi style (every slave steps, then every connection is transferred), so
 the project's master with ``algorithm="jacobi"`` is the run to compare with.
@@ -19,6 +19,8 @@ import numpy as np
 from orchestrator.system import System, Variable
 
 NS = 1_000_000_000
+# The types a time-series observer of libcosimpy 0.0.6 keeps.
+OBSERVED = ("Real", "Integer")
 
 
 def available() -> Optional[str]:
@@ -81,17 +83,28 @@ def build(system: System, observe: Sequence[Variable] = (), buffer_size: Optiona
                       "String": execution.string_initial_value}[var.type]
             if not setter(slaves[name], var.vr, value):
                 raise RuntimeError(f"libcosim: cannot set {var.full} = {value!r}: {_last_error()}")
+    connect = {"Real": execution.connect_real_variables, "Integer": lambda *a: _connect_integers(execution, *a),
+               "Boolean": execution.connect_boolean_variables}
     for link in system.links:
-        s, d = link.source, link.target
-        if execution.connect_real_variables(slaves[s.instance], s.vr, slaves[d.instance], d.vr) != 0:
+        s, d = link.source, link.target     # one type on both ends (orchestrator.system)
+        if connect[s.type](slaves[s.instance], s.vr, slaves[d.instance], d.vr) != 0:
             raise RuntimeError(f"libcosim: cannot connect {s.full} -> {d.full}: {_last_error()}")
     observer = (CosimObserver.create_time_series(buffer_size) if buffer_size
                 else CosimObserver.create_time_series())
     execution.add_observer(observer=observer)
     for v in observe:
-        if not observer.start_time_series(slaves[v.instance], v.vr, CosimVariableType.REAL):
+        if v.type not in OBSERVED:
+            raise ValueError(f"libcosim: {v.full} is a {v.type}: libcosimpy 0.0.6 keeps time series of "
+                             f"Reals and Integers only")
+        if not observer.start_time_series(slaves[v.instance], v.vr, getattr(CosimVariableType, v.type.upper())):
             raise RuntimeError(f"libcosim: cannot observe {v.full}: {_last_error()}")
     return Execution(execution, slaves, objects, observer, step_ns, exp.n_steps)
+
+
+def _connect_integers(execution, *args) -> int:
+    """libcosimpy 0.0.6's ``connect_integer_variables`` calls a wrapper it stores under another
+    name (``__connect_int_variables``) and raises AttributeError: the same C call through it."""
+    return execution._CosimExecution__connect_int_variables(execution._CosimExecution__ptr, *args)
 
 
 def _last_error() -> str:
@@ -107,9 +120,11 @@ def samples(ex: Execution, v: Variable, n: int) -> Tuple[np.ndarray, np.ndarray]
     sample whenever step 0 is among them; so step 0 is read in a call of its own (asking for
     two samples, keeping the one of step 0) and steps 1 .. n in another."""
     idx = ex.slaves[v.instance]
-    t0, s0, x0 = ex.observer.time_series_real_samples(idx, v.vr, from_step=0, sample_count=2)
+    read = (ex.observer.time_series_real_samples if v.type == "Real"
+            else ex.observer.time_series_integer_samples)
+    t0, s0, x0 = read(idx, v.vr, from_step=0, sample_count=2)
     t0, s0, x0 = t0[:1], s0[:1], x0[:1]
-    times, steps, values = ex.observer.time_series_real_samples(idx, v.vr, from_step=1, sample_count=n)
+    times, steps, values = read(idx, v.vr, from_step=1, sample_count=n)
     if list(s0) != [0] or list(steps) != list(range(1, n + 1)):
         raise RuntimeError(f"libcosim: samples of {v.full} at steps {list(s0)} + {list(steps)[:3]}..., "
                            f"expected 0 .. {n}")
@@ -117,8 +132,8 @@ def samples(ex: Execution, v: Variable, n: int) -> Tuple[np.ndarray, np.ndarray]
 
 
 def run(system: System, variables: Sequence[Variable]) -> Tuple[np.ndarray, np.ndarray, float]:
-    """Co-simulate ``system`` in libcosim: times (n + 1), the values of ``variables`` (n + 1
-    rows, t = 0 first) and the wall time of the stepping (s)."""
+    """Co-simulate ``system`` in libcosim: times (n + 1), the values of ``variables`` (Reals
+    and Integers; n + 1 rows, t = 0 first) and the wall time of the stepping (s)."""
     import time
 
     ex = build(system, variables)

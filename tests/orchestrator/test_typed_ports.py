@@ -133,3 +133,18 @@ def test_the_c_host_exchanges_booleans_and_integers_as_the_master(flags_fmu, tmp
     np.testing.assert_array_equal(data[:, 1:], want)
     lag = 1 if algorithm == "jacobi" else 0
     np.testing.assert_array_equal(data[:, header.index("b.x")], expected(lag)["b.x"])
+
+
+def test_libcosim_through_its_api_connects_by_type(flags_fmu, tmp_path):
+    from tests.hosts import cosim
+
+    if cosim.available():
+        pytest.skip(cosim.available())
+    system = build_system(flags_scenario(tmp_path, flags_fmu), log=None)
+    # outputs (libcosim observes an input as the FMU holds it, the master records its source)
+    observed = [v for v in system.record if v.type in cosim.OBSERVED and v.causality == "output"]
+    assert [v.full for v in observed] == ["a.k", "b.level_seen", "b.x"]
+    _, data, _ = cosim.run(system, observed)
+    want = expected(lag=1)       # libcosim steps Jacobi style
+    for j, v in enumerate(observed):
+        np.testing.assert_array_equal(data[:, j], want[v.full], err_msg=v.full)
