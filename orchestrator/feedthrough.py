@@ -13,7 +13,8 @@ tracking degrades with no error anywhere (the C-PD in W1: pitch RMSE 7.9 deg ins
 their dependencies and compute outputs on get, tests/fmi/contract.py) whose outputs feed
 another FMU and are read after some of its inputs were set in the same communication point,
 it loads a second, throwaway instance with the run's parameters, perturbs each such input
-in turn (by 1e-3 of its start value, at least 1e-3) and reads the outputs. An output that
+in turn (by 1e-3 of its start value, at least 1e-3; Real inputs and outputs only, since a
+flag or a count cannot be moved by a small amount) and reads the outputs. An output that
 moves with none of them, but does once the perturbed inputs are held over a step, is computed
 in ``do_step``: the run's notes (printed as warnings) name it, the one-step delay and the fix
 (one note per port, e.g. ``controller.mu``). The run's own instances are

@@ -31,5 +31,6 @@ def test_the_cpd_loop_expects_feedthrough_where_its_fmus_declare_it():
 def test_the_nmpc_loop_expects_its_command_to_follow_the_preview():
     system = build_system(sc.load(SCENARIOS / "nmpc_W1.toml"), log=None)
     found = ports(feedthrough.expected(system, "gauss-seidel"))
-    assert ("controller", "mu", ("dtau_dnu", "preview_valid", "tau_pred", "x_hat", "x_ref_horizon")) in found
+    # the Real inputs: the Boolean preview_valid cannot be moved by a small amount
+    assert ("controller", "mu", ("dtau_dnu", "tau_pred", "x_hat", "x_ref_horizon")) in found
     assert ("dswp", "tau_pred", ("x_hat", "zeta_buoy")) in found
