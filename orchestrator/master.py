@@ -66,8 +66,8 @@ ends with status "interrupted", ``RunResult.signal`` set and what was recorded w
 
 Timing: ``RunResult.wall`` holds the whole run, the initialisation, the stepping loop (also
 in process CPU time), the time inside each instance's FMI calls while stepping ("fmus"; split
-by call in "fmu_calls": set_real, get_real, do_step), and the rest of the loop ("master":
-exchange, observers).
+by call in "fmu_calls": set_real, get_real, do_step; the Integer and Boolean sets and gets
+count with the Real ones), and the rest of the loop ("master": exchange, observers).
 """
 from __future__ import annotations
 
@@ -349,7 +349,8 @@ class _Slave:
         self.fatal = False                   # an Error or Fatal status: only fmi2FreeInstance is allowed
         self.instantiated = False
         self.seconds = 0.0
-        # The same time split by FMI call: fmi2SetReal, fmi2GetReal, fmi2DoStep.
+        # The same time split by FMI call: fmi2SetReal, fmi2GetReal (with their Integer and
+        # Boolean siblings), fmi2DoStep.
         self.phase_seconds = {"set_real": 0.0, "get_real": 0.0, "do_step": 0.0}
         self.pythonfmu = (inst.model_description.generationTool or "").startswith("PythonFMU")
         cb = fmi2CallbackFunctions()
