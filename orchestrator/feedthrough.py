@@ -13,7 +13,8 @@ tracking degrades with no error anywhere (the C-PD in W1: pitch RMSE 7.9 deg ins
 their dependencies and compute outputs on get, tests/fmi/contract.py) whose outputs feed
 another FMU and are read after some of its inputs were set in the same communication point,
 it loads a second, throwaway instance with the run's parameters, perturbs each such input
-in turn (by 1e-3 of its start value, at least 1e-3) and reads the outputs. An output that
+in turn (by 1e-3 of its start value, at least 1e-3; Real inputs and outputs only, since a
+flag or a count cannot be moved by a small amount) and reads the outputs. An output that
 moves with none of them, but does once the perturbed inputs are held over a step, is computed
 in ``do_step``: the run's notes (printed as warnings) name it, the one-step delay and the fix
 (one note per port, e.g. ``controller.mu``). The run's own instances are
@@ -38,8 +39,8 @@ GUIDE = "docs/guide/own-controller.md"
 def expected(system: System, algorithm: str) -> Dict[str, List[Tuple[Variable, Tuple[Variable, ...]]]]:
     """Per instance, the outputs connected to another FMU that the schedule of ``algorithm``
     reads after setting, in the same communication point, inputs they depend on (declared,
-    or all inputs when undeclared), each with those inputs. Empty under Jacobi: it reads every
-    output before it sets any input."""
+    or all inputs when undeclared), each with those inputs; Real outputs and inputs only.
+    Empty under Jacobi: it reads every output before it sets any input."""
     out: Dict[str, List[Tuple[Variable, Tuple[Variable, ...]]]] = {}
     if algorithm != "gauss-seidel":
         return out
@@ -49,9 +50,11 @@ def expected(system: System, algorithm: str) -> Dict[str, List[Tuple[Variable, T
         set_now = already.setdefault(visit.instance, [])
         set_now.extend(visit.inputs)
         for o in visit.outputs:
-            if o.full not in feeding:
+            # Reals only: an Integer or Boolean cannot be moved by a small amount
+            if o.full not in feeding or o.type != "Real":
                 continue
-            deps = tuple(v for v in set_now if o.depends_on is None or v.name in o.depends_on)
+            deps = tuple(v for v in set_now
+                         if v.type == "Real" and (o.depends_on is None or v.name in o.depends_on))
             if deps:
                 out.setdefault(visit.instance, []).append((o, deps))
     return out
