@@ -179,6 +179,9 @@ int rti_prepare(const int *dims, const double *consts, const double *in, double 
     const int N = m.N, n_u = m.n_u, nz = m.nz;
     const double *w = in, *tau_E = w + m.n_w, *jac = tau_E + NP * N, *nu_hat = jac + 9 * N,
                  *ref = nu_hat + 3, *mu_prev = ref + NP * N, lam_f = mu_prev[NU];
+    memcpy(p.w_bar, w, sizeof(double) * m.n_w);        /* the point and parameters, whatever follows */
+    memcpy(p.ref, ref, sizeof(double) * NP * N);
+    memcpy(p.mu_prev, mu_prev, sizeof(double) * NU);
     casadi_int sz_arg, sz_res, sz_iw, sz_w;
     rti_lin_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
     /* Work of this call only: calls from several threads never share memory. */
@@ -193,9 +196,6 @@ int rti_prepare(const int *dims, const double *consts, const double *in, double 
     double *X = work, *U = X + NX * N, *Amap = U + NU * N, *Bmap = Amap + 36 * N, *Dmap = Bmap + 18 * N,
            *A = Dmap + 18 * N, *gaps = A + 36 * N, *lin_w = gaps + NX * N;
 
-    memcpy(p.w_bar, w, sizeof(double) * m.n_w);
-    memcpy(p.ref, ref, sizeof(double) * NP * N);
-    memcpy(p.mu_prev, mu_prev, sizeof(double) * NU);
     stage_loads(&m, w, tau_E, jac, nu_hat, p.loads);
     for (int k = 0; k < N; ++k) {
         memcpy(X + NX * k, w + STRIDE * k, sizeof(double) * NX);
