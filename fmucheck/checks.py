@@ -82,7 +82,8 @@ class Context:
         self.outputs = [v for v in self.md.modelVariables if v.causality == "output"
                         and v.type in ("Real", "Integer", "Boolean", "Enumeration")]
         self.real_inputs = [v for v in self.md.modelVariables if v.causality == "input" and v.type == "Real"]
-        # inputs the dependencies check moves: a Real nudged, an Integer stepped, a Boolean flipped
+        # inputs the dependencies and instances checks move: a Real nudged, an Integer stepped,
+        # a Boolean flipped
         self.inputs = [v for v in self.md.modelVariables if v.causality == "input"
                        and v.type in ("Real", "Integer", "Boolean", "Enumeration")]
         self._experiment()
@@ -432,7 +433,7 @@ def check_instances(ctx: Context) -> Result:
     except NotRun as e:
         return Result("instances", FAIL, str(e))
     params = moved_parameters(ctx)
-    overrides = {v.name: nudge(v, start_value(v), 0.01) for v in ctx.real_inputs}
+    overrides = {v.name: other_value(v, 0.01) for v in ctx.inputs}   # a Boolean flipped, an Integer stepped
     variants = []
     if params and overrides:
         variants.append(({"params": params, "overrides": overrides},

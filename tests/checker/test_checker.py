@@ -221,7 +221,7 @@ def test_the_checker_and_the_build_do_not_import_each_other():
 def test_dependencies_moves_boolean_and_integer_inputs_too(tmp_path, declared, status):
     """The flags FMU (tests/orchestrator/flags_fmu.py): x = level + enable, its Boolean and
     Integer inputs flipped and stepped; with enable left out of x's dependencies, the check
-    finds it."""
+    finds it. The instances check moves them too."""
     from components.fmi import build
 
     from .conftest import ROOT
@@ -233,9 +233,10 @@ def test_dependencies_moves_boolean_and_integer_inputs_too(tmp_path, declared, s
     script.write_text(src.replace(whole, f"depends_on={declared}"))
     fmu = build.build("Flags", tmp_path, {"Flags": build.FmuSource("Flags", script)})
     out = tmp_path / "deps.json"
-    run_check(fmu, "--checks", "dependencies", "--json", out)
-    result = json.loads(out.read_text())["results"][0]
+    run_check(fmu, "--checks", "dependencies,instances", "--json", out)
+    result, instances = json.loads(out.read_text())["results"]
     assert result["status"] == status, result
+    assert instances["status"] == "PASS" and "1 parameter and 2 inputs changed" in instances["evidence"], instances
     if status == "PASS":
         assert "2 inputs perturbed in turn: each of the 3 outputs that moved declares it" in result["evidence"]
     else:
