@@ -87,18 +87,81 @@ def test_the_condensed_qp_is_the_cost_over_the_linearised_model():
     assert errors[0] < 1e-5 and errors[1] / errors[0] == pytest.approx(4.0, rel=0.1)
 
 
-def test_the_compiled_condensing_is_its_numpy_twin():
-    c = rti_config()
-    eng = nmpc_rti.RtiOcp(c)
-    if eng._condense_c is None:
-        pytest.skip(f"no compiled condensing on this machine: {eng.codegen_error}")
-    rng = np.random.default_rng(2)
-    A = np.eye(6) + rng.normal(0, 0.1, (N, 6, 6))
-    B, D, gaps = rng.normal(0, 1, (N, 6, 3)), rng.normal(0, 1, (N, 6, 3)), rng.normal(0, 1, (N, 6))
-    for _ in range(2):                 # the second call on the library's reused buffer
-        np.testing.assert_allclose(eng._condense(A, B, D, gaps),
-                                   nmpc_rti.condense_numpy(A, B, D, gaps, eng._G0.copy()), rtol=1e-12, atol=1e-12)
-        A, B = A[::-1].copy(), -B
+def compiled_and_numpy(c):
+    """The engine of c on the compiled path (``rti_kernel``) and on the numpy path."""
+    fast, slow = nmpc_rti.RtiOcp(c), nmpc_rti.RtiOcp(c, compiled_step=False)
+    if fast.kernel is None:
+        pytest.skip(f"no compiled step on this machine: {fast.codegen_error}")
+    assert slow.kernel is None
+    return fast, slow
+
+
+@pytest.mark.parametrize("variant", ["paper", "state set", "load jacobian", "hard terminal"])
+def test_the_compiled_step_is_the_numpy_path_to_rounding(variant):
+    """A second implementation: the compiled preparation (G, H, the rows, gradient and
+    bounds), feedback (gradient, bounds, predicted states), working set and expansion against
+    the numpy path's, at a point off the problem (gaps, an estimate off x_bar_0, slacks) and
+    inputs off the prepared ones."""
+    kw, jac = {}, None
+    if variant == "state set":
+        kw = {"pitch_max": 0.05, "pitch_rate_max": 0.3, "soft_weight": 100.0}
+    elif variant == "load jacobian":
+        kw, jac = {"load_velocity": True}, np.tile([0, 0, 3.0, 0, 0, 0, 6.0, -4.0, 0], (N, 1))
+    elif variant == "hard terminal":
+        kw = {"terminal": "hard", "terminal_radius": 0.3}
+    fast, slow = compiled_and_numpy(rti_config(**kw))
+    x_hat, ref, tau, mu_prev = problem(pitch=0.15)
+    rng = np.random.default_rng(1)
+    lay = slow.layout
+    w = slow.rollout(x_hat + [0.01, 0, 0, 0, 0, 0], tau, None)
+    w[lay.u] = rng.uniform(-0.3, 0.3, (N, 3))
+    w[lay.x[1:]] += rng.normal(0.0, 1e-3, (N, 6))          # shooting gaps
+    w[lay.s] = 0.2
+    w[lay.sigma] = rng.uniform(0.0, 0.1, lay.sigma.shape)
+    nu_hat = x_hat[3:] + 0.01
+    preps = [e.prepare(w, ref, tau, mu_prev, jac, nu_hat, 3.0) for e in (fast, slow)]
+    for name in ("loads", "G", "H", "A", "g_const", "a_f", "lb", "ub"):
+        a, b = (getattr(p, name) for p in preps)
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-14 * np.abs(b).max(), err_msg=name)
+    x1, ref1, tau1, mu1 = x_hat + 0.003, ref + 0.01, 1.1 * tau, mu_prev + 0.05
+    loads = slow.stage_loads(w, tau1, jac, x1[3:])
+    data = [e.qp_vectors(p, x1, ref1, loads, mu1) for e, p in zip((fast, slow), preps)]
+    for name, a, b in zip(("g", "bupper", "blower", "aff"), *data):
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-14 * np.abs(b).max(), err_msg=name)
+    z = rng.normal(0.0, 0.1, slow.nz)
+    lam = rng.normal(0.0, 1.0, slow.nz + slow.n_rows) * (rng.uniform(size=slow.nz + slow.n_rows) < 0.5)
+    new = [e.expand_with_multipliers(p, z, lam, d[3]) for e, p, d in zip((fast, slow), preps, data)]
+    np.testing.assert_allclose(new[0][0], new[1][0], rtol=0, atol=1e-14 * np.abs(new[1][0]).max())
+    for a, b in zip(new[0][1:], new[1][1:]):
+        assert np.array_equal(a, b)
+    assert np.array_equal(fast.active_set(*new[0][1:]), slow.active_set(*new[1][1:]))
+
+
+@pytest.mark.parametrize("solver", ["rti", "sqp"])
+def test_the_compiled_step_gives_the_numpy_paths_controls_on_recorded_problems(solver):
+    """The W1 loop's recorded inputs (``nmpc_loop.w1_top_leg``, paper weights) replayed to
+    an NMPC on each path: the same controls at every step, to rounding."""
+    from components.control import nmpc_loop
+    recorder = NMPC(solver="rti", timing=False)
+    inputs = []
+    output = recorder.output
+
+    def recording(t, given):
+        inputs.append((t, {k: np.array(v, copy=True) for k, v in given.items()}))
+        return output(t, given)
+    recorder.output = recording
+    nmpc_loop.w1_top_leg(recorder, 25)
+    controllers = [NMPC(solver=solver, timing=False) for _ in range(2)]
+    fast, slow = compiled_and_numpy(controllers[0].config)
+    controllers[0].ocp, controllers[1].ocp = nmpc_rti.RtiSolver(fast), nmpc_rti.RtiSolver(slow)
+    mu = [[], []]
+    for t, given in inputs[:-1]:
+        for c, m in zip(controllers, mu):
+            out = c.output(t, given)
+            assert out["stats"][2] == nmpc_ocp.SOLVED
+            m.append(out["mu"])
+            c.advance(t, 0.1, given)
+    assert np.abs(np.array(mu[0]) - np.array(mu[1])).max() < 1e-9
 
 
 def ipopt_first_control(config, x_hat, ref, tau, mu_prev, jac=None):
@@ -270,18 +333,16 @@ def test_a_failed_qp_falls_back_and_is_counted(monkeypatch):
     the shifted plan is applied and the fallback counted; the next QP that solves takes over."""
     c = NMPC(solver="rti", timing=False)
     steps(c, 0, 3)
-    real = nmpc_rti.RtiSolver._qp
-    calls = []
+    real = nmpc_rti.RtiSolver._step
 
     def failing(self, *args):
-        z, lam, _, aff, it = real(self, *args)
-        calls.append(1)
-        return z, lam, -1, aff, it
-    monkeypatch.setattr(nmpc_rti.RtiSolver, "_qp", failing)
+        real(self, *args)
+        return nmpc_rti.Step(nmpc_rti._DAQP_STATUS[-1])
+    monkeypatch.setattr(nmpc_rti.RtiSolver, "_step", failing)
     out = steps(c, 3, 2)
     assert list(out[:, 9]) == [nmpc_ocp.INFEASIBLE] * 2           # stats.status
     assert list(out[:, 10]) == [1, 1] and list(out[:, 11]) == [1, 2]  # fallback, fallbacks
-    monkeypatch.setattr(nmpc_rti.RtiSolver, "_qp", real)
+    monkeypatch.setattr(nmpc_rti.RtiSolver, "_step", real)
     out = steps(c, 5, 1)
     assert out[0, 9] == nmpc_ocp.SOLVED and out[0, 10] == 0 and out[0, 11] == 2
 
@@ -334,9 +395,7 @@ def test_a_workspace_that_failed_is_not_reused():
     x_hat, ref, tau, mu_prev = inputs
     prep = eng.prepare(w0, ref, tau, mu_prev)
     a._load(prep)
-    settings = a._daqp.settings
-    settings["iter_limit"] = 1
-    a._daqp.settings = settings
+    a.engine().iter_limit(1)
     z, lam, flag, _, _ = a._qp(prep, x_hat, ref, tau, mu_prev, np.zeros(eng.nz + eng.n_rows, dtype=np.int32))
     assert flag == -4
     assert_solved_as_by_the_fresh_twin(a, b, inputs, w0, lam_x, first.lam_g)
@@ -355,3 +414,46 @@ def test_a_qp_daqp_refuses_is_a_failed_solve_not_an_error():
         z, _, flag, _, _ = a._qp(bad, x_hat, ref, tau, mu_prev, sense)
         assert z is None and flag in (-5, nmpc_rti.DAQP_NOT_FINITE)
     assert_solved_as_by_the_fresh_twin(a, b, inputs, w0, lam_x, first.lam_g)
+
+
+def test_the_fused_feedback_is_the_separate_calls_bit_for_bit():
+    """With DAQP in C the RTI's feedback is one compiled call (``rti_kernel.Qp.step``); the
+    separate calls (working set, QP, expansion), which a failed QP falls back to, give the
+    same bits."""
+    inputs, eng, a, b, first, w0, lam_x = solved_once_and_a_fresh_twin()
+    if eng.kernel is None or not eng.kernel.qp_in_c:
+        pytest.skip(f"no DAQP in C here: {eng.codegen_error or eng.kernel.qp_error}")
+    x_hat, ref, tau, mu_prev = inputs
+    x1 = x_hat + [0.002, -0.001, 0.001, 0.0, 0.01, 0.0]
+    fused = a._step(eng.prepare(w0, ref, tau, mu_prev), x1, ref, tau, mu_prev, None, lam_x, first.lam_g)
+    prep = eng.prepare(w0, ref, tau, mu_prev)
+    g, bupper, blower, aff = eng.qp_vectors(prep, x1, ref, eng.stage_loads(w0, tau, None, x1[3:]), mu_prev)
+    assert b._load(prep) == 1
+    z, lam, flag, _ = b.engine().solve(g, bupper, blower, eng.active_set(lam_x, first.lam_g))
+    assert fused.status == nmpc_ocp.SOLVED and flag == 1
+    for got, want in zip(fused[1:7], (z, lam, aff, *eng.expand_with_multipliers(prep, z, lam, aff))):
+        assert np.array_equal(got, want)
+
+
+def test_without_casadis_daqp_the_compiled_step_uses_the_daqp_package(monkeypatch):
+    """A CasADi without DAQP's headers and library: the library is built without the QP in
+    C and the QP goes through the daqp package, to the same controls to rounding."""
+    x_hat, ref, tau, mu_prev = problem()
+    solvers = [nmpc_rti.RtiSolver(nmpc_rti.RtiOcp(rti_config(solver="rti", max_iter=1)))]
+    monkeypatch.setattr(nmpc_rti.rti_kernel, "_casadi_daqp", lambda: None)
+    solvers.append(nmpc_rti.RtiSolver(nmpc_rti.RtiOcp(rti_config(solver="rti", max_iter=1))))
+    if solvers[0].ocp.kernel is None or not solvers[0].ocp.kernel.qp_in_c:
+        pytest.skip("no compiled step with DAQP in C on this machine")
+    assert solvers[1].ocp.kernel is not None and not solvers[1].ocp.kernel.qp_in_c
+    assert isinstance(solvers[1].engine(), nmpc_rti.DaqpModel)
+    c = solvers[0].config
+    controls = []
+    for s in solvers:
+        first = s.solve(x_hat, ref, tau, mu_prev, None, np.zeros(c.n_w), np.zeros(c.n_g))
+        w0 = s.layout.shift(first.w)
+        x1 = s.layout.states(w0)[0] + [0.002, -0.001, 0.001, 0.0, 0.01, 0.0]
+        s.prepare(w0, ref, tau, mu_prev)
+        sol = s.solve(x1, ref, tau, mu_prev, w0, s.layout.shift(first.lam_x), first.lam_g)
+        assert sol.status == nmpc_ocp.SOLVED
+        controls.append(s.layout.controls(sol.w))
+    np.testing.assert_allclose(controls[0], controls[1], rtol=0, atol=1e-10)
