@@ -360,7 +360,7 @@ class NMPC(Component):
         self._held: Optional[Dict[str, np.ndarray]] = None   # lag mode: the outputs held
         self._predicted = None        # RTI: the next problem's parameters, prepared for
         if self.rti:
-            self.ocp.prepared = None
+            self.ocp.discard_preparation()
         if self._lag is not None:
             self._lag.reset()
 
@@ -610,7 +610,7 @@ class NMPC(Component):
     def _prepare(self, predicted) -> None:
         """The RTI's preparation of the next QP at the warm start (``nmpc_rti``)."""
         self._predicted = predicted
-        self.ocp.prepared = None
+        self.ocp.discard_preparation()
         if predicted is not None:
             self.ocp.prepare(self._w, predicted["ref"], predicted["tau_E"], self._mu_prev,
                              predicted["dtau_dnu"], predicted["nu_hat"],

@@ -38,7 +38,8 @@ one the DSWP evaluated them at). The load Jacobian J_k enters the QP's matrices,
 feedback does not correct, and a velocity-dependent preview (the consistent physics'
 relative Munk moment and drag) gives a new one with every estimate: a preparation made with
 another J is redone in the feedback on the new inputs (``RtiSolver.prepared_for``), so with
-the load Jacobian the whole step runs after the measurement. Measured (docs/results.md, "The
+the load Jacobian the whole step runs after the measurement (and ``RtiSolver.prepare`` only
+records its arguments, used in the feedback when the Jacobian did not change). Measured (docs/results.md, "The
 real-time NMPC"): linearising with the last step's J lost control in W1 and W2 where the
 RTI linearised with the new one keeps it.
 
@@ -499,6 +500,7 @@ class RtiSolver:
         self._qp_in_c = ocp.kernel is not None and ocp.kernel.qp_in_c
         self._engine = None
         self.prepared: Optional[Prepared] = None
+        self.deferred: Optional[tuple] = None   # a preparation's arguments, made in the feedback
         self._prepared_H = None     # the Prepared whose H and A DAQP holds
         self.prepare_time = 0.0
 
@@ -523,11 +525,23 @@ class RtiSolver:
         return 1
 
     def prepare(self, w_bar, ref, tau_E, mu_prev, jac=None, nu_hat=None, lam_f: float = 0.0) -> None:
-        """The preparation for the next solve at w_bar with the predicted parameters."""
+        """The preparation for the next solve at w_bar with the predicted parameters. With a
+        load Jacobian it is only recorded: the next estimate's Jacobian almost never equals
+        the predicted one, and then the feedback prepares on the new inputs anyway
+        (:meth:`prepared_for`); when it does, the feedback makes this very preparation, so
+        the result is the same either way and the step does not pay for a discarded one."""
+        self.discard_preparation()
+        if jac is not None:
+            self.deferred = (w_bar, ref, tau_E, mu_prev, jac, nu_hat, lam_f)
+            return
         t0 = time.perf_counter()
         self.prepared = self.ocp.prepare(w_bar, ref, tau_E, mu_prev, jac, nu_hat, lam_f)
         self._load(self.prepared)
         self.prepare_time = time.perf_counter() - t0
+
+    def discard_preparation(self) -> None:
+        """No preparation for the next solve (it prepares on its own inputs)."""
+        self.prepared, self.deferred, self.prepare_time = None, None, 0.0
 
     @staticmethod
     def prepared_for(prep: Prepared, w0, jac) -> bool:
@@ -656,7 +670,11 @@ class RtiSolver:
             w0 = np.asarray(w0, dtype=float)
             prep, extra = self.prepared, self.prepare_time
             if prep is None or not self.prepared_for(prep, w0, jac):
-                prep = self.ocp.prepare(w0, ref, tau_E, mu_prev, jac, x_hat[3:], lam_g[NX * (c.N + 1)])
+                d = self.deferred
+                if d is not None and np.array_equal(d[0], w0) and np.array_equal(d[4], jac):
+                    prep = self.ocp.prepare(*d)
+                else:
+                    prep = self.ocp.prepare(w0, ref, tau_E, mu_prev, jac, x_hat[3:], lam_g[NX * (c.N + 1)])
                 extra = 0.0
             step = self._step(prep, x_hat, ref, tau_E, mu_prev, jac, lam_x, lam_g)
             status = step.status

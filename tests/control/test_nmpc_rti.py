@@ -266,7 +266,7 @@ def test_the_split_is_first_order_in_the_prediction_error():
         predicted = tau + error * np.array([1.0, -1.0, 0.1])
         s.prepare(w0, ref, predicted, mu_prev, lam_f=0.0)
         fed = s.solve(x1, ref, tau, mu_prev, w0, lam_x, lam_g)
-        s.prepared = None
+        s.discard_preparation()
         fresh = s.solve(x1, ref, tau, mu_prev, w0, lam_x, lam_g)
         assert fed.status == fresh.status == nmpc_ocp.SOLVED
         diffs.append(np.abs(s.layout.controls(fed.w)[0] - s.layout.controls(fresh.w)[0]).max())
@@ -304,7 +304,7 @@ def test_the_feedback_is_the_rti_step_on_a_velocity_dependent_preview(load):
         given = {"x_hat": x,
                  "x_ref_horizon": np.column_stack([50 + 0.01 * (k + rows), 8.0 + 0 * rows, 0 * rows]).ravel(),
                  "tau_pred": tau.ravel(), "dtau_dnu": jac, "preview_valid": np.array([1.0])}
-        fresh.ocp.prepared = None               # solve() prepares on the inputs it is given
+        fresh.ocp.discard_preparation()         # solve() prepares on the inputs it is given
         a, b = split.output(t, given), fresh.output(t, given)
         assert a["stats"][2] == b["stats"][2] == nmpc_ocp.SOLVED
         diffs.append(np.abs(a["mu"] - b["mu"]).max())
