@@ -238,7 +238,8 @@ STUDY_KEYS: Tuple[Key, ...] = (
     Key("", "name", "string", "the study's name (its folder is results/<name>/)", default_doc="the file's stem"),
     Key("", "description", "string", "what the study is", default_doc='""'),
     Key("", "study", "table", "the study ([study] marks a file as a study)", default_doc="required"),
-    Key("study", "cases", "list of strings", "sea states; each run's sea.state is its case",
+    Key("study", "cases", "list of strings", "sea states; each run's sea.state is its case (a name that is "
+        "not W1-W3, with {case} in the controller's file name and a [sea] state in that file, is a label)",
         default_doc="required"),
     Key("study", "seeds", "integer", "M: runs per case and controller", default=1, minimum=1),
     Key("study", "wave_seed", "integer", "run i (0-based) has sea.seed = wave_seed + i", default=1, minimum=0),

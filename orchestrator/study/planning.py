@@ -12,6 +12,8 @@ recognises it by that table)::
 
     [study]
     cases = ["W1", "W2", "W3"]      # required: sea states; each run's sea.state is its case
+                                    #   (another name, e.g. "wind" with ff_{case}.toml, is a
+                                    #   label when that file sets its own [sea] state)
     seeds = 4                       # optional, default 1: M runs per case and controller
     wave_seed = 1                   # optional, default 1: run i (0-based) has sea.seed =
     noise_seed = 2                  #   wave_seed + i and noise.seed = noise_seed + i, the same
@@ -84,6 +86,7 @@ from pathlib import Path
 from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 
 from components.limits import STUDY_WORKERS
+from components.waves.spectrum import BUOY_CASES
 
 from .. import keys, scenario as sc
 from ..scenario import ScenarioError, name_and_description, read_toml
@@ -431,6 +434,16 @@ def plan(study: Study) -> List[RunSpec]:
     return runs
 
 
+def case_is_label(study: Study, spec: RunSpec, data: Dict[str, Any]) -> bool:
+    """Whether the run's case only names its scenario file: a case that is not one of Table I's
+    sea states (W1-W3), for a controller whose scenario file is chosen by the case (``{case}``
+    in its name), whose file sets a sea state of its own (e.g. ``ff_wind.toml``: a JONSWAP
+    sea). Then the run's sea is the file's; any other case is the run's sea state (one that
+    is none is refused before any run)."""
+    return (spec.case not in BUOY_CASES and "{case}" in study.controllers[spec.controller].scenario
+            and isinstance(data.get("sea"), dict) and bool(data["sea"].get("state")))
+
+
 def scenario_data(study: Study, spec: RunSpec, fmu_paths: Optional[Dict[str, Path]] = None) -> Dict[str, Any]:
     """The TOML data of one run: the controller's scenario file with the case as sea state,
     the run's seeds, the study's experiment overrides and the controller's parameter
@@ -439,7 +452,8 @@ def scenario_data(study: Study, spec: RunSpec, fmu_paths: Optional[Dict[str, Pat
     data = copy.deepcopy(read_toml(spec.scenario_path, "scenario", StudyError))
     data["name"] = spec.key
     data.setdefault("sea", {})
-    data["sea"]["state"] = spec.case
+    if not case_is_label(study, spec, data):
+        data["sea"]["state"] = spec.case
     data["sea"]["seed"] = spec.sea_seed
     data.setdefault("noise", {})["seed"] = spec.noise_seed
     data.setdefault("experiment", {}).update(study.experiment)

@@ -260,6 +260,31 @@ def test_the_study_modules_import_each_other_without_a_cycle():
     list(graphlib.TopologicalSorter(graph).static_order())   # raises CycleError on a cycle
 
 
+def test_a_case_outside_table_i_is_a_label_for_a_scenario_that_sets_its_own_sea(tmp_path):
+    """cases = ["wind", "W1"] with ff_{case}.toml: the wind run keeps ff_wind.toml's JONSWAP sea
+    (its Hs, Tp, depth and buoy distance), the W1 run gets sea state W1, both the study's seeds;
+    the same case with one file for every case (no {case}) is the run's sea state."""
+    path = write(tmp_path, f"""
+[study]
+cases = ["wind", "W1"]
+seeds = 2
+[study.controllers]
+ff = "{SCENARIOS}/ff_{{case}}.toml"
+one = "{SCENARIOS}/ff_W1.toml"
+""")
+    study = st.load(path)
+    by_key = {r.key: st.scenario_data(study, r) for r in st.plan(study)}
+    own = tomllib.loads((SCENARIOS / "ff_wind.toml").read_text())
+    wind = by_key["ff_wind_seed1"]
+    assert wind["sea"]["state"] == own["sea"]["state"] == "JONSWAP"
+    assert wind["fmus"]["waves"]["parameters"] == own["fmus"]["waves"]["parameters"]
+    assert wind["geometry"] == own["geometry"]
+    assert (wind["sea"]["seed"], wind["noise"]["seed"]) == (2, 3)
+    assert by_key["ff_W1_seed1"]["sea"]["state"] == "W1"
+    assert by_key["one_wind_seed0"]["sea"]["state"] == "wind"      # refused when it runs
+    sc.parse(wind, default_name="ff_wind_seed1", base_dir=SCENARIOS)
+
+
 @pytest.mark.parametrize("path", sorted(p.name for p in SCENARIOS.glob("*.toml")
                                         if st.is_study(SCENARIOS / p.name)))
 def test_every_study_file_of_the_project_plans_runs_that_parse(path):
