@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from components.waves.field import SEA_STATES
 from components.waves.physics import Physics
 from orchestrator import scenario as sc
 from scipy import stats
@@ -295,6 +296,7 @@ def test_every_study_file_of_the_project_plans_runs_that_parse(path):
     assert len(runs) == len(study.cases) * len(study.controllers) * study.seeds
     for spec in runs[:: max(1, len(runs) // 40)]:
         data = st.scenario_data(study, spec)
+        assert data["sea"]["state"] in SEA_STATES, (spec.key, data["sea"]["state"])   # the WaveField's
         scenario = sc.parse(data, default_name=spec.key, base_dir=SCENARIOS)
         sc.physics_of(scenario.data)
         sc.physics_of(scenario.data, predictor=True)
