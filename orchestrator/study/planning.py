@@ -445,8 +445,8 @@ def case_is_label(study: Study, spec: RunSpec, data: Dict[str, Any]) -> bool:
 
 
 def scenario_data(study: Study, spec: RunSpec, fmu_paths: Optional[Dict[str, Path]] = None) -> Dict[str, Any]:
-    """The TOML data of one run: the controller's scenario file with the case as sea state,
-    the run's seeds, the study's experiment overrides and the controller's parameter
+    """The TOML data of one run: the controller's scenario file with the case as sea state
+    (unless the case is a label, :func:`case_is_label`), the run's seeds, the study's experiment overrides and the controller's parameter
     overrides and the study's and controller's [physics], then the ``--set`` overrides; FMU
     model identifiers replaced by the paths in ``fmu_paths`` (if given)."""
     data = copy.deepcopy(read_toml(spec.scenario_path, "scenario", StudyError))
