@@ -239,7 +239,8 @@ STUDY_KEYS: Tuple[Key, ...] = (
     Key("", "description", "string", "what the study is", default_doc='""'),
     Key("", "study", "table", "the study ([study] marks a file as a study)", default_doc="required"),
     Key("study", "cases", "list of strings", "sea states; each run's sea.state is its case (a name that is "
-        "not W1-W3, with {case} in the controller's file name and a [sea] state in that file, is a label)",
+        "not W1-W3, with {case} in the controller's file name and a [sea] state, spectrum or record in that "
+        "file, is a label)",
         default_doc="required"),
     Key("study", "seeds", "integer", "M: runs per case and controller", default=1, minimum=1),
     Key("study", "wave_seed", "integer", "run i (0-based) has sea.seed = wave_seed + i", default=1, minimum=0),

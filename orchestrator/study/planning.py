@@ -13,7 +13,8 @@ recognises it by that table)::
     [study]
     cases = ["W1", "W2", "W3"]      # required: sea states; each run's sea.state is its case
                                     #   (another name, e.g. "wind" with ff_{case}.toml, is a
-                                    #   label when that file sets its own [sea] state)
+                                    #   label when that file sets its own [sea]: a state, a
+                                    #   spectrum or a record)
     seeds = 4                       # optional, default 1: M runs per case and controller
     wave_seed = 1                   # optional, default 1: run i (0-based) has sea.seed =
     noise_seed = 2                  #   wave_seed + i and noise.seed = noise_seed + i, the same
@@ -424,7 +425,7 @@ def plan(study: Study) -> List[RunSpec]:
         for case in study.cases:
             path = ctrl.path(study.base_dir, case)
             if not path.is_file():
-                missing.append(f"{name} / {case}: {path}")
+                missing.append(f"{name} / {case}: {_shown(path)}")
                 continue
             for i in range(study.seeds):
                 runs.append(RunSpec(name, case, i, study.wave_seed + i, study.noise_seed + i, path.resolve()))
@@ -434,14 +435,48 @@ def plan(study: Study) -> List[RunSpec]:
     return runs
 
 
+OWN_SEA_KEYS = ("state", "spectrum", "record")   # [sea] keys that make a file's sea its own
+
+
+def _shown(path: Path) -> Path:
+    """A path as messages name it: relative to the working folder where it lies below it."""
+    try:
+        return Path(path).resolve().relative_to(Path.cwd().resolve())
+    except ValueError:
+        return Path(path).resolve()
+
+
 def case_is_label(study: Study, spec: RunSpec, data: Dict[str, Any]) -> bool:
     """Whether the run's case only names its scenario file: a case that is not one of Table I's
     sea states (W1-W3), for a controller whose scenario file is chosen by the case (``{case}``
-    in its name), whose file sets a sea state of its own (e.g. ``ff_wind.toml``: a JONSWAP
-    sea). Then the run's sea is the file's; any other case is the run's sea state (one that
-    is none is refused before any run)."""
+    in its name), whose file sets a sea of its own (``[sea]`` ``state``, e.g. ``ff_wind.toml``'s
+    JONSWAP sea, or a ``spectrum`` or ``record`` file). Then the run's sea is the file's; any
+    other case is the run's sea state (one that the WaveField does not take is refused,
+    :func:`_check_case`)."""
+    sea = data.get("sea")
     return (spec.case not in BUOY_CASES and "{case}" in study.controllers[spec.controller].scenario
-            and isinstance(data.get("sea"), dict) and bool(data["sea"].get("state")))
+            and isinstance(sea, dict) and any(sea.get(k) for k in OWN_SEA_KEYS))
+
+
+def _check_case(study: Study, spec: RunSpec) -> None:
+    """A case that is neither a sea state of the WaveField nor a label (:func:`case_is_label`)
+    is refused naming the file and what it lacks (the WaveField would refuse 'sea_state')."""
+    from components.waves.field import SEA_STATES
+    if spec.case in SEA_STATES:
+        return
+    template = study.controllers[spec.controller].scenario
+    where = f"study case {spec.case!r} (controller {spec.controller!r}, {_shown(spec.scenario_path)})"
+    if "{case}" not in template:
+        raise StudyError(f"{where}: not one of Table I's sea states {', '.join(BUOY_CASES)}, and the "
+                         f"controller's file {template!r} has no {{case}} in its name, so the case would be "
+                         "the run's sea state, which the WaveField's sea_state does not take: name the file "
+                         f"by the case (e.g. \"{spec.controller}_{{case}}.toml\", one file per case, each with "
+                         f"its own [sea]) or use one of {', '.join(BUOY_CASES)}")
+    raise StudyError(f"{where}: not one of Table I's sea states {', '.join(BUOY_CASES)}, so the case is "
+                     "a label and the file must set its own sea, but its [sea] has none of "
+                     f"{', '.join(OWN_SEA_KEYS)}: give it one (state = \"JONSWAP\" with the WaveField's "
+                     "Hs, Tp and gamma, spectrum = \"FILE\" or record = \"FILE\"; "
+                     "docs/guide/own-seas-study.md)")
 
 
 def scenario_data(study: Study, spec: RunSpec, fmu_paths: Optional[Dict[str, Path]] = None) -> Dict[str, Any]:
@@ -453,6 +488,7 @@ def scenario_data(study: Study, spec: RunSpec, fmu_paths: Optional[Dict[str, Pat
     data["name"] = spec.key
     data.setdefault("sea", {})
     if not case_is_label(study, spec, data):
+        _check_case(study, spec)
         data["sea"]["state"] = spec.case
     data["sea"]["seed"] = spec.sea_seed
     data.setdefault("noise", {})["seed"] = spec.noise_seed

@@ -264,14 +264,14 @@ def test_the_study_modules_import_each_other_without_a_cycle():
 def test_a_case_outside_table_i_is_a_label_for_a_scenario_that_sets_its_own_sea(tmp_path):
     """cases = ["wind", "W1"] with ff_{case}.toml: the wind run keeps ff_wind.toml's JONSWAP sea
     (its Hs, Tp, depth and buoy distance), the W1 run gets sea state W1, both the study's seeds;
-    the same case with one file for every case (no {case}) is the run's sea state."""
+    the same case with one file for every case (no {case}) would be the run's sea state, which
+    the WaveField does not take: refused naming the case, the file and the fix."""
     path = write(tmp_path, f"""
 [study]
 cases = ["wind", "W1"]
 seeds = 2
 [study.controllers]
 ff = "{SCENARIOS}/ff_{{case}}.toml"
-one = "{SCENARIOS}/ff_W1.toml"
 """)
     study = st.load(path)
     by_key = {r.key: st.scenario_data(study, r) for r in st.plan(study)}
@@ -282,8 +282,46 @@ one = "{SCENARIOS}/ff_W1.toml"
     assert wind["geometry"] == own["geometry"]
     assert (wind["sea"]["seed"], wind["noise"]["seed"]) == (2, 3)
     assert by_key["ff_W1_seed1"]["sea"]["state"] == "W1"
-    assert by_key["one_wind_seed0"]["sea"]["state"] == "wind"      # refused when it runs
     sc.parse(wind, default_name="ff_wind_seed1", base_dir=SCENARIOS)
+    study = st.load(write(tmp_path, f"[study]\ncases = ['wind']\n[study.controllers]\n"
+                                    f"one = '{SCENARIOS}/ff_W1.toml'\n"))
+    with pytest.raises(st.StudyError) as err:
+        st.fmu_names(study, st.plan(study))          # before any FMU is built
+    assert ("study case 'wind' (controller 'one', " in str(err.value)
+            and "has no {case} in its name" in str(err.value) and '"one_{case}.toml"' in str(err.value))
+
+
+def test_a_label_file_with_a_measured_sea_keeps_it(tmp_path):
+    """A label's file whose [sea] is a spectrum file (no state) keeps that sea: the run is the
+    file's run with the study's seeds, as the same file run alone with those seeds."""
+    scen = tmp_path / "ff_site.toml"
+    spectrum = SCENARIOS.parent / "examples" / "data" / "w2_spectrum.csv"
+    scen.write_text((SCENARIOS.parent / "examples" / "own_sea" / "ff_spectrum.toml").read_text()
+                    .replace('"../data/w2_spectrum.csv"', f'"{spectrum}"'))
+    study = st.load(write(tmp_path, "[study]\ncases = ['site']\nseeds = 2\n"
+                                    "[study.controllers]\nff = 'ff_{case}.toml'\n"))
+    spec = st.plan(study)[1]
+    data = st.scenario_data(study, spec)
+    alone = tomllib.loads(scen.read_text())
+    alone["sea"]["seed"], alone["noise"]["seed"] = spec.sea_seed, spec.noise_seed
+    assert "state" not in data["sea"] and data["sea"] == alone["sea"]
+    run = st.parse_run(spec, data).measured.parameters
+    assert run["sea_state"] == "spectrum" and run == sc.parse(alone, base_dir=tmp_path).measured.parameters
+
+
+def test_a_label_file_without_a_sea_of_its_own_is_refused_naming_it(tmp_path):
+    """ff_{case}.toml for case 'bare' whose [sea] sets only a seed: the case would be the run's
+    sea state 'bare', which the WaveField does not take; the error names the case, the
+    controller, the file and the keys that give a file its own sea."""
+    own = (SCENARIOS / "ff_wind.toml").read_text()
+    (tmp_path / "ff_bare.toml").write_text(own.replace('state = "JONSWAP"\n', ""))
+    assert "[sea]\nseed = 1" in (tmp_path / "ff_bare.toml").read_text()
+    study = st.load(write(tmp_path, "[study]\ncases = ['bare']\n[study.controllers]\nff = 'ff_{case}.toml'\n"))
+    with pytest.raises(st.StudyError) as err:
+        st.scenario_data(study, st.plan(study)[0])
+    msg = str(err.value)
+    assert msg.startswith("study case 'bare' (controller 'ff', ") and "ff_bare.toml)" in msg
+    assert "none of state, spectrum, record" in msg
 
 
 @pytest.mark.parametrize("path", sorted(p.name for p in SCENARIOS.glob("*.toml")
