@@ -29,6 +29,7 @@ nav:
       - guide/own-controller.md
       - guide/look-and-compare.md
       - guide/own-sea.md
+      - guide/own-seas-study.md
       - guide/command-line.md
   - FMUs in other tools:
       - fmi/index.md
