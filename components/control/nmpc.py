@@ -33,7 +33,9 @@ Robust configuration (``ROBUST``, ``scenarios/nmpc_robust_W*.toml``; docs/choice
     R = R_delta = diag(1)); and the state set X the paper states but does not give, as soft
     bounds |theta| <= 10 deg and |q| <= 30 deg/s over the horizon with the exact penalty
     1e4 per rad (and rad/s) and stage: inside the hull's small-attitude region, where the
-    thrusters' surge and heave axes are what the model's B_mu says.
+    thrusters' surge and heave axes are what the model's B_mu says. Each RTI step is
+    shortened until the merit function decreases (``line_search``; ``nmpc_rti``, "Line
+    search").
 
 Weights (measured: the scenarios ``scenarios/nmpc_*.toml``, 600 s, wave seed 1, noise
 seed 2, DSWP preview, IPOPT; errors over the 300 s mission; pitch in degrees)
@@ -191,7 +193,8 @@ ROBUST_LARGEST = {"pose": (0.05, 0.05, np.radians(1.0)), "mu": (1.0, 1.0, 1.0), 
 its change per step (module docstring, "Robust configuration")."""
 ROBUST = {"solver": "rti", "Q": bryson(ROBUST_LARGEST["pose"]), "P": bryson(ROBUST_LARGEST["pose"]),
           "R": bryson(ROBUST_LARGEST["mu"]), "R_delta": bryson(ROBUST_LARGEST["delta_mu"]),
-          "pitch_max": float(np.radians(10.0)), "pitch_rate_max": float(np.radians(30.0)), "soft_weight": 1.0e4}
+          "pitch_max": float(np.radians(10.0)), "pitch_rate_max": float(np.radians(30.0)), "soft_weight": 1.0e4,
+          "line_search": True}
 """The robust configuration's NMPC parameters (``scenarios/nmpc_robust_W*.toml`` carry them)."""
 TIME_LIMIT_ACTIONS = ("count", "fallback")
 LOAD_VELOCITY = ("linearised", "held")
@@ -274,7 +277,8 @@ class NMPC(Component):
                  time_limit: float = 0.0, time_limit_action: str = "count",
                  timing: bool = True, max_horizon: Optional[int] = None, params: BlueROV2 = TABLE_II,
                  lag_steps: int = 0, load_velocity: str = "linearised",
-                 pitch_max: float = 0.0, pitch_rate_max: float = 0.0, soft_weight: float = 1.0e3):
+                 pitch_max: float = 0.0, pitch_rate_max: float = 0.0, soft_weight: float = 1.0e3,
+                 line_search: bool = False):
         if solver not in SOLVER_DEFAULTS:
             raise ValueError(f"solver must be one of {tuple(SOLVER_DEFAULTS)}, got {solver!r}")
         if load_velocity not in LOAD_VELOCITY:
@@ -293,7 +297,7 @@ class NMPC(Component):
             tol_du=d["tol_du"] if tol_du is None else tol_du,
             n_substeps=n_substeps, codegen=codegen, load_velocity=load_velocity == "linearised",
             pitch_max=pitch_max, pitch_rate_max=pitch_rate_max, soft_weight=soft_weight,
-            params=params)
+            line_search=line_search, params=params)
         if max_horizon is not None:
             max_horizon = checks.integer("max_horizon", max_horizon, minimum=1)
             if self.config.N > max_horizon:

@@ -54,6 +54,8 @@ class NMPC(ComponentSlave):
         Param("pitch_max", 0.0, "rad", "state set: |theta| <= pitch_max, a soft bound (exact penalty); 0: none"),
         Param("pitch_rate_max", 0.0, "rad/s", "state set: |q| <= pitch_rate_max, a soft bound; 0: none"),
         Param("soft_weight", 1.0e3, "1", "penalty per unit of state-set violation (per rad, rad/s and stage)"),
+        Param("line_search", False, description="rti: shorten each step until the merit function decreases "
+              "(the SQP's backtracking)", kind=bool),
         Param("timing", True, description="report solve wall times (false: stats.solve_time = 0)", kind=bool),
     ) + rov_params() + (LAG,)
     INPUTS = (
@@ -90,4 +92,5 @@ class NMPC(ComponentSlave):
             n_substeps=p["n_substeps"], codegen=p["codegen"], use_preview=p["use_preview"], time_limit=p["time_limit"],
             time_limit_action=p["time_limit_action"], timing=p["timing"], max_horizon=HORIZON_MAX,
             params=rov_from(p), lag_steps=p["lag_steps"], load_velocity=p["load_velocity"],
-            pitch_max=p["pitch_max"], pitch_rate_max=p["pitch_rate_max"], soft_weight=p["soft_weight"])
+            pitch_max=p["pitch_max"], pitch_rate_max=p["pitch_rate_max"], soft_weight=p["soft_weight"],
+            line_search=p["line_search"])

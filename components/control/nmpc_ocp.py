@@ -175,6 +175,7 @@ class OcpConfig:
     pitch_max: float = 0.0
     pitch_rate_max: float = 0.0
     soft_weight: float = 1.0e3
+    line_search: bool = False
     params: BlueROV2 = TABLE_II
 
     def __post_init__(self):
@@ -209,6 +210,11 @@ class OcpConfig:
             raise ValueError(f"pitch_max and pitch_rate_max bound the state set together: both > 0 or "
                              f"both 0 (none), got {self.pitch_max!r} and {self.pitch_rate_max!r}")
         checks.positive("soft_weight", self.soft_weight)
+        if not isinstance(self.line_search, (bool, np.bool_)):
+            raise ValueError(f"line_search must be True or False, got {self.line_search!r}")
+        if self.line_search and self.solver != "rti":
+            raise ValueError(f"line_search shortens the RTI's step (solver 'rti'; the SQP has its own), "
+                             f"got solver={self.solver!r}")
         if self.solver in QP_ENGINE_SOLVERS and self.hessian != "gauss-newton":
             raise ValueError(f"solver {self.solver!r} takes the Gauss-Newton Hessian only, got "
                              f"hessian={self.hessian!r}")

@@ -65,6 +65,19 @@ the step is below ``tol_du`` (infinity norm over controls, states and slacks) an
 shooting gaps below ``tol``; ``max_iter`` steps without convergence are an iteration limit.
 The RTI's first solve, with no previous solution, is such a converged SQP from the estimate
 held and mu = 0 (an RTI step from a cold guess would apply a poor first control).
+
+Line search (``line_search``, the RTI only). The RTI's full step solves the problem
+linearised at the shifted previous solution exactly; where that linearisation is poor (a
+steep load Jacobian, fast pitch), the full step can plan states the model never reaches.
+Measured in the consistent physics (docs/results.md): an accepted step planned pitch rates
+of 6e4 rad/s, the next QP was not finite, and the NMPC lost control. With ``line_search``
+the step is halved until the L1 merit function at the current inputs (the cost plus ``line_search_penalty`` times the violation of the initial
+state, the shooting gaps, the terminal disc and the state set) falls below its value at
+the linearisation point, as the SQP does; a full step that decreases it is taken unchanged,
+and the multipliers are the full step's. When none of the ``LINE_SEARCH_STEPS`` lengths
+1, 1/2, ... decreases it, the step is a failed solve (the NMPC falls back, and the
+linearisation point stays). The merit is one compiled call (``_merit_function``), two per
+step when the full step is taken.
 """
 from __future__ import annotations
 
@@ -103,6 +116,48 @@ def _linearisation(c: OcpConfig):
     stage = casadi.Function("rti_stage", [x, mu, load], [xn, *jac],
                             ["x", "mu", "load"], ["x_next", "A", "B", "D"])
     return stage.map("rti_lin", "serial", c.N, [], [])
+
+
+def line_search_penalty(c: OcpConfig) -> float:
+    """The weight of the constraint violation in the RTI's line search: ``MERIT_PENALTY``, and
+    at least twice ``soft_weight`` with the state set (an exact penalty must exceed the
+    constraints' multipliers, and the slacks' price bounds those of the state set's rows)."""
+    return max(MERIT_PENALTY, 2.0 * c.soft_weight if c.n_soft else 0.0)
+
+
+def _merit_function(c: OcpConfig):
+    """The merit function of :meth:`RtiOcp.merit` at w with its shooting steps and stage
+    loads (``stage_loads``, held over each stage) as one ``casadi.Function`` (w, x_hat, ref
+    (N, 3), mu_prev, tau_E (N, 3), dtau_dnu (N, 9), nu_hat) -> phi: the RTI's line search
+    evaluates it in one call (the numpy merit takes several times the RTI's feedback)."""
+    import casadi
+    N, lay = c.N, Layout(c.N, c.n_soft)
+    F = shooting_step(dataclasses.replace(c, load_velocity=True))
+    w, x_hat, mu_prev, nu_hat = (casadi.SX.sym(n, k) for n, k in
+                                 (("w", c.n_w), ("x_hat", NX), ("mu_prev", NU), ("nu_hat", 3)))
+    ref, tau_E, jac = casadi.SX.sym("ref", N, NP), casadi.SX.sym("tau_E", N, NP), casadi.SX.sym("dtau_dnu", N, 9)
+    X = [w[list(lay.x[k])] for k in range(N + 1)]
+    U = [w[list(lay.u[k])] for k in range(N)]
+    s = w[int(lay.s)]
+    J = c.terminal_weight * s
+    violation = casadi.sum1(casadi.fabs(X[0] - x_hat))
+    for k in range(N):
+        x_next = F(X[k], U[k], tau_E[k, :].T, jac[k, :].T, nu_hat)
+        violation += casadi.sum1(casadi.fabs(x_next - X[k + 1]))
+        e = X[k + 1][:NP] - ref[k, :].T
+        J += casadi.dot(casadi.DM(c.Q if k < N - 1 else c.P), e ** 2)
+        dU = U[k] - (mu_prev if k == 0 else U[k - 1])
+        J += casadi.dot(casadi.DM(c.R), U[k] ** 2) + casadi.dot(casadi.DM(c.R_delta), dU ** 2)
+        if c.n_soft:
+            sigma = w[list(lay.sigma[k])]
+            J += c.soft_weight * casadi.sum1(sigma)
+            violation += casadi.sum1(casadi.fmax(casadi.fabs(X[k + 1][list(SOFT_ROWS)])
+                                                 - casadi.DM([c.pitch_max, c.pitch_rate_max]) - sigma, 0.0))
+    e_N = X[N][:2] - ref[N - 1, :2].T
+    violation += casadi.fmax(0.0, casadi.dot(e_N, e_N) - s - c.terminal_radius ** 2)
+    return casadi.Function("rti_merit", [w, x_hat, ref, mu_prev, tau_E, jac, nu_hat],
+                           [J + line_search_penalty(c) * violation],
+                           ["w", "x_hat", "ref", "mu_prev", "tau_E", "dtau_dnu", "nu_hat"], ["phi"])
 
 
 def _compiled(function, build):
@@ -240,6 +295,27 @@ class RtiOcp:
             function = lin.expand() if isinstance(lin, casadi.Function) else lin
         self.function = function
         self._call = NumericFunction(function)
+        self._merit_call = self._merit(c) if c.line_search else None
+
+    @staticmethod
+    def _merit(c: OcpConfig) -> NumericFunction:
+        """The line search's merit function (``_merit_function``), compiled with ``codegen``
+        (else in CasADi's virtual machine, as the linearisation then is)."""
+        function = _merit_function(c)
+        if c.codegen:
+            try:
+                source = codegen.generate_source([function], "nmpc_rti_merit")
+                function, _ = _compiled(function, lambda: codegen.library(source, "nmpc_rti_merit"))
+                return NumericFunction(function)
+            except codegen.CodegenError:
+                pass            # the linearisation's own attempt said why (``codegen_error``)
+        return NumericFunction(function.expand())
+
+    def merit_at(self, w, x_hat, ref, mu_prev, tau_E, jac) -> float:
+        """:meth:`merit` at w with the stage loads of tau_E and the load Jacobian jac (None:
+        held loads), in one compiled call (``line_search``)."""
+        jac = np.zeros((self.config.N, 9)) if jac is None else jac
+        return float(self._merit_call(w, x_hat, ref, mu_prev, tau_E, jac, x_hat[3:])[0][0])
 
     # -- linearisation and condensing --------------------------------------------------------
     def linearise(self, w_bar, loads):
@@ -394,10 +470,10 @@ class RtiOcp:
             return self.kernel.expand(prep.address, z, lam, aff)
         return (self.expand(prep, z, aff), *self.multipliers(lam))
 
-    def merit(self, w, x_next, x_hat, ref, mu_prev) -> float:
+    def merit(self, w, x_next, x_hat, ref, mu_prev, penalty: float = MERIT_PENALTY) -> float:
         """The L1 exact-penalty merit function of the SQP's line search: the cost plus
-        ``MERIT_PENALTY`` times the constraint violation (the initial state, the shooting
-        gaps ``x_next`` - x_{k+1}, the terminal disc, the state set)."""
+        ``penalty`` times the constraint violation (the initial state, the shooting gaps
+        ``x_next`` - x_{k+1}, the terminal disc, the state set)."""
         c, lay, N = self.config, self.layout, self.config.N
         X, U = lay.states(w), lay.controls(w)
         e = X[1:, :NP] - ref
@@ -411,7 +487,7 @@ class RtiOcp:
             sigma = w[lay.sigma]
             J += c.soft_weight * float(np.sum(sigma))
             violation += float(np.sum(np.maximum(np.abs(X[1:, SOFT_ROWS]) - self.soft_max - sigma, 0.0)))
-        return J + MERIT_PENALTY * violation
+        return J + penalty * violation
 
     def multipliers(self, lam: np.ndarray):
         """DAQP's multipliers [bounds of z, rows] as the NLP's (lam_x, lam_g) (``nmpc_ocp``
@@ -654,6 +730,20 @@ class RtiSolver:
             w, x_next, phi = w_try, x_try, phi_try
         return w, lam_x, lam_g, ITERATION_LIMIT, max_iter
 
+    def _shortened(self, prep: Prepared, step: "Step", x_hat, ref, tau_E, mu_prev, jac) -> Optional[np.ndarray]:
+        """The RTI's step from prep's linearisation point halved until the merit function
+        falls below the point's (module docstring, "Line search"): the iterate (the full
+        step's when it decreases the merit), or None when no length tried decreases it."""
+        ocp = self.ocp
+        phi = ocp.merit_at(prep.w_bar, x_hat, ref, mu_prev, tau_E, jac)
+        t, w = 1.0, step.w
+        for _ in range(LINE_SEARCH_STEPS):
+            if ocp.merit_at(w, x_hat, ref, mu_prev, tau_E, jac) < phi:
+                return w
+            t *= 0.5
+            w = ocp.expand(prep, t * step.z, t * step.aff)
+        return None
+
     def solve(self, x_hat, ref, tau_E, mu_prev, w0, lam_x0, lam_g0, dtau_dnu=None) -> Solution:
         """RTI: one step from w0 (the shifted previous solution, not re-anchored at x_hat),
         with the preparation made for it when there is one; SQP (or the RTI's first solve,
@@ -678,8 +768,12 @@ class RtiSolver:
                 extra = 0.0
             step = self._step(prep, x_hat, ref, tau_E, mu_prev, jac, lam_x, lam_g)
             status = step.status
+            w = step.w
+            if status == SOLVED and c.line_search:
+                w = self._shortened(prep, step, x_hat, ref, tau_E, mu_prev, jac)
+                status = SOLVED if w is not None else FAILED
             if status == SOLVED:
-                w, lam_x, lam_g = step.w, step.lam_x, step.lam_g
+                lam_x, lam_g = step.lam_x, step.lam_g
             else:
                 w = w0
             steps, total = 1, time.perf_counter() - t0 + extra

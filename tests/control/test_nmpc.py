@@ -418,3 +418,23 @@ def test_layout_shift_drops_the_first_stage_and_keeps_the_slack():
         np.testing.assert_array_equal(soft.controls(shifted), U[np.minimum(rows[:3], 2)])
         np.testing.assert_array_equal(shifted[soft.sigma], S[np.minimum(rows[:3], 2)])
         assert shifted[soft.s] == 7.0
+
+
+@pytest.mark.parametrize("name", ["W1", "W2", "W3", "wind", "swell"])
+def test_the_robust_scenarios_carry_the_robust_configuration(name):
+    """``scenarios/nmpc_robust_*.toml`` say ``nmpc.ROBUST``: every value, each only once, the
+    rest (R, R_delta) the defaults ROBUST gives too."""
+    import tomllib
+    from pathlib import Path
+
+    from components.control import nmpc
+    path = Path(__file__).resolve().parents[2] / "scenarios" / f"nmpc_robust_{name}.toml"
+    given = tomllib.loads(path.read_text())["fmus"]["controller"]["parameters"]
+    r = nmpc.ROBUST
+    expected = {"solver": r["solver"], "pitch_max": r["pitch_max"], "pitch_rate_max": r["pitch_rate_max"],
+                "soft_weight": r["soft_weight"], "line_search": r["line_search"],
+                **{f"{m}.{dof}": r[m][i] for m in ("Q", "P") for i, dof in enumerate(("x", "depth", "theta"))}}
+    assert given == expected
+    assert tuple(r["R"]) == tuple(r["R_delta"]) == nmpc.PAPER_WEIGHTS["R"] == nmpc.PAPER_WEIGHTS["R_delta"]
+    assert set(r) == {"solver", "Q", "P", "R", "R_delta", "pitch_max", "pitch_rate_max", "soft_weight",
+                      "line_search"}

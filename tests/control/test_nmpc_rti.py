@@ -2,7 +2,8 @@
 against the nonlinear cost and model it stands for, the compiled condensing against its numpy
 twin, the converged SQP against IPOPT on the same problems (with the soft state set and the
 load's velocity Jacobian too), the preparation/feedback split against preparing on the new
-inputs, DAQP's workspace history, state restore, and a failed QP's fallback."""
+inputs, DAQP's workspace history, state restore, a failed QP's fallback, and the RTI's line
+search against the merit function it stands for."""
 import json
 
 import numpy as np
@@ -362,6 +363,88 @@ def test_daqp_workspace_history_does_not_change_a_solve():
     assert np.array_equal(sa.w, sb.w) and np.array_equal(sa.lam_x, sb.lam_x)
 
 
+ROBUST_LIKE = {"load_velocity": True, "pitch_max": 0.17, "pitch_rate_max": 0.5, "soft_weight": 1.0e4,
+               "Q": (400.0, 400.0, 3282.8), "P": (400.0, 400.0, 3282.8)}
+
+
+@pytest.mark.parametrize("codegen", [True, False])
+def test_the_line_searchs_merit_is_the_sqps_merit(codegen):
+    """Second implementation: the compiled merit (stage loads, shooting steps and the sums in
+    one CasADi function) equals ``RtiOcp.merit`` on the numpy path's stage loads and
+    shooting steps, with and without the load Jacobian and the state set, to rounding."""
+    rng = np.random.default_rng(7)
+    for kw in (ROBUST_LIKE, {"load_velocity": True}):
+        eng = nmpc_rti.RtiOcp(OcpConfig(solver="rti", hessian="gauss-newton", line_search=True,
+                                        codegen=codegen, **kw))
+        c, lay = eng.config, eng.layout
+        penalty = nmpc_rti.line_search_penalty(c)
+        assert penalty == (2.0e4 if c.n_soft else nmpc_rti.MERIT_PENALTY)
+        x_hat, ref, tau, mu_prev = problem(3)
+        for jac in (None, rng.normal(0.0, 5.0, (N, 9))):
+            w = eng.rollout(x_hat, tau, None) + rng.normal(0.0, 0.05, c.n_w)   # gaps, violations
+            w[lay.s] = 0.1
+            if c.n_soft:
+                w[lay.sigma] = np.abs(w[lay.sigma])
+            x_next = eng.linearise(w, eng.stage_loads(w, tau, jac, x_hat[3:]))[0]
+            expected = eng.merit(w, x_next, x_hat, ref, mu_prev, penalty)
+            assert eng.merit_at(w, x_hat, ref, mu_prev, tau, jac) == pytest.approx(expected, rel=1e-12)
+
+
+def step_from_afar(seed):
+    """An RTI step linearised at a rollout from another state than the estimate, with a
+    random load Jacobian of the size the consistent physics gives in a large sea: (engine,
+    solver, prepared QP, step, inputs)."""
+    rng = np.random.default_rng(seed)
+    eng = nmpc_rti.RtiOcp(OcpConfig(solver="rti", hessian="gauss-newton", line_search=True, **ROBUST_LIKE))
+    x_hat, ref, tau, mu_prev = problem()
+    jac = np.tile(rng.normal(size=9) * rng.choice([3.0, 10.0, 30.0, 100.0]), (N, 1))
+    w0 = eng.rollout(x_hat + rng.normal(size=6) * rng.choice([0.05, 0.2, 0.5]), tau, None)
+    solver = nmpc_rti.RtiSolver(eng)
+    prep = eng.prepare(w0, ref, tau, mu_prev, jac, x_hat[3:])
+    step = solver._step(prep, x_hat, ref, tau, mu_prev, jac, np.zeros(eng.config.n_w), np.zeros(eng.config.n_g))
+    return eng, solver, prep, step, (x_hat, ref, mu_prev, tau, jac)
+
+
+def test_the_line_search_takes_a_full_step_that_decreases_the_merit_unchanged():
+    eng, solver, prep, step, (x_hat, ref, mu_prev, tau, jac) = step_from_afar(1)
+    assert step.status == nmpc_ocp.SOLVED
+    assert (eng.merit_at(step.w, x_hat, ref, mu_prev, tau, jac)
+            < eng.merit_at(prep.w_bar, x_hat, ref, mu_prev, tau, jac))
+    assert np.array_equal(solver._shortened(prep, step, x_hat, ref, tau, mu_prev, jac), step.w)
+
+
+@pytest.mark.parametrize("seed", [37, 82, 197])
+def test_the_line_search_halves_a_step_that_raises_the_merit(seed):
+    """Steps whose full length raises the merit (states planned far beyond any the model
+    reaches): the iterate taken is on the step's line at a power of one half, and lowers
+    the merit; the planned pitch rates come back to the model's range."""
+    eng, solver, prep, step, (x_hat, ref, mu_prev, tau, jac) = step_from_afar(seed)
+    phi0 = eng.merit_at(prep.w_bar, x_hat, ref, mu_prev, tau, jac)
+    assert step.status == nmpc_ocp.SOLVED and eng.merit_at(step.w, x_hat, ref, mu_prev, tau, jac) > phi0
+    w = solver._shortened(prep, step, x_hat, ref, tau, mu_prev, jac)
+    assert eng.merit_at(w, x_hat, ref, mu_prev, tau, jac) < phi0
+    lay = eng.layout
+    free = np.concatenate([lay.x.ravel(), lay.u.ravel()])      # the slacks are clipped at 0
+    t = (w - prep.w_bar)[free] / (step.w - prep.w_bar)[free]
+    t = t[np.isfinite(t)]
+    assert np.allclose(t, t[0], rtol=1e-9) and np.log2(t[0]) == pytest.approx(round(np.log2(t[0])), abs=1e-9)
+    assert 0.0 < t[0] < 1.0
+    q_full, q = (np.abs(lay.states(v)[:, 5]).max() for v in (step.w, w))
+    assert q < q_full
+
+
+def test_a_step_no_length_of_which_decreases_the_merit_is_a_failed_solve():
+    """A full step planning pitch rates of 1e5 rad/s, still absurd at 1/128 of its length:
+    the solve fails (the NMPC falls back) and keeps its linearisation point."""
+    eng, solver, prep, step, (x_hat, ref, mu_prev, tau, jac) = step_from_afar(128)
+    assert np.abs(eng.layout.states(step.w)[:, 5]).max() > 1e5
+    assert solver._shortened(prep, step, x_hat, ref, tau, mu_prev, jac) is None
+    c = eng.config
+    sol = nmpc_rti.RtiSolver(eng).solve(x_hat, ref, tau, mu_prev, prep.w_bar, np.zeros(c.n_w), np.zeros(c.n_g),
+                                        dtau_dnu=jac)
+    assert sol.status == nmpc_ocp.FAILED and np.array_equal(sol.w, prep.w_bar)
+
+
 def test_bad_state_set_and_solver_options_are_named():
     with pytest.raises(ValueError, match="pitch_max and pitch_rate_max"):
         NMPC(solver="rti", pitch_max=0.1)
@@ -369,6 +452,9 @@ def test_bad_state_set_and_solver_options_are_named():
         NMPC(solver="sqp", hessian="exact")
     with pytest.raises(ValueError, match="pitch_rate_max must be"):
         NMPC(solver="rti", pitch_max=0.1, pitch_rate_max=-1.0)
+    for solver in ("ipopt", "sqp"):
+        with pytest.raises(ValueError, match="line_search shortens the RTI's step"):
+            NMPC(solver=solver, line_search=True)
 
 
 def solved_once_and_a_fresh_twin():
