@@ -39,12 +39,14 @@ class TestNmpcFmu(FmuContract):
 
 
 class TestNmpcFmuRti(FmuContract):
-    """The contract with the real-time iteration and the soft state set (components.control.nmpc_rti):
-    DAQP loaded in the FMU's process; the linearisation point, the multipliers and the
-    prepared QP's parameters are FMU state (restored bit for bit)."""
-    case = FmuCase("NMPC", params={"timing": False, "solver": "rti", "pitch_max": 0.1745, "pitch_rate_max": 0.5236},
+    """The contract with the real-time iteration, its line search and the soft state set
+    (components.control.nmpc_rti): DAQP and the compiled merit function loaded in the FMU's
+    process; the linearisation point, the multipliers and the prepared QP's parameters are
+    FMU state (restored bit for bit)."""
+    case = FmuCase("NMPC", params={"timing": False, "solver": "rti", "pitch_max": 0.1745, "pitch_rate_max": 0.5236,
+                                   "line_search": True},
                    inputs=estimate_reference_preview, n_steps=20)
-    other_params = {"solver": "sqp"}
+    other_params = {"solver": "sqp", "line_search": False}
 
     @pytest.mark.slow
     def test_validates(self, fmu):   # 3-5 s; the same model description as TestNmpcFmu's
