@@ -14,7 +14,8 @@ true state, the W1 sea's own load as preview, paper weights) from the top leg's 
    ``conic`` with its OCP structure (N, nx, nu, ng). Median and p99 CPU time per QP
    and the largest difference from DAQP's solution.
 2. **Per step**, the recorded inputs replayed to fresh controllers, interleaved step by step
-   (RTI and SQP on the compiled path and on the numpy path, IPOPT: the same minutes): the
+   (RTI, with and without ``line_search``, and SQP on the compiled path and on the numpy path,
+   IPOPT: the same minutes): the
    thread CPU time and wall time of ``output`` and ``advance`` together (the RTI's
    preparation runs in ``advance``, its feedback in ``output``), median and p99; the RTI
    solver's step (its preparation and feedback) per phase, median and p99; the controls of
@@ -291,6 +292,7 @@ def rti_phases(controller, phases: Phases) -> None:
     solver, ocp = controller.ocp, controller.ocp.ocp
     for obj, name, label in ((solver, "prepare", "preparation"), (solver, "solve", "solve"),
                              (solver, "_load", "H into DAQP"), (solver, "_step", "QP"),
+                             (solver, "_shortened", "line search"),
                              (ocp, "prepare", "linearisation, condensing, H")):
         phases.wrap(obj, name, label)
 
@@ -301,8 +303,8 @@ def step_part(inputs) -> None:
     and IPOPT; per phase for the RTI."""
     from components.control import nmpc_rti
     from components.control.nmpc import NMPC
-    names = ("rti", "rti numpy", "sqp", "sqp numpy", "ipopt")
-    controllers = {s: NMPC(solver=s.split()[0], timing=False) for s in names}
+    names = ("rti", "rti line search", "rti numpy", "sqp", "sqp numpy", "ipopt")
+    controllers = {s: NMPC(solver=s.split()[0], timing=False, line_search=s == "rti line search") for s in names}
     for s in ("rti numpy", "sqp numpy"):
         c = controllers[s]
         c.ocp = nmpc_rti.RtiSolver(nmpc_rti.RtiOcp(c.config, compiled_step=False))
@@ -330,21 +332,23 @@ def step_part(inputs) -> None:
     steps = range(1, n)                      # the first solve (a converged SQP) aside
     print(f"\nPer step ({n - 1} steps of the W1 loop's inputs replayed, interleaved; thread CPU time):")
     for s in controllers:
-        print(f"  {s:9s} NMPC output + advance  {_stats(np.array(cpu[s])[1:])}; wall median "
+        print(f"  {s:15s} NMPC output + advance  {_stats(np.array(cpu[s])[1:])}; wall median "
               f"{np.median(wall[s][1:]) * 1e3:.3f} ms")
     for s in ("rti numpy", "sqp numpy"):
         d = np.abs(np.array(mu[s]) - np.array(mu[s.split()[0]])).max()
         print(f"  {s}: largest difference of mu from the compiled path's {d:.1e}")
-    for s in ("rti", "rti numpy"):
+    for s in ("rti", "rti line search", "rti numpy"):
         p = phases[s]
         solver = p.per_step("preparation", steps) + p.per_step("solve", steps)
         print(f"\n  {s}: solver step (preparation in advance + feedback in output)  {_stats(solver)}")
         prep = p.per_step("linearisation, condensing, H", steps)
         load = p.per_step("H into DAQP", steps)
         qp = p.per_step("QP", steps)
+        ls = p.per_step("line search", steps)
         rows = (("linearisation, condensing, H", prep), ("H into DAQP (its factorisation)", load),
                 ("feedback QP: working set, gradient, bounds, DAQP's warm-started solve, expansion", qp),
-                ("the rest (Python around them)", solver - prep - load - qp))
+                *((("line search: the merit function at the point and along the step", ls),) if ls.any() else ()),
+                ("the rest (Python around them)", solver - prep - load - qp - ls))
         for label, x in rows:
             print(f"    {label}: {_stats(x)}")
         print(f"    NMPC feedback (output) {_stats(np.array(feedback[s])[1:])}")
@@ -353,9 +357,10 @@ def step_part(inputs) -> None:
         print(f"  {s}: solver step {_stats(p.per_step('solve', steps))}")
     med = {s: np.median(cpu[s][1:]) for s in controllers}
     solver_med = {s: np.median(phases[s].per_step("preparation", steps) + phases[s].per_step("solve", steps))
-                  for s in ("rti", "rti numpy")}
+                  for s in ("rti", "rti line search", "rti numpy")}
     print(f"\n  NMPC step median CPU: IPOPT / RTI {med['ipopt'] / med['rti']:.1f}x, IPOPT / SQP "
-          f"{med['ipopt'] / med['sqp']:.1f}x; numpy path / compiled: RTI solver step "
+          f"{med['ipopt'] / med['sqp']:.1f}x; RTI with / without the line search: solver step "
+          f"{solver_med['rti line search'] / solver_med['rti']:.2f}x; numpy path / compiled: RTI solver step "
           f"{solver_med['rti numpy'] / solver_med['rti']:.2f}x, NMPC step {med['rti numpy'] / med['rti']:.2f}x, "
           f"SQP {med['sqp numpy'] / med['sqp']:.2f}x")
     print(f"  targets: RTI median <= {TARGET_STEP_MS} ms, p99 <= {TARGET_P99_MS} ms; SQP median <= {TARGET_SQP_MS} ms")
