@@ -69,6 +69,10 @@ def collect(arms: Sequence[Tuple[str, Path, str]]) -> Tuple[Dict[str, Any], List
         runs += mine
     if not cases:
         raise PairedError("the arms have no case in common")
+    labels = [c["label"] for c in controllers.values()]
+    for name, c in controllers.items():     # two arms of the same label: say which is which
+        if labels.count(c["label"]) > 1:
+            c["label"] = f"{name}: {c['label']}"
     return {"cases": cases, "controllers": controllers, "seeds": seeds}, runs
 
 

@@ -61,3 +61,15 @@ def test_runs_that_are_not_pairs_are_refused(tmp_path, capsys):
         paired.paired([("nmpc", a, "nmpc"), ("ff", short, "ff")], [("nmpc", "ff")])
     assert paired.main(["--arm", f"nmpc={a}:nmpc", "--arm", f"ff={a}:cpd", "--compare", "nmpc:ff"]) == 2
     assert "has no controller 'cpd'" in capsys.readouterr().err
+
+
+def test_arms_of_the_same_label_are_told_apart_by_their_names(tmp_path):
+    """The same study and controller before and after a change (two folders): each arm's rows
+    and the comparison carry the arm's name, and an arm whose label is its own keeps it."""
+    old = study(tmp_path / "old", "realtime", "nmpc_robust", [(0.1, 0.1, 0.02), (0.2, 0.1, 0.03)])
+    new = study(tmp_path / "new", "realtime", "nmpc_robust", [(0.1, 0.1, 0.01), (0.2, 0.1, 0.02)])
+    ff = study(tmp_path / "ff", "realtime", "ff", [(0.2, 0.2, 0.04), (0.25, 0.2, 0.02)])
+    text, analysis = paired.paired([("after", new, "nmpc_robust"), ("before", old, "nmpc_robust"),
+                                    ("ff", ff, "ff")], [("after", "before")])
+    assert "after: NMPC_ROBUST (realtime) vs before: NMPC_ROBUST (realtime)" in text
+    assert "| W1 | before: NMPC_ROBUST (realtime) |" in text and "| W1 | FF (realtime) |" in text
