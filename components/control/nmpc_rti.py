@@ -563,6 +563,19 @@ class DaqpModel:
         pass
 
 
+class Deferred(NamedTuple):
+    """The arguments of a preparation recorded by :meth:`RtiSolver.prepare` and made in the
+    feedback (``RtiOcp.prepare``'s, in its order)."""
+
+    w_bar: np.ndarray
+    ref: np.ndarray
+    tau_E: np.ndarray
+    mu_prev: np.ndarray
+    jac: np.ndarray
+    nu_hat: np.ndarray
+    lam_f: float
+
+
 class RtiSolver:
     """One controller's RTI / SQP solver: the shared :class:`RtiOcp`, its own DAQP workspace
     (in C through ``rti_kernel.Qp`` on the compiled path, else the daqp package's) and the
@@ -576,7 +589,7 @@ class RtiSolver:
         self._qp_in_c = ocp.kernel is not None and ocp.kernel.qp_in_c
         self._engine = None
         self.prepared: Optional[Prepared] = None
-        self.deferred: Optional[tuple] = None   # a preparation's arguments, made in the feedback
+        self.deferred: Optional[Deferred] = None   # a preparation's arguments, made in the feedback
         self._prepared_H = None     # the Prepared whose H and A DAQP holds
         self.prepare_time = 0.0
 
@@ -608,7 +621,7 @@ class RtiSolver:
         the result is the same either way and the step does not pay for a discarded one."""
         self.discard_preparation()
         if jac is not None:
-            self.deferred = (w_bar, ref, tau_E, mu_prev, jac, nu_hat, lam_f)
+            self.deferred = Deferred(w_bar, ref, tau_E, mu_prev, jac, nu_hat, lam_f)
             return
         t0 = time.perf_counter()
         self.prepared = self.ocp.prepare(w_bar, ref, tau_E, mu_prev, jac, nu_hat, lam_f)
@@ -761,7 +774,7 @@ class RtiSolver:
             prep, extra = self.prepared, self.prepare_time
             if prep is None or not self.prepared_for(prep, w0, jac):
                 d = self.deferred
-                if d is not None and np.array_equal(d[0], w0) and np.array_equal(d[4], jac):
+                if d is not None and np.array_equal(d.w_bar, w0) and np.array_equal(d.jac, jac):
                     prep = self.ocp.prepare(*d)
                 else:
                     prep = self.ocp.prepare(w0, ref, tau_E, mu_prev, jac, x_hat[3:], lam_g[NX * (c.N + 1)])
