@@ -54,8 +54,8 @@ class NMPC(ComponentSlave):
         Param("pitch_max", 0.0, "rad", "state set: |theta| <= pitch_max, a soft bound (exact penalty); 0: none"),
         Param("pitch_rate_max", 0.0, "rad/s", "state set: |q| <= pitch_rate_max, a soft bound; 0: none"),
         Param("soft_weight", 1.0e3, "1", "penalty per unit of state-set violation (per rad, rad/s and stage)"),
-        Param("line_search", False, description="rti: shorten each step until the merit function decreases "
-              "(the SQP's backtracking)", kind=bool),
+        Param("line_search", False, description="rti: halve each step until the merit function decreases; "
+              "no decrease at 1/128 of it: a failed solve", kind=bool),
         Param("timing", True, description="report solve wall times (false: stats.solve_time = 0)", kind=bool),
     ) + rov_params() + (LAG,)
     INPUTS = (

@@ -71,13 +71,15 @@ linearised at the shifted previous solution exactly; where that linearisation is
 steep load Jacobian, fast pitch), the full step can plan states the model never reaches.
 Measured in the consistent physics (docs/results.md): an accepted step planned pitch rates
 of 6e4 rad/s, the next QP was not finite, and the NMPC lost control. With ``line_search``
-the step is halved until the L1 merit function at the current inputs (the cost plus ``line_search_penalty`` times the violation of the initial
-state, the shooting gaps, the terminal disc and the state set) falls below its value at
-the linearisation point, as the SQP does; a full step that decreases it is taken unchanged,
-and the multipliers are the full step's. When none of the ``LINE_SEARCH_STEPS`` lengths
-1, 1/2, ... decreases it, the step is a failed solve (the NMPC falls back, and the
-linearisation point stays). The merit is one compiled call (``_merit_function``), two per
-step when the full step is taken.
+the step is halved until the L1 merit function at the current inputs falls below its value
+at the linearisation point: the cost plus ``line_search_penalty`` times the violation of
+the initial state, the shooting gaps, the terminal disc and the state set. This is the SQP's
+backtracking with a penalty of its own; a full step that decreases the merit is taken
+unchanged, with the full step's multipliers. Where the SQP takes its last trial, the RTI
+stops: when none of the ``LINE_SEARCH_STEPS`` lengths 1, 1/2, ..., 1/128 decreases the
+merit, the solve has failed and the NMPC falls back (``components.control.nmpc``,
+"Fallback"). The merit is one compiled call (``_merit_function``), two per step when the
+full step is taken.
 """
 from __future__ import annotations
 
@@ -97,7 +99,7 @@ DAQP_INF = 1.0e30               # DAQP's infinity (its bounds beyond it are abse
 DAQP_ACTIVE, DAQP_LOWER = 1, 2  # DAQP's constraint flags: in the working set, at the lower bound
 SLACK_PROXIMAL = 1.0            # Hessian regularisation of each slack (module docstring)
 COLD_START_ITER = 30            # SQP iterations of the RTI's first solve
-LINE_SEARCH_STEPS = 8           # step halvings of the SQP's line search at most
+LINE_SEARCH_STEPS = 8           # step lengths the line searches try: 1, 1/2, ..., 1/128
 MERIT_PENALTY = 1.0e3           # weight of the constraint violation in the merit function
 SOFT_ROWS = (2, 5)              # the state set's components: theta, q (``OcpConfig.pitch_max``)
 _DAQP_STATUS = {-1: INFEASIBLE, -4: ITERATION_LIMIT}
@@ -126,10 +128,11 @@ def line_search_penalty(c: OcpConfig) -> float:
 
 
 def _merit_function(c: OcpConfig):
-    """The merit function of :meth:`RtiOcp.merit` at w with its shooting steps and stage
-    loads (``stage_loads``, held over each stage) as one ``casadi.Function`` (w, x_hat, ref
-    (N, 3), mu_prev, tau_E (N, 3), dtau_dnu (N, 9), nu_hat) -> phi: the RTI's line search
-    evaluates it in one call (the numpy merit takes several times the RTI's feedback)."""
+    """The merit function of :meth:`RtiOcp.merit`, with the penalty ``line_search_penalty``,
+    at w with its shooting steps and stage loads (``stage_loads``, held over each stage) as
+    one ``casadi.Function`` (w, x_hat, ref (N, 3), mu_prev, tau_E (N, 3), dtau_dnu (N, 9),
+    nu_hat) -> phi: the RTI's line search evaluates it in one call (the numpy merit takes
+    several times the RTI's feedback)."""
     import casadi
     N, lay = c.N, Layout(c.N, c.n_soft)
     F = shooting_step(dataclasses.replace(c, load_velocity=True))
@@ -297,23 +300,24 @@ class RtiOcp:
         self._call = NumericFunction(function)
         self._merit_call = self._merit(c) if c.line_search else None
 
-    @staticmethod
-    def _merit(c: OcpConfig) -> NumericFunction:
-        """The line search's merit function (``_merit_function``), compiled with ``codegen``
-        (else in CasADi's virtual machine, as the linearisation then is)."""
+    def _merit(self, c: OcpConfig) -> NumericFunction:
+        """The line search's merit function (``_merit_function``), compiled with ``codegen``,
+        else in CasADi's virtual machine (``codegen_error`` says why, if the linearisation
+        has not already)."""
         function = _merit_function(c)
         if c.codegen:
             try:
                 source = codegen.generate_source([function], "nmpc_rti_merit")
                 function, _ = _compiled(function, lambda: codegen.library(source, "nmpc_rti_merit"))
                 return NumericFunction(function)
-            except codegen.CodegenError:
-                pass            # the linearisation's own attempt said why (``codegen_error``)
+            except codegen.CodegenError as e:
+                self.codegen_error = self.codegen_error or str(e)
         return NumericFunction(function.expand())
 
     def merit_at(self, w, x_hat, ref, mu_prev, tau_E, jac) -> float:
-        """:meth:`merit` at w with the stage loads of tau_E and the load Jacobian jac (None:
-        held loads), in one compiled call (``line_search``)."""
+        """:meth:`merit` with the penalty ``line_search_penalty`` at w, with the stage loads of
+        tau_E and the load Jacobian jac (None: held loads), in one compiled call
+        (``line_search``)."""
         jac = np.zeros((self.config.N, 9)) if jac is None else jac
         return float(self._merit_call(w, x_hat, ref, mu_prev, tau_E, jac, x_hat[3:])[0][0])
 
@@ -750,11 +754,12 @@ class RtiSolver:
         ocp = self.ocp
         phi = ocp.merit_at(prep.w_bar, x_hat, ref, mu_prev, tau_E, jac)
         t, w = 1.0, step.w
-        for _ in range(LINE_SEARCH_STEPS):
+        for i in range(LINE_SEARCH_STEPS):
+            if i:
+                t *= 0.5
+                w = ocp.expand(prep, t * step.z, t * step.aff)
             if ocp.merit_at(w, x_hat, ref, mu_prev, tau_E, jac) < phi:
                 return w
-            t *= 0.5
-            w = ocp.expand(prep, t * step.z, t * step.aff)
         return None
 
     def solve(self, x_hat, ref, tau_E, mu_prev, w0, lam_x0, lam_g0, dtau_dnu=None) -> Solution:

@@ -4,6 +4,7 @@ twin, the converged SQP against IPOPT on the same problems (with the soft state 
 load's velocity Jacobian too), the preparation/feedback split against preparing on the new
 inputs, DAQP's workspace history, state restore, a failed QP's fallback, and the RTI's line
 search against the merit function it stands for."""
+import dataclasses
 import json
 
 import numpy as np
@@ -373,7 +374,8 @@ def test_the_line_searchs_merit_is_the_sqps_merit(codegen):
     one CasADi function) equals ``RtiOcp.merit`` on the numpy path's stage loads and
     shooting steps, with and without the load Jacobian and the state set, to rounding."""
     rng = np.random.default_rng(7)
-    for kw in (ROBUST_LIKE, {"load_velocity": True}):
+    weights = {"P": (100.0, 200.0, 50.0), "R": (1.0, 2.0, 3.0), "R_delta": (4.0, 5.0, 6.0)}   # Q != P, R != R_delta
+    for kw in ({**ROBUST_LIKE, **weights, "pitch_rate_max": 0.2}, {"load_velocity": True, **weights}):
         eng = nmpc_rti.RtiOcp(OcpConfig(solver="rti", hessian="gauss-newton", line_search=True,
                                         codegen=codegen, **kw))
         c, lay = eng.config, eng.layout
@@ -385,6 +387,9 @@ def test_the_line_searchs_merit_is_the_sqps_merit(codegen):
             w[lay.s] = 0.1
             if c.n_soft:
                 w[lay.sigma] = np.abs(w[lay.sigma])
+                X, sigma = lay.states(w)[1:], w[lay.sigma]
+                for row, limit, i in ((2, c.pitch_max, 0), (5, c.pitch_rate_max, 1)):   # both rows violated
+                    assert np.max(np.abs(X[:, row]) - limit - sigma[:, i]) > 0.0
             x_next = eng.linearise(w, eng.stage_loads(w, tau, jac, x_hat[3:]))[0]
             expected = eng.merit(w, x_next, x_hat, ref, mu_prev, penalty)
             assert eng.merit_at(w, x_hat, ref, mu_prev, tau, jac) == pytest.approx(expected, rel=1e-12)
@@ -406,11 +411,19 @@ def step_from_afar(seed):
 
 
 def test_the_line_search_takes_a_full_step_that_decreases_the_merit_unchanged():
+    """Where the full step lowers the merit, the solve with the line search is the plain
+    RTI's bit for bit: the iterate and both multipliers."""
     eng, solver, prep, step, (x_hat, ref, mu_prev, tau, jac) = step_from_afar(1)
     assert step.status == nmpc_ocp.SOLVED
     assert (eng.merit_at(step.w, x_hat, ref, mu_prev, tau, jac)
             < eng.merit_at(prep.w_bar, x_hat, ref, mu_prev, tau, jac))
-    assert np.array_equal(solver._shortened(prep, step, x_hat, ref, tau, mu_prev, jac), step.w)
+    c = eng.config
+    plain = nmpc_rti.RtiOcp(dataclasses.replace(c, line_search=False))
+    with_ls, without = (nmpc_rti.RtiSolver(e).solve(x_hat, ref, tau, mu_prev, prep.w_bar, np.zeros(c.n_w),
+                                                    np.zeros(c.n_g), dtau_dnu=jac) for e in (eng, plain))
+    assert with_ls.status == without.status == nmpc_ocp.SOLVED
+    for a, b in ((with_ls.w, without.w), (with_ls.lam_x, without.lam_x), (with_ls.lam_g, without.lam_g)):
+        assert np.array_equal(a, b)
 
 
 @pytest.mark.parametrize("seed", [37, 82, 197])
@@ -443,6 +456,8 @@ def test_a_step_no_length_of_which_decreases_the_merit_is_a_failed_solve():
     sol = nmpc_rti.RtiSolver(eng).solve(x_hat, ref, tau, mu_prev, prep.w_bar, np.zeros(c.n_w), np.zeros(c.n_g),
                                         dtau_dnu=jac)
     assert sol.status == nmpc_ocp.FAILED and np.array_equal(sol.w, prep.w_bar)
+    assert np.any(step.lam_x) or np.any(step.lam_g)         # the rejected step's multipliers
+    assert not np.any(sol.lam_x) and not np.any(sol.lam_g)   # the given (zero) multipliers, not the step's
 
 
 def test_bad_state_set_and_solver_options_are_named():
