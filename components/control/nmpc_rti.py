@@ -40,8 +40,8 @@ relative Munk moment and drag) gives a new one with every estimate: a preparatio
 another J is redone in the feedback on the new inputs (``RtiSolver.prepared_for``), so with
 the load Jacobian the whole step runs after the measurement (and ``RtiSolver.prepare`` only
 records its arguments, used in the feedback when the Jacobian did not change). Measured
-(docs/results.md, "The real-time NMPC"): linearising with the last step's J lost control in W1 and W2 where the
-RTI linearised with the new one keeps it.
+(docs/results.md, "The real-time NMPC"): linearising with the last step's J lost control in
+W1 and W2 where the RTI linearised with the new one keeps it.
 
 Hessian regularisation. The slacks enter the cost linearly (exact penalties), so the
 condensed Hessian is singular in them; the QP adds ``SLACK_PROXIMAL`` ds^2 (and per slack of

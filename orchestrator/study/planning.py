@@ -481,9 +481,10 @@ def _check_case(study: Study, spec: RunSpec) -> None:
 
 def scenario_data(study: Study, spec: RunSpec, fmu_paths: Optional[Dict[str, Path]] = None) -> Dict[str, Any]:
     """The TOML data of one run: the controller's scenario file with the case as sea state
-    (unless the case is a label, :func:`case_is_label`), the run's seeds, the study's experiment overrides and the controller's parameter
-    overrides and the study's and controller's [physics], then the ``--set`` overrides; FMU
-    model identifiers replaced by the paths in ``fmu_paths`` (if given)."""
+    (unless the case is a label, :func:`case_is_label`), the run's seeds, the study's
+    experiment overrides and the controller's parameter overrides and the study's and
+    controller's [physics], then the ``--set`` overrides; FMU model identifiers replaced by
+    the paths in ``fmu_paths`` (if given)."""
     data = copy.deepcopy(read_toml(spec.scenario_path, "scenario", StudyError))
     data["name"] = spec.key
     data.setdefault("sea", {})
